@@ -1,0 +1,383 @@
+//! The `.emo` file, format version 1: its types, and encode/decode with postcard.
+//!
+//! Layout on disk:
+//!
+//! ```text
+//! MAGIC (8 bytes) | version (u16, little-endian) | postcard(EmoFile body) | CRC-32 (u32, LE)
+//! ```
+//!
+//! The magic and version come first and outside postcard so that a reader can refuse another
+//! version before trying to parse a body it does not understand. The CRC-32 (IEEE) covers every
+//! byte before it: a bit flipped in flash or in transit is caught at load instead of turning into
+//! a model that answers wrongly.
+//!
+//! Weights are stored as little-endian `f32` byte strings and *borrowed* from the input slice
+//! ([`F32s`]): loading copies nothing, so a model can live in an `include_bytes!` in flash.
+//! Dense layers store their weight row-major as `[fan_in][fan_out]` (`y = x W + b`): the layout
+//! the forward kernels stream through, one input at a time, with the outputs in registers.
+//!
+//! Decoding here only parses; [`crate::validate`] checks that the parts fit together, and
+//! [`crate::Model::load`] does both.
+
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use crate::error::Error;
+use crate::limits::MAX_LAYERS;
+use crate::task::Task;
+
+/// The first eight bytes of every `.emo` file (PNG-style: non-ASCII first byte, CR-LF, EOF).
+pub const MAGIC: [u8; 8] = *b"\x89EMO\r\n\x1a\n";
+/// The format version this library writes and reads.
+pub const FORMAT_VERSION: u16 = 1;
+/// Bytes before the postcard body: magic and version.
+pub const HEADER_LEN: usize = MAGIC.len() + 2;
+/// Bytes after the postcard body: the CRC-32.
+pub const CHECKSUM_LEN: usize = 4;
+
+/// A borrowed array of little-endian `f32`, straight from the file bytes.
+///
+/// The bytes need not be aligned; the length in bytes is checked against the shape the rest of
+/// the file implies by validation (a length that is not a multiple of 4 never validates).
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct F32s<'a> {
+    bytes: &'a [u8],
+}
+
+impl<'a> F32s<'a> {
+    /// Wraps little-endian `f32` bytes (as written by [`f32::to_le_bytes`]).
+    pub const fn from_le_bytes(bytes: &'a [u8]) -> Self {
+        F32s { bytes }
+    }
+
+    /// The raw bytes.
+    pub const fn as_bytes(&self) -> &'a [u8] {
+        self.bytes
+    }
+
+    /// Number of whole `f32` values.
+    pub const fn len(&self) -> usize {
+        self.bytes.len() / 4
+    }
+
+    /// Whether there are no whole values.
+    pub const fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Value `i`, or `None` past the end.
+    #[inline]
+    pub fn get(&self, i: usize) -> Option<f32> {
+        let chunk = self.bytes.get(4 * i..4 * i + 4)?;
+        let mut b = [0u8; 4];
+        b.copy_from_slice(chunk);
+        Some(f32::from_le_bytes(b))
+    }
+
+    /// Iterates over the whole values.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = f32> + 'a {
+        self.bytes.as_chunks::<4>().0.iter().map(|b| f32::from_le_bytes(*b))
+    }
+
+    /// Index of the first NaN or infinite value.
+    pub fn first_non_finite(&self) -> Option<usize> {
+        self.iter().position(|v| !v.is_finite())
+    }
+}
+
+impl core::fmt::Debug for F32s<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "F32s[{}]", self.len())
+    }
+}
+
+impl Serialize for F32s<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(self.bytes)
+    }
+}
+
+impl<'de: 'a, 'a> Deserialize<'de> for F32s<'a> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        // Borrowed bytes only: that is what makes loading copy-free.
+        let bytes: &'de [u8] = Deserialize::deserialize(d)?;
+        Ok(F32s { bytes })
+    }
+}
+
+/// The nonlinearity between hidden layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Activation {
+    /// `x * sigmoid(x)`, the MOPO-family dynamics network's choice.
+    Swish,
+    /// `max(x, 0)`, the SAC networks' choice.
+    Relu,
+}
+
+/// A dense layer `y = x W + b`, `W` row-major `[fan_in][fan_out]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Layer<'a> {
+    /// Inputs.
+    pub fan_in: u32,
+    /// Outputs.
+    pub fan_out: u32,
+    /// `fan_in * fan_out` values, row-major `[fan_in][fan_out]`.
+    #[serde(borrow)]
+    pub weight: F32s<'a>,
+    /// `fan_out` values.
+    #[serde(borrow)]
+    pub bias: F32s<'a>,
+}
+
+impl Layer<'_> {
+    /// Weights and biases.
+    pub fn parameter_count(&self) -> usize {
+        self.weight.len() + self.bias.len()
+    }
+}
+
+/// Per-input z-scoring `(x - mean) / std`, with statistics of the training split.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Normalisation<'a> {
+    /// One value per input.
+    #[serde(borrow)]
+    pub mean: F32s<'a>,
+    /// One positive value per input.
+    #[serde(borrow)]
+    pub std: F32s<'a>,
+}
+
+/// The Gaussian dynamics network: `[s, a] -> (mu, log Sigma)` of `[delta s, y]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dynamics<'a> {
+    /// State dimension `d`.
+    pub obs_dim: u16,
+    /// Action dimension.
+    pub act_dim: u16,
+    /// Between trunk layers.
+    pub activation: Activation,
+    /// On the input `[s, a]` (length `obs_dim + act_dim`).
+    #[serde(borrow)]
+    pub input_norm: Normalisation<'a>,
+    /// The shared hidden layers; the activation follows each.
+    #[serde(borrow)]
+    pub trunk: heapless::Vec<Layer<'a>, MAX_LAYERS>,
+    /// `mu`: `d + 1` outputs, `[delta s, y]`.
+    #[serde(borrow)]
+    pub mean_head: Layer<'a>,
+    /// Raw log-variance, `d + 1` outputs, soft-clamped into the bounds below.
+    #[serde(borrow)]
+    pub log_var_head: Layer<'a>,
+    /// Lower soft bound of the log-variance, one per output.
+    #[serde(borrow)]
+    pub log_var_min: F32s<'a>,
+    /// Upper soft bound, `ln(Sigma_max)`, one per output.
+    #[serde(borrow)]
+    pub log_var_max: F32s<'a>,
+}
+
+impl Dynamics<'_> {
+    /// Outputs of each head: `d + 1`.
+    pub fn out_dim(&self) -> usize {
+        usize::from(self.obs_dim) + 1
+    }
+
+    /// Weights and biases of the whole network.
+    pub fn parameter_count(&self) -> usize {
+        self.trunk.iter().map(Layer::parameter_count).sum::<usize>()
+            + self.mean_head.parameter_count()
+            + self.log_var_head.parameter_count()
+    }
+}
+
+/// How `u(s, a)` is computed from the predicted diagonal covariance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PenaltyKind {
+    /// `sqrt(tr Sigma)`: section 3.3 and algorithm 1; the default.
+    Trace,
+    /// `sqrt(det Sigma)`: algorithm 3 and appendix A.1, computed in log space.
+    Det,
+}
+
+/// The reward penalty `r~ = r - lambda * u(s, a)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Penalty {
+    /// Trace or determinant.
+    pub kind: PenaltyKind,
+    /// `lambda >= 0`.
+    pub lambda: f32,
+}
+
+/// What the last output `y` of the mean head means, and how the reward follows from it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RewardRule {
+    /// `y` is the reward itself (the generic mode).
+    Learned,
+    /// `y` is the task's forward velocity; the reward is the task's formula (the paper's choice
+    /// for MuJoCo, see [`Task::reward`]).
+    Velocity(Task),
+}
+
+/// When a predicted step ends the episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum TerminationRule {
+    /// The task's termination function on the predicted next observation ([`Task::terminated`]).
+    Task(Task),
+    /// Never, except when some `|s'_i| >= max_abs` or `s'` is not finite.
+    Generic {
+        /// A state this large is treated as a model blow-up.
+        max_abs: f32,
+    },
+}
+
+/// The semantics of the pessimistic MDP that the network alone does not give.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Rules {
+    /// `u(s, a)` and lambda.
+    pub penalty: Penalty,
+    /// From `y` to reward.
+    pub reward: RewardRule,
+    /// From `s'` to done.
+    pub termination: TerminationRule,
+}
+
+/// A deterministic SAC actor: `a = low + (tanh(mu(s)) + 1) / 2 * (high - low)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Policy<'a> {
+    /// Between trunk layers.
+    pub activation: Activation,
+    /// Optional z-scoring of the observation before the trunk.
+    #[serde(borrow)]
+    pub obs_norm: Option<Normalisation<'a>>,
+    /// Hidden layers; the activation follows each.
+    #[serde(borrow)]
+    pub trunk: heapless::Vec<Layer<'a>, MAX_LAYERS>,
+    /// The mean of the tanh-Gaussian, `act_dim` outputs.
+    #[serde(borrow)]
+    pub mean_head: Layer<'a>,
+    /// Lower action bound per dimension.
+    #[serde(borrow)]
+    pub action_low: F32s<'a>,
+    /// Upper action bound per dimension.
+    #[serde(borrow)]
+    pub action_high: F32s<'a>,
+}
+
+impl Policy<'_> {
+    /// Weights and biases of the actor.
+    pub fn parameter_count(&self) -> usize {
+        self.trunk.iter().map(Layer::parameter_count).sum::<usize>() + self.mean_head.parameter_count()
+    }
+}
+
+/// Where a file came from, so that a deployed model can be traced to its run.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Provenance<'a> {
+    /// The program and version that wrote the file (`"emo-train 0.1.0"`).
+    pub trainer: &'a str,
+    /// The dataset's file name.
+    pub dataset: &'a str,
+    /// The dataset's SHA-256, hex.
+    pub dataset_sha256: &'a str,
+    /// The run's seed.
+    pub seed: u64,
+    /// The full resolved training configuration (TOML).
+    pub config: &'a str,
+}
+
+/// Everything a `.emo` file holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmoFile<'a> {
+    /// The Gaussian dynamics network.
+    #[serde(borrow)]
+    pub dynamics: Dynamics<'a>,
+    /// Penalty, reward and termination.
+    pub rules: Rules,
+    /// The policy, once one is trained.
+    #[serde(borrow)]
+    pub policy: Option<Policy<'a>>,
+    /// Where it came from.
+    #[serde(borrow)]
+    pub provenance: Provenance<'a>,
+}
+
+impl<'a> EmoFile<'a> {
+    /// Bytes [`EmoFile::encode`] writes.
+    pub fn encoded_len(&self) -> Result<usize, Error> {
+        let body = postcard::serialize_with_flavor(self, postcard::ser_flavors::Size::default())?;
+        Ok(HEADER_LEN + body + CHECKSUM_LEN)
+    }
+
+    /// Encodes into the caller's buffer (no allocation) and returns the written prefix.
+    pub fn encode<'b>(&self, buf: &'b mut [u8]) -> Result<&'b mut [u8], Error> {
+        let needed = self.encoded_len()?;
+        if buf.len() < needed {
+            return Err(Error::BufferTooSmall { needed, found: buf.len() });
+        }
+        let (header, rest) = buf.split_at_mut(HEADER_LEN);
+        header[..MAGIC.len()].copy_from_slice(&MAGIC);
+        header[MAGIC.len()..].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+        let body_len = postcard::to_slice(self, rest)?.len();
+        let end = HEADER_LEN + body_len;
+        let crc = crc32(&buf[..end]);
+        buf[end..end + CHECKSUM_LEN].copy_from_slice(&crc.to_le_bytes());
+        Ok(&mut buf[..end + CHECKSUM_LEN])
+    }
+
+    /// Parses a file, borrowing its weights from `bytes`. Checks magic, version, checksum and
+    /// the encoding, not whether the parts fit together: use [`crate::Model::load`] for that.
+    pub fn decode(bytes: &'a [u8]) -> Result<Self, Error> {
+        let min = HEADER_LEN + CHECKSUM_LEN;
+        if bytes.len() < MAGIC.len() || bytes[..MAGIC.len()] != MAGIC {
+            let mut found = [0u8; 8];
+            let n = bytes.len().min(8);
+            found[..n].copy_from_slice(&bytes[..n]);
+            if n < 8 && MAGIC.starts_with(&bytes[..n]) {
+                return Err(Error::Truncated { needed: min, found: bytes.len() });
+            }
+            return Err(Error::BadMagic { found });
+        }
+        if bytes.len() < min {
+            return Err(Error::Truncated { needed: min, found: bytes.len() });
+        }
+        let version = u16::from_le_bytes([bytes[MAGIC.len()], bytes[MAGIC.len() + 1]]);
+        if version != FORMAT_VERSION {
+            return Err(Error::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
+        }
+        let (covered, stored) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
+        let stored = u32::from_le_bytes([stored[0], stored[1], stored[2], stored[3]]);
+        let computed = crc32(covered);
+        if stored != computed {
+            return Err(Error::Checksum { stored, computed });
+        }
+        let (file, rest) = postcard::take_from_bytes::<EmoFile<'a>>(&covered[HEADER_LEN..])?;
+        if !rest.is_empty() {
+            return Err(Error::TrailingBytes { count: rest.len() });
+        }
+        Ok(file)
+    }
+}
+
+/// CRC-32 (IEEE 802.3, reflected, as zlib and PNG), table-driven.
+pub fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc = CRC_TABLE[((crc ^ u32::from(b)) & 0xff) as usize] ^ (crc >> 8);
+    }
+    !crc
+}
+
+const CRC_TABLE: [u32; 256] = {
+    let mut table = [0u32; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u32;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+            k += 1;
+        }
+        table[i] = c;
+        i += 1;
+    }
+    table
+};
