@@ -67,11 +67,7 @@ pub(crate) fn dynamics(kernel: Kernel, d: &Dynamics<'_>, obs: &[f32], act: &[f32
     let hidden = trunk(kernel, &d.trunk, d.activation, n_obs + act.len(), &mut bufs);
     kernel.dense(&d.mean_head, hidden, mean);
     kernel.dense(&d.log_var_head, hidden, log_var);
-    for (i, lv) in log_var.iter_mut().enumerate() {
-        let min = d.log_var_min.get(i).unwrap_or(f32::NEG_INFINITY);
-        let max = d.log_var_max.get(i).unwrap_or(f32::INFINITY);
-        *lv = bound_log_var(*lv, min, max);
-    }
+    kernel.bound_log_var(log_var, d.log_var_min, d.log_var_max);
 }
 
 /// The deterministic action `low + (tanh(mu) + 1) / 2 * (high - low)`. The caller checked

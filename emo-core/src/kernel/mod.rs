@@ -10,7 +10,7 @@ mod portable;
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
-use crate::format::{Activation, Layer};
+use crate::format::{Activation, F32s, Layer};
 
 /// A family of forward kernels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,6 +79,29 @@ impl Kernel {
             // SAFETY: as above.
             (Kernel::Avx512, Activation::Swish) => unsafe { x86::swish_avx512(y) },
             (_, Activation::Swish) => portable::swish(y),
+        }
+    }
+}
+
+impl Kernel {
+    /// The log-variance soft clamp ([`crate::network::bound_log_var`]) of every output, in
+    /// place; `min` and `max` have one value per output (validation made it so).
+    #[inline]
+    pub(crate) fn bound_log_var(self, lv: &mut [f32], min: F32s<'_>, max: F32s<'_>) {
+        let (lo, hi) = (min.as_bytes(), max.as_bytes());
+        if lo.len() != 4 * lv.len() || hi.len() != 4 * lv.len() {
+            debug_assert!(false, "log-variance bounds of the wrong length");
+            return;
+        }
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: both x86 kernels imply AVX2 + FMA (see `dense`); lengths checked above.
+            Kernel::Avx2Fma | Kernel::Avx512 => unsafe { x86::bound_log_var_avx2(lv, lo, hi) },
+            _ => {
+                for ((v, l), h) in lv.iter_mut().zip(min.iter()).zip(max.iter()) {
+                    *v = crate::network::bound_log_var(*v, l, h);
+                }
+            }
         }
     }
 }

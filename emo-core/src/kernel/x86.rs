@@ -197,6 +197,50 @@ pub(super) unsafe fn swish_avx2(y: &mut [f32]) {
     rest.iter_mut().for_each(|v| *v = super::swish(*v));
 }
 
+/// `ln(1 + e^x)` on 8 lanes: `max(x, 0) + ln(1 + t)`, `t = e^-|x|` in (0, 1], and
+/// `ln(1 + t) = 2 atanh(u)`, `u = t / (2 + t)` in (0, 1/3], by its odd series to `u^13`
+/// (truncation below 2e-8 relative). No range reduction: `1 + t` never leaves (1, 2].
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn softplus_avx2(x: __m256) -> __m256 {
+    let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), x);
+    let t = exp_avx2(_mm256_sub_ps(_mm256_setzero_ps(), abs));
+    let u = _mm256_div_ps(t, _mm256_add_ps(_mm256_set1_ps(2.0), t));
+    let u2 = _mm256_mul_ps(u, u);
+    let mut p = _mm256_set1_ps(1.0 / 13.0);
+    for c in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
+        p = _mm256_fmadd_ps(p, u2, _mm256_set1_ps(c));
+    }
+    let log1p = _mm256_mul_ps(_mm256_add_ps(u, u), p);
+    _mm256_add_ps(_mm256_max_ps(x, _mm256_setzero_ps()), log1p)
+}
+
+/// The log-variance soft clamp of [`crate::network::bound_log_var`] in place, 8 lanes at a
+/// time; `min` and `max` are `lv.len()` little-endian values (the caller checked).
+///
+/// # Safety
+/// The CPU supports AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn bound_log_var_avx2(lv: &mut [f32], min: &[u8], max: &[u8]) {
+    let n = lv.len();
+    let (lo, hi, p) = (min.as_ptr().cast::<f32>(), max.as_ptr().cast::<f32>(), lv.as_mut_ptr());
+    let mut i = 0;
+    while i + 8 <= n {
+        // SAFETY: i + 8 <= n, and `min`, `max` hold n values.
+        unsafe {
+            let (l, h, v) = (_mm256_loadu_ps(lo.add(i)), _mm256_loadu_ps(hi.add(i)), _mm256_loadu_ps(p.add(i)));
+            let v = _mm256_sub_ps(h, softplus_avx2(_mm256_sub_ps(h, v)));
+            let v = _mm256_add_ps(l, softplus_avx2(_mm256_sub_ps(v, l)));
+            _mm256_storeu_ps(p.add(i), v);
+        }
+        i += 8;
+    }
+    for k in i..n {
+        let m = |b: &[u8]| f32::from_le_bytes([b[4 * k], b[4 * k + 1], b[4 * k + 2], b[4 * k + 3]]);
+        lv[k] = crate::network::bound_log_var(lv[k], m(min), m(max));
+    }
+}
+
 const EXP_MIN: f32 = -87.0;
 const EXP_MAX: f32 = 88.0;
 const LN2_HI: f32 = 0.693_359_4;

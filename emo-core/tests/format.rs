@@ -1,0 +1,233 @@
+//! The `.emo` format: exact round trips, and every corruption refused without a panic.
+
+mod common;
+
+use common::model_bytes;
+use emo_core::format::{crc32, EmoFile, F32s, CHECKSUM_LEN, FORMAT_VERSION, HEADER_LEN, MAGIC};
+use emo_core::random::RandomSpec;
+use emo_core::{Error, Model, Part};
+
+/// A small model with every optional part present, so an exhaustive sweep stays fast.
+fn small() -> RandomSpec<'static> {
+    RandomSpec { obs_dim: 3, act_dim: 2, hidden: &[4, 3], policy_hidden: Some(&[2]), ..common_small_rules() }
+}
+
+fn common_small_rules() -> RandomSpec<'static> {
+    RandomSpec {
+        rules: emo_core::format::Rules {
+            penalty: emo_core::format::Penalty { kind: emo_core::format::PenaltyKind::Det, lambda: 0.7 },
+            reward: emo_core::format::RewardRule::Learned,
+            termination: emo_core::format::TerminationRule::Generic { max_abs: 100.0 },
+        },
+        ..RandomSpec::halfcheetah()
+    }
+}
+
+/// Replacement bytes for an edited array (leaked: a test's few hundred bytes).
+fn leak(v: Vec<u8>) -> F32s<'static> {
+    F32s::from_le_bytes(Box::leak(v.into_boxed_slice()))
+}
+
+/// Re-seals `bytes` with a correct checksum, so the parser and validation see the damage.
+fn reseal(bytes: &mut Vec<u8>) {
+    if bytes.len() >= HEADER_LEN + CHECKSUM_LEN {
+        let n = bytes.len() - CHECKSUM_LEN;
+        let crc = crc32(&bytes[..n]);
+        bytes[n..].copy_from_slice(&crc.to_le_bytes());
+    }
+}
+
+#[test]
+fn encode_decode_round_trip_is_exact() {
+    for spec in [small(), RandomSpec::halfcheetah()] {
+        let bytes = model_bytes(&spec, 42);
+        let file = EmoFile::decode(&bytes).unwrap();
+        let mut scratch = vec![0u8; spec.scratch_len()];
+        let original = spec.build(42, &mut scratch).unwrap();
+        assert_eq!(file, original, "decoded file equals the one encoded");
+        let mut again = vec![0u8; file.encoded_len().unwrap()];
+        assert_eq!(file.encode(&mut again).unwrap(), &bytes[..], "re-encoding gives the same bytes");
+        // Weights are borrowed from the input, not copied.
+        let w = file.dynamics.trunk[0].weight.as_bytes();
+        let range = bytes.as_ptr_range();
+        assert!(range.contains(&w.as_ptr()), "weights point into the file bytes");
+    }
+}
+
+#[test]
+fn header_is_magic_then_version() {
+    let bytes = model_bytes(&small(), 1);
+    assert_eq!(&bytes[..8], &MAGIC);
+    assert_eq!(u16::from_le_bytes([bytes[8], bytes[9]]), FORMAT_VERSION);
+}
+
+#[test]
+fn every_truncation_is_refused() {
+    let bytes = model_bytes(&small(), 3);
+    for n in 0..bytes.len() {
+        let err = Model::load(&bytes[..n]).expect_err("a truncated file must not load");
+        if n < HEADER_LEN + CHECKSUM_LEN {
+            assert!(matches!(err, Error::Truncated { .. }), "length {n}: {err}");
+        }
+        // With a valid checksum over the shorter bytes, the parser itself must notice (cutting
+        // exactly the checksum and resealing rebuilds the original file).
+        if n == bytes.len() - CHECKSUM_LEN {
+            continue;
+        }
+        let mut cut = bytes[..n].to_vec();
+        cut.extend_from_slice(&[0; CHECKSUM_LEN]);
+        reseal(&mut cut);
+        assert!(Model::load(&cut).is_err(), "length {n} resealed loaded");
+    }
+}
+
+#[test]
+fn every_single_bit_flip_is_refused_or_still_validates() {
+    let bytes = model_bytes(&small(), 4);
+    let (mut refused, mut resealed_refused, mut resealed_valid) = (0, 0, 0);
+    for i in 0..bytes.len() {
+        for bit in 0..8 {
+            let mut b = bytes.clone();
+            b[i] ^= 1 << bit;
+            // The checksum catches every single-bit flip.
+            assert!(Model::load(&b).is_err(), "flip of byte {i} bit {bit} loaded");
+            refused += 1;
+            // Resealed, the damage reaches the parser and validation: an error, or a model
+            // that validated (a flipped weight), never a panic.
+            reseal(&mut b);
+            let loaded = Model::load(&b);
+            match loaded {
+                Err(_) => resealed_refused += 1,
+                Ok(m) => {
+                    resealed_valid += 1;
+                    let (mut next, mut var) = (vec![0.0; m.obs_dim()], vec![0.0; m.out_dim()]);
+                    let _ = m.predict(&vec![0.1; m.obs_dim()], &vec![0.1; m.act_dim()], &mut next, &mut var);
+                }
+            }
+        }
+    }
+    eprintln!("{refused} flips refused; resealed: {resealed_refused} refused, {resealed_valid} validated");
+    assert!(resealed_refused > 0 && resealed_valid > 0, "the sweep exercised both outcomes");
+}
+
+#[test]
+fn garbage_and_empty_inputs_are_refused() {
+    assert!(matches!(Model::load(&[]), Err(Error::Truncated { .. })));
+    assert!(matches!(Model::load(b"\x89EM"), Err(Error::Truncated { .. })));
+    assert!(matches!(Model::load(b"not an emo file at all"), Err(Error::BadMagic { .. })));
+    let mut rng = common::TestRng::new(9);
+    for len in [10usize, 100, 1000] {
+        let mut junk: Vec<u8> = MAGIC.iter().copied().chain(FORMAT_VERSION.to_le_bytes()).collect();
+        junk.extend((0..len).map(|_| rng.next_u64() as u8));
+        assert!(Model::load(&junk).is_err());
+        reseal(&mut junk);
+        assert!(Model::load(&junk).is_err());
+    }
+}
+
+#[test]
+fn other_versions_are_refused() {
+    let mut bytes = model_bytes(&small(), 5);
+    bytes[8..10].copy_from_slice(&2u16.to_le_bytes());
+    reseal(&mut bytes);
+    assert_eq!(Model::load(&bytes).unwrap_err(), Error::UnsupportedVersion { found: 2, supported: 1 });
+}
+
+#[test]
+fn trailing_bytes_are_refused() {
+    let mut bytes = model_bytes(&small(), 6);
+    let n = bytes.len() - CHECKSUM_LEN;
+    bytes.insert(n, 0);
+    reseal(&mut bytes);
+    assert_eq!(Model::load(&bytes).unwrap_err(), Error::TrailingBytes { count: 1 });
+}
+
+/// Builds the small file, lets `edit` damage it, encodes it and returns what loading says.
+fn load_edited(edit: impl FnOnce(&mut EmoFile<'_>)) -> Result<(), Error> {
+    let spec = small();
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let mut file = spec.build(8, &mut scratch).unwrap();
+    edit(&mut file);
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    Model::load(&bytes).map(|_| ())
+}
+
+#[test]
+fn non_finite_weights_are_refused() {
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let err = load_edited(|f| {
+            let mut w = f.dynamics.trunk[1].weight.as_bytes().to_vec();
+            w[4 * 5..4 * 6].copy_from_slice(&bad.to_le_bytes());
+            f.dynamics.trunk[1].weight = leak(w);
+        })
+        .unwrap_err();
+        assert_eq!(err, Error::NonFinite { part: Part::Trunk(1), what: "weight", index: 5 });
+    }
+    let err = load_edited(|f| {
+        let mut v = f.policy.as_ref().unwrap().action_high.as_bytes().to_vec();
+        v[..4].copy_from_slice(&f32::NAN.to_le_bytes());
+        f.policy.as_mut().unwrap().action_high = leak(v);
+    })
+    .unwrap_err();
+    assert_eq!(err, Error::NonFinite { part: Part::ActionBounds, what: "action_high", index: 0 });
+}
+
+#[test]
+fn inconsistent_shapes_and_values_are_refused_with_the_part_named() {
+    let err = load_edited(|f| f.dynamics.trunk[1].fan_in = 5).unwrap_err();
+    assert_eq!(err, Error::Shape { part: Part::Trunk(1), what: "fan_in", expected: 4, found: 5 });
+    let err = load_edited(|f| f.dynamics.mean_head.fan_out = 3).unwrap_err();
+    assert_eq!(err, Error::Shape { part: Part::MeanHead, what: "fan_out", expected: 4, found: 3 });
+    let err = load_edited(|f| {
+        let b = f.dynamics.log_var_head.bias.as_bytes();
+        f.dynamics.log_var_head.bias = F32s::from_le_bytes(&b[..b.len() - 4]);
+    })
+    .unwrap_err();
+    assert_eq!(err, Error::Shape { part: Part::LogVarHead, what: "bias", expected: 4, found: 3 });
+    let err = load_edited(|f| f.rules.penalty.lambda = -1.0).unwrap_err();
+    assert!(matches!(err, Error::InvalidValue { part: Part::Penalty, .. }), "{err}");
+    let err = load_edited(|f| f.dynamics.obs_dim = 0).unwrap_err();
+    assert!(matches!(err, Error::InvalidValue { part: Part::InputNorm, .. }), "{err}");
+    let err = load_edited(|f| f.dynamics.obs_dim = 1000).unwrap_err();
+    assert!(matches!(err, Error::TooLarge { what: "obs_dim", max: 128, found: 1000, .. }), "{err}");
+    let err = load_edited(|f| {
+        f.rules.reward = emo_core::format::RewardRule::Velocity(emo_core::Task::Hopper);
+    })
+    .unwrap_err();
+    assert_eq!(err, Error::Shape { part: Part::Rules, what: "obs_dim of the task", expected: 11, found: 3 });
+    let err = load_edited(|f| {
+        let std = vec![0u8; f.dynamics.input_norm.std.as_bytes().len()];
+        f.dynamics.input_norm.std = leak(std);
+    })
+    .unwrap_err();
+    assert!(matches!(err, Error::InvalidValue { part: Part::InputNorm, reason: "std must be > 0" }), "{err}");
+    let err = load_edited(|f| {
+        let max = f.dynamics.log_var_min;
+        f.dynamics.log_var_max = max;
+    })
+    .unwrap_err();
+    assert!(matches!(err, Error::InvalidValue { part: Part::LogVarBounds, .. }), "{err}");
+    // And the untouched file loads: the edits above are what was refused.
+    load_edited(|_| {}).unwrap();
+}
+
+#[test]
+fn encoding_into_a_short_buffer_is_an_error() {
+    let spec = small();
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(1, &mut scratch).unwrap();
+    let n = file.encoded_len().unwrap();
+    let mut buf = vec![0u8; n - 1];
+    assert_eq!(file.encode(&mut buf).unwrap_err(), Error::BufferTooSmall { needed: n, found: n - 1 });
+    let mut short = vec![0u8; spec.scratch_len() - 1];
+    assert!(matches!(spec.build(1, &mut short), Err(Error::BufferTooSmall { .. })));
+}
+
+#[test]
+fn errors_say_what_is_wrong() {
+    let e = Error::Shape { part: Part::Trunk(2), what: "fan_in", expected: 200, found: 201 };
+    assert_eq!(e.to_string(), "dynamics trunk layer 2: fan_in has size 201, expected 200");
+    let e = Error::UnsupportedVersion { found: 9, supported: 1 };
+    assert_eq!(e.to_string(), ".emo format version 9 is not supported (this library reads version 1)");
+}
