@@ -194,7 +194,7 @@ impl fmt::Display for Error {
             }
             Error::Checksum { stored, computed } => write!(
                 f,
-                "corrupt .emo file: stored CRC-32 {stored:#010x}, computed {computed:#010x}"
+                "corrupt or truncated .emo file: stored CRC-32 {stored:#010x}, computed {computed:#010x}"
             ),
             Error::Malformed(e) => write!(f, "malformed .emo body: {e}"),
             Error::TrailingBytes { count } => write!(f, "{count} unexpected bytes after the .emo body"),

@@ -23,6 +23,8 @@
 //! | termination in model rollouts | [`Task::terminated`], [`pessimistic_mdp::terminated`] |
 #![no_std]
 #![warn(missing_docs)]
+// Keep the crate honest about needing nothing beyond `core`.
+#![warn(clippy::std_instead_of_core, clippy::alloc_instead_of_core)]
 
 pub mod error;
 pub mod format;

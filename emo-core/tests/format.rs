@@ -1,4 +1,5 @@
 //! The `.emo` format: exact round trips, and every corruption refused without a panic.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
@@ -29,7 +30,7 @@ fn leak(v: Vec<u8>) -> F32s<'static> {
 }
 
 /// Re-seals `bytes` with a correct checksum, so the parser and validation see the damage.
-fn reseal(bytes: &mut Vec<u8>) {
+fn reseal(bytes: &mut [u8]) {
     if bytes.len() >= HEADER_LEN + CHECKSUM_LEN {
         let n = bytes.len() - CHECKSUM_LEN;
         let crc = crc32(&bytes[..n]);

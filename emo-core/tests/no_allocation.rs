@@ -1,6 +1,7 @@
 //! A counting global allocator shows that queries never touch the heap.
 //!
 //! One test in its own binary, so no other test's allocations land in the count.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! Query arguments: wrong lengths, non-finite values and missing parts are typed errors.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

@@ -14,6 +14,7 @@
 //!   sum of `d+1` log-variances halved);
 //! - rewards: against the size of the terms they are summed from;
 //! - actions (`tanh` is 1-Lipschitz, bounds of size 1): against `max(1, max_i |mu_i|)`.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 

@@ -1,5 +1,6 @@
 //! The pessimistic MDP's rules on hand-made values: reward from velocity and back, termination
 //! of each task at and around its thresholds, the penalty in both kinds.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
 
 use emo_core::format::{PenaltyKind, TerminationRule};
 use emo_core::pessimistic_mdp::{penalised_reward, terminated, uncertainty};

@@ -258,6 +258,27 @@ const EXP_POLY: [f32; 6] = [1.987_569_1e-4, 1.398_199_9e-3, 8.333_452e-3, 4.166_
 pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) {
     let n_out = y.len();
     let (w, b, out) = (w.as_ptr().cast::<f32>(), b.as_ptr().cast::<f32>(), y.as_mut_ptr());
+    // Up to 256 outputs fit in registers at once (16 of the 32 ZMM registers): then every
+    // weight row is streamed once, front to back, the pattern the prefetchers serve best.
+    // Below 5 vectors there are too few independent FMA chains to hide the latency, and the
+    // column blocks below, which split the inputs over several accumulators, are faster.
+    let vectors = n_out.div_ceil(16);
+    if (5..=16).contains(&vectors) {
+        let tail: __mmask16 = if n_out % 16 == 0 { u16::MAX } else { (1u16 << (n_out % 16)) - 1 };
+        // SAFETY: `rows_avx512::<V>` touches V vectors of columns, the last masked to n_out.
+        unsafe {
+            macro_rules! rows {
+                ($($v:literal)*) => {
+                    match vectors {
+                        $($v => rows_avx512::<$v>(w, b, x, out, n_out, tail),)*
+                        _ => {}
+                    }
+                };
+            }
+            rows!(5 6 7 8 9 10 11 12 13 14 15 16);
+        }
+        return;
+    }
     let mut col = 0;
     // SAFETY: as in `dense_avx2`.
     unsafe {
@@ -280,6 +301,29 @@ pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) 
         if col < n_out {
             tail_avx512(w, b, x, out, n_out, col);
         }
+    }
+}
+
+/// All `n_out <= 16 V` outputs in `V` registers, the last vector masked by `tail`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn rows_avx512<const V: usize>(w: *const f32, b: *const f32, x: &[f32], y: *mut f32, n_out: usize, tail: __mmask16) {
+    let mut acc = [_mm512_setzero_ps(); V];
+    // SAFETY: vectors 0..V-1 are whole columns < n_out; the last one is masked to n_out.
+    unsafe {
+        for (j, &xj) in x.iter().enumerate() {
+            let xj = _mm512_set1_ps(xj);
+            let row = w.add(j * n_out);
+            for (r, a) in acc.iter_mut().enumerate().take(V - 1) {
+                *a = _mm512_fmadd_ps(xj, _mm512_loadu_ps(row.add(16 * r)), *a);
+            }
+            acc[V - 1] = _mm512_fmadd_ps(xj, _mm512_maskz_loadu_ps(tail, row.add(16 * (V - 1))), acc[V - 1]);
+        }
+        for (r, a) in acc.iter().enumerate().take(V - 1) {
+            _mm512_storeu_ps(y.add(16 * r), _mm512_add_ps(*a, _mm512_loadu_ps(b.add(16 * r))));
+        }
+        let last = _mm512_add_ps(acc[V - 1], _mm512_maskz_loadu_ps(tail, b.add(16 * (V - 1))));
+        _mm512_mask_storeu_ps(y.add(16 * (V - 1)), tail, last);
     }
 }
 

@@ -1,6 +1,7 @@
 //! Helpers shared by the integration tests and the benchmark: random model files, and a plain
 //! f64 reference implementation of the forward pass written independently of the crate.
 #![allow(dead_code)]
+#![allow(clippy::unwrap_used)]
 
 use emo_core::format::{Activation, EmoFile, F32s, Layer, Normalisation, PenaltyKind, RewardRule, TerminationRule};
 use emo_core::random::RandomSpec;
@@ -168,8 +169,8 @@ impl TestRng {
 pub fn input_around(norm: &Normalisation<'_>, offset: usize, n: usize, spread: f32, rng: &mut TestRng) -> Vec<f32> {
     (0..n)
         .map(|i| {
-            let m = norm.mean.get(offset + i).unwrap();
-            let s = norm.std.get(offset + i).unwrap();
+            let m = norm.mean.get(offset + i).expect("input index");
+            let s = norm.std.get(offset + i).expect("input index");
             m + spread * s * rng.uniform()
         })
         .collect()

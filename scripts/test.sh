@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Every test of the project: the README's test command, and what .ci/run calls.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== unit, integration and doc tests (all crates, all targets)"
+cargo test --workspace --all-targets
+cargo test --workspace --doc
+
+echo "== no_std consumer: emo-core linked with no std and no alloc"
+cargo build --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary
+
+echo "== emo-core for a bare-metal target (thumbv7em-none-eabihf)"
+if rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf \
+    || rustup target add thumbv7em-none-eabihf >/dev/null 2>&1; then
+    cargo build -p emo-core --target thumbv7em-none-eabihf --target-dir target/no-std-canary
+else
+    echo "   (target not installable here; the no_std consumer above is the check)"
+fi
+
+echo "== lints"
+cargo clippy --workspace --all-targets -- -D warnings
+cargo clippy --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary -- -D warnings
+
+echo "== all tests passed"
