@@ -264,7 +264,7 @@ pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) 
     // column blocks below, which split the inputs over several accumulators, are faster.
     let vectors = n_out.div_ceil(16);
     if (5..=16).contains(&vectors) {
-        let tail: __mmask16 = if n_out % 16 == 0 { u16::MAX } else { (1u16 << (n_out % 16)) - 1 };
+        let tail: __mmask16 = if n_out.is_multiple_of(16) { u16::MAX } else { (1u16 << (n_out % 16)) - 1 };
         // SAFETY: `rows_avx512::<V>` touches V vectors of columns, the last masked to n_out.
         unsafe {
             macro_rules! rows {
