@@ -48,5 +48,10 @@ pub use rng::{Rng, SplitMix64};
 pub use task::Task;
 pub use typed::{Prediction, Typed};
 
+/// The README's Rust examples, compiled and run as doc tests so that they stay true.
+#[cfg(doctest)]
+#[doc = include_str!("../../README.md")]
+struct ReadmeDoctests;
+
 /// This crate's version, as in its `Cargo.toml`.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
