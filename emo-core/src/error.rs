@@ -64,6 +64,10 @@ pub enum Arg {
     Variance,
     /// The buffer for the policy's action.
     Action,
+    /// The buffer for the Gaussian's mean.
+    Mean,
+    /// The buffer for the Gaussian's log-variance.
+    LogVar,
 }
 
 impl fmt::Display for Arg {
@@ -74,6 +78,8 @@ impl fmt::Display for Arg {
             Arg::NextObs => "next_obs buffer",
             Arg::Variance => "variance buffer",
             Arg::Action => "action buffer",
+            Arg::Mean => "mean buffer",
+            Arg::LogVar => "log-variance buffer",
         })
     }
 }

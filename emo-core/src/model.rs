@@ -115,8 +115,8 @@ impl<'a> Model<'a> {
     /// For tests and for tools that compare networks; queries want [`Model::predict`].
     pub fn gaussian(&self, obs: &[f32], act: &[f32], mean: &mut [f32], log_var: &mut [f32]) -> Result<(), Error> {
         self.check_inputs(obs, act)?;
-        len(Arg::Variance, log_var, self.out_dim())?;
-        len(Arg::NextObs, mean, self.out_dim())?;
+        len(Arg::Mean, mean, self.out_dim())?;
+        len(Arg::LogVar, log_var, self.out_dim())?;
         network::dynamics(self.kernel, &self.file.dynamics, obs, act, mean, log_var);
         if mean.iter().chain(log_var.iter()).any(|v| !v.is_finite()) {
             return Err(Error::NonFiniteOutput);

@@ -3,8 +3,7 @@
 //! Today it inspects `.emo` files and writes random (untrained) ones for trying the inference
 //! stack; the training, evaluation and pipeline commands come with their issues.
 
-mod inspect;
-mod output;
+use emo_train::inspect;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

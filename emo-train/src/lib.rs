@@ -1,0 +1,5 @@
+//! `emo-train`: everything of EMO that needs a heap, threads or files: datasets, dynamics
+//! training (warm-up, regularisation), export to `.emo`, and the `emo-train` command's parts.
+
+pub mod inspect;
+pub mod output;
