@@ -1,9 +1,15 @@
 //! `emo-train`: the command-line front of the trainer.
 //!
-//! Today it inspects `.emo` files and writes random (untrained) ones for trying the inference
-//! stack; the training, evaluation and pipeline commands come with their issues.
+//! `model` trains an EMO dynamics model; `inspect` shows a `.emo` file; `random-model` writes an
+//! untrained one for trying bindings. The policy, evaluation and pipeline commands come with
+//! their issues.
 
 use emo_train::inspect;
+use emo_train::model_command::{self, ModelArgs};
+
+// candle allocates per operation; mimalloc made training steps 25-45 % faster than glibc here.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -19,6 +25,30 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Train an EMO dynamics model (algorithm 2: warm-up, then regularisation) and export it.
+    Model {
+        /// The dataset: D4RL HDF5, Minari HDF5, or NPZ with D4RL key names.
+        #[arg(long)]
+        dataset: PathBuf,
+        /// A TOML file of config values, layered over the preset.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A shipped preset (default: the one named in the dataset's file name, else `default`).
+        #[arg(long)]
+        preset: Option<String>,
+        /// The model file to write; the warm-up model, config, report and metrics go beside it.
+        #[arg(long)]
+        out: PathBuf,
+        /// Overrides the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Skip rows with NaN or infinite values instead of refusing the dataset.
+        #[arg(long)]
+        drop_nonfinite: bool,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Print a .emo file's shapes, rules, parameter counts and provenance, and one query.
     Inspect {
         /// The .emo file.
@@ -42,8 +72,15 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Inspect { file } => inspect::run(&file),
-        Command::RandomModel { out, seed, no_policy } => inspect::random_model(&out, seed, no_policy),
+        Command::Model { dataset, config, preset, out, seed, drop_nonfinite, quiet } => {
+            let args = ModelArgs { dataset, config, preset, out, seed, drop_nonfinite, quiet };
+            threads_for(&args);
+            model_command::run(&args).map_err(|e| e.to_string())
+        }
+        Command::Inspect { file } => inspect::run(&file).map_err(|e| e.to_string()),
+        Command::RandomModel { out, seed, no_policy } => {
+            inspect::random_model(&out, seed, no_policy).map_err(|e| e.to_string())
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -51,5 +88,14 @@ fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// candle reads `RAYON_NUM_THREADS` once, at its first parallel op; without it every CPU matmul
+/// re-parses /proc/cpuinfo (toolchain notes). Set it from the config before anything runs.
+fn threads_for(args: &ModelArgs) {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        let threads = model_command::resolve_config(args).map(|c| c.threads).unwrap_or(1);
+        std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
     }
 }

@@ -1,0 +1,334 @@
+//! The configuration of a dynamics-model run: one plain struct, read from TOML, with presets
+//! per dataset shipped in `emo-train/presets/`.
+//!
+//! Every value is visible here with the paper's name where it has one. A run writes the fully
+//! resolved config beside its outputs (and into the `.emo` file's provenance), so a model can
+//! always be traced back to exactly what made it.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// What can go wrong reading a config or preset.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("cannot read config {path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    /// The TOML does not parse, or names an unknown key.
+    #[error("config {path}: {source}")]
+    Parse { path: String, source: toml::de::Error },
+    /// No preset of that name ships with emo-train.
+    #[error("no preset named {name:?}; available: {available}")]
+    UnknownPreset { name: String, available: String },
+    /// A value is out of its range.
+    #[error("config value {key} = {value}: {reason}")]
+    Invalid { key: &'static str, value: String, reason: &'static str },
+}
+
+/// Whether the model's last output is the reward or the task's forward velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RewardMode {
+    /// `y` is the reward (any dataset).
+    Learned,
+    /// `y` is the forward velocity and the reward is the task's formula (the paper's choice for
+    /// MuJoCo; needs `task`).
+    Known,
+}
+
+/// Which parameters the entropy term `L2` trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EntropyGradient {
+    /// Every parameter `Sigma` depends on: the trunk and the log-variance head (the default).
+    TrunkAndHead,
+    /// The log-variance head only; the trunk learns from `L1` alone.
+    HeadOnly,
+}
+
+/// `u(s, a)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Penalty {
+    /// `sqrt(tr Sigma)`.
+    Trace,
+    /// `sqrt(det Sigma)`.
+    Det,
+}
+
+/// The network of the spec: z-scored `[s, a]`, swish trunk, two heads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkConfig {
+    /// Hidden widths (the paper: 4 x 200).
+    pub hidden: Vec<usize>,
+    /// `ln(Sigma_max)`: the fixed upper soft bound of every log-variance (appendix A.3).
+    pub log_var_max: f32,
+    /// Initial lower soft bound of every log-variance.
+    pub log_var_min: f32,
+    /// Learn the lower bound as MOPO does (loss term `bound_loss_weight * -sum(min)`).
+    pub learn_log_var_min: bool,
+    /// Weight of the bound term.
+    pub bound_loss_weight: f32,
+    /// Weight decay `wd * 0.5 * sum W^2` of each layer: one per hidden layer, then the heads'.
+    pub weight_decay: Vec<f32>,
+}
+
+/// Warm-up: NLL on D (equation 2) with a holdout split and early stopping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WarmUpConfig {
+    /// Learning rate of Adam.
+    pub lr: f64,
+    /// Batch size.
+    pub batch_size: usize,
+    /// Holdout share of the rows ...
+    pub holdout_fraction: f64,
+    /// ... but at most this many rows.
+    pub holdout_max: usize,
+    /// Stop after this many epochs without a relative improvement of the holdout MSE ...
+    pub patience: usize,
+    /// ... of at least this much.
+    pub min_improvement: f64,
+    /// K1, in epochs: the most the warm-up runs.
+    pub max_epochs: usize,
+}
+
+/// Regularisation: `L1 + alpha * L2` (equations 3, 4) on D and model rollouts (algorithm 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegulariseConfig {
+    /// K2: gradient steps.
+    pub iterations: usize,
+    /// alpha.
+    pub alpha: f32,
+    /// Learning rate of Adam (a fresh optimiser).
+    pub lr: f64,
+    /// Rows of D per step (for L1).
+    pub batch_size: usize,
+    /// Rollout inputs per step (for L2).
+    pub rollout_batch_size: usize,
+    /// b: rollouts started per refresh of the pool.
+    pub rollout_starts: usize,
+    /// h: rollout horizon.
+    pub horizon: usize,
+    /// Regenerate the rollout pool with the current model every this many steps.
+    pub refresh_every: usize,
+    /// Which parameters L2 trains.
+    pub entropy_gradient: EntropyGradient,
+    /// Log metrics every this many steps.
+    pub log_every: usize,
+}
+
+/// The pessimistic MDP written into the file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MdpConfig {
+    /// `u(s, a)`.
+    pub penalty: Penalty,
+    /// lambda.
+    pub lambda: f32,
+    /// What the last output means.
+    pub reward: RewardMode,
+    /// `halfcheetah`, `hopper`, `walker2d`, or empty for a generic task.
+    pub task: String,
+    /// Generic tasks: a state component this large ends a rollout.
+    pub generic_max_abs: f32,
+}
+
+/// The diagnostics of tables 4 and 5.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiagnosticsConfig {
+    /// Samples of D, and rollout starts.
+    pub samples: usize,
+}
+
+/// A whole dynamics-model run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// The seed of everything random in the run.
+    pub seed: u64,
+    /// CPU threads for candle (1 was as fast as 2 here, and is deterministic).
+    pub threads: usize,
+    /// The network.
+    pub network: NetworkConfig,
+    /// Phase 1.
+    pub warm_up: WarmUpConfig,
+    /// Phase 2.
+    pub regularise: RegulariseConfig,
+    /// The MDP written into the file.
+    pub mdp: MdpConfig,
+    /// Tables 4 and 5.
+    pub diagnostics: DiagnosticsConfig,
+}
+
+/// The presets shipped in `emo-train/presets/`, compiled in so the binary needs no files.
+pub const PRESETS: &[(&str, &str)] = &[
+    ("default", include_str!("../presets/default.toml")),
+    ("quickstart", include_str!("../presets/quickstart.toml")),
+    ("halfcheetah-random", include_str!("../presets/halfcheetah-random.toml")),
+    ("halfcheetah-medium", include_str!("../presets/halfcheetah-medium.toml")),
+    ("halfcheetah-medium-replay", include_str!("../presets/halfcheetah-medium-replay.toml")),
+    ("halfcheetah-medium-expert", include_str!("../presets/halfcheetah-medium-expert.toml")),
+    ("hopper-random", include_str!("../presets/hopper-random.toml")),
+    ("hopper-medium", include_str!("../presets/hopper-medium.toml")),
+    ("hopper-medium-replay", include_str!("../presets/hopper-medium-replay.toml")),
+    ("hopper-medium-expert", include_str!("../presets/hopper-medium-expert.toml")),
+    ("walker2d-random", include_str!("../presets/walker2d-random.toml")),
+    ("walker2d-medium", include_str!("../presets/walker2d-medium.toml")),
+    ("walker2d-medium-replay", include_str!("../presets/walker2d-medium-replay.toml")),
+    ("walker2d-medium-expert", include_str!("../presets/walker2d-medium-expert.toml")),
+];
+
+impl ModelConfig {
+    /// The `default` preset: the MOPO-family recipe on the paper's network.
+    pub fn default_preset() -> ModelConfig {
+        // The shipped default preset is tested to parse (config::tests).
+        Self::preset("default").unwrap_or_else(|e| panic!("the built-in default preset is broken: {e}"))
+    }
+
+    /// A shipped preset by name. A preset is a partial TOML layered over `default`.
+    pub fn preset(name: &str) -> Result<ModelConfig, ConfigError> {
+        let text = PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).ok_or_else(|| ConfigError::UnknownPreset {
+            name: name.into(),
+            available: PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+        })?;
+        let base = if name == "default" { toml::Table::new() } else { parse_table("preset default", PRESETS[0].1)? };
+        let mut merged = base;
+        merge(&mut merged, parse_table(&format!("preset {name}"), text)?);
+        from_table(&format!("preset {name}"), merged)
+    }
+
+    /// `base` with the keys of a TOML file layered over it.
+    pub fn with_file(self, path: &Path) -> Result<ModelConfig, ConfigError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: shown.clone(), source })?;
+        let mut merged = toml::Table::try_from(&self).map_err(|e| ConfigError::Invalid {
+            key: "config",
+            value: e.to_string(),
+            reason: "cannot be represented as TOML",
+        })?;
+        merge(&mut merged, parse_table(&shown, &text)?);
+        from_table(&shown, merged)
+    }
+
+    /// The config as TOML, as saved beside a run's outputs.
+    pub fn to_toml(&self) -> String {
+        // Every field is a plain TOML value, so serialisation cannot fail.
+        toml::to_string(self).unwrap_or_else(|e| format!("# config could not be serialised: {e}\n"))
+    }
+
+    /// Checks every value's range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let invalid = |key, value: String, reason| Err(ConfigError::Invalid { key, value, reason });
+        let n = &self.network;
+        if n.hidden.is_empty() || n.hidden.iter().any(|&w| w == 0 || w > emo_core::limits::MAX_WIDTH) {
+            return invalid("network.hidden", format!("{:?}", n.hidden), "needs 1 to 8 layers of 1 to 512 units");
+        }
+        if n.hidden.len() > emo_core::limits::MAX_LAYERS {
+            return invalid("network.hidden", format!("{:?}", n.hidden), "needs 1 to 8 layers of 1 to 512 units");
+        }
+        if n.weight_decay.len() != n.hidden.len() + 1 {
+            return invalid("network.weight_decay", format!("{:?}", n.weight_decay), "needs one value per hidden layer plus one for the heads");
+        }
+        if !(n.log_var_min < n.log_var_max) {
+            return invalid("network.log_var_min", n.log_var_min.to_string(), "must be below network.log_var_max");
+        }
+        let w = &self.warm_up;
+        if w.batch_size == 0 || !(0.0..1.0).contains(&w.holdout_fraction) || w.max_epochs == 0 {
+            return invalid("warm_up", format!("{w:?}"), "batch_size and max_epochs must be > 0, holdout_fraction in [0, 1)");
+        }
+        let r = &self.regularise;
+        if r.batch_size == 0 || r.rollout_batch_size == 0 || r.rollout_starts == 0 || r.horizon == 0 || r.refresh_every == 0 || r.log_every == 0 {
+            return invalid("regularise", format!("{r:?}"), "batch sizes, rollout_starts, horizon, refresh_every and log_every must be > 0");
+        }
+        if !(r.alpha >= 0.0) {
+            return invalid("regularise.alpha", r.alpha.to_string(), "must be >= 0");
+        }
+        if !(self.mdp.lambda >= 0.0) {
+            return invalid("mdp.lambda", self.mdp.lambda.to_string(), "must be >= 0");
+        }
+        if !self.mdp.task.is_empty() && emo_core::Task::from_name(&self.mdp.task).is_none() {
+            return invalid("mdp.task", self.mdp.task.clone(), "must be halfcheetah, hopper, walker2d or empty");
+        }
+        if self.mdp.reward == RewardMode::Known && self.mdp.task.is_empty() {
+            return invalid("mdp.reward", "known".into(), "needs mdp.task");
+        }
+        if self.threads == 0 {
+            return invalid("threads", "0".into(), "must be >= 1");
+        }
+        Ok(())
+    }
+
+    /// The task, if any.
+    pub fn task(&self) -> Option<emo_core::Task> {
+        emo_core::Task::from_name(&self.mdp.task)
+    }
+}
+
+fn parse_table(path: &str, text: &str) -> Result<toml::Table, ConfigError> {
+    text.parse::<toml::Table>().map_err(|source| ConfigError::Parse { path: path.into(), source })
+}
+
+fn from_table(path: &str, table: toml::Table) -> Result<ModelConfig, ConfigError> {
+    let cfg: ModelConfig = table.try_into().map_err(|source| ConfigError::Parse { path: path.into(), source })?;
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// Layers `over` onto `base`, table by table.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_parses_and_validates() {
+        for (name, _) in PRESETS {
+            let cfg = ModelConfig::preset(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            if name.contains('-') {
+                let task = name.split('-').next().unwrap();
+                assert_eq!(cfg.mdp.task, task, "{name}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_file_overrides_single_keys_and_unknown_keys_are_refused() {
+        let dir = std::env::temp_dir().join(format!("emo-config-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("c.toml");
+        std::fs::write(&f, "seed = 9\n[regularise]\nalpha = 0.5\n").unwrap();
+        let cfg = ModelConfig::default_preset().with_file(&f).unwrap();
+        assert_eq!((cfg.seed, cfg.regularise.alpha), (9, 0.5));
+        assert_eq!(cfg.warm_up, ModelConfig::default_preset().warm_up);
+        std::fs::write(&f, "[regularise]\nalfa = 0.5\n").unwrap();
+        let e = ModelConfig::default_preset().with_file(&f).unwrap_err().to_string();
+        assert!(e.contains("alfa") && e.contains("c.toml"), "{e}");
+        std::fs::write(&f, "[mdp]\nlambda = -1.0\n").unwrap();
+        let e = ModelConfig::default_preset().with_file(&f).unwrap_err().to_string();
+        assert!(e.contains("mdp.lambda"), "{e}");
+        assert!(ModelConfig::preset("nope").unwrap_err().to_string().contains("halfcheetah-medium"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn toml_round_trip_is_exact() {
+        let cfg = ModelConfig::preset("hopper-medium").unwrap();
+        let back: ModelConfig = toml::from_str(&cfg.to_toml()).unwrap();
+        assert_eq!(back, cfg);
+    }
+}

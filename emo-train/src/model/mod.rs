@@ -1,0 +1,39 @@
+//! The EMO dynamics model (section 3.2): one Gaussian network, trained by algorithm 2.
+//!
+//! - [`data`]: inputs `[s, a]`, targets `[delta s, y]`, the holdout split, z-scoring statistics;
+//! - [`network`]: the network of the spec in candle;
+//! - [`loss`]: equations 2 (NLL) and 3 (entropy), weight decay, the bound term;
+//! - [`adam`]: the optimiser, with state that can be checkpointed;
+//! - [`warm_up`]: phase 1, NLL with early stopping;
+//! - [`rollouts`]: algorithm 1, model rollouts with an exploration policy;
+//! - [`regularise`]: phase 2, `L1 + alpha * L2`;
+//! - [`export`]: to a `.emo` file; [`diagnostics`]: tables 4 and 5;
+//! - [`train`]: the whole of algorithm 2, as the `model` command runs it.
+
+pub mod adam;
+pub mod data;
+pub mod diagnostics;
+pub mod export;
+pub mod loss;
+pub mod network;
+pub mod regularise;
+pub mod rollouts;
+pub mod train;
+pub mod warm_up;
+
+/// What training can fail on.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A tensor operation failed (a shape bug, or out of memory).
+    #[error("tensor operation failed: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// The dataset does not fit the configuration.
+    #[error("dataset {path}: {reason}")]
+    Data { path: String, reason: String },
+    /// The trained network could not be written as a valid `.emo` file.
+    #[error("exported model is invalid: {0}")]
+    Export(#[from] emo_core::Error),
+    /// Training diverged.
+    #[error("training diverged: {0}")]
+    Diverged(String),
+}

@@ -1,0 +1,105 @@
+//! Phase 2 of algorithm 2: `L = L1 + alpha * L2` (equation 4) for K2 steps.
+//!
+//! Each step draws a batch of D for `L1` (equation 2, keeping the model accurate on the data)
+//! and a batch of rollout inputs for `L2` (equation 3, raising the entropy away from the data).
+//! The rollout pool is regenerated with the current model every `refresh_every` steps (the
+//! model moves as it trains, and algorithm 1 uses the current one); between refreshes the
+//! batches are drawn from the same pool, which keeps a step's cost at one forward and backward
+//! pass instead of `h` extra forwards.
+
+use candle_core::Tensor;
+use emo_core::format::PenaltyKind;
+use emo_core::SplitMix64;
+use serde::Serialize;
+
+use super::adam::Adam;
+use super::data::{sample_rows, TrainingData};
+use super::export::rules;
+use super::loss;
+use super::network::GaussianNet;
+use super::rollouts::{rollouts, sample_pool, RolloutPool, UniformPolicy};
+use super::train::Observer;
+use super::warm_up::{data_loss, holdout_metrics, predict_rows};
+use super::TrainError;
+use crate::config::{EntropyGradient, ModelConfig};
+
+/// What the regularisation did.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegulariseReport {
+    /// Gradient steps.
+    pub iterations: usize,
+    /// Rollout pools generated.
+    pub refreshes: usize,
+    /// `L1` of the last logged step.
+    pub last_l1: f32,
+    /// `L2` of the last logged step.
+    pub last_l2: f32,
+    /// Holdout MSE at the end.
+    pub holdout_mse: f32,
+}
+
+/// Mean `u(s, a)` over rows of `x`, with emo-core's definition of `u`.
+pub fn mean_uncertainty(net: &GaussianNet, x: &[f32], in_dim: usize, kind: PenaltyKind) -> candle_core::Result<f64> {
+    let (_, lv) = predict_rows(net, x, in_dim)?;
+    let rows = lv.to_vec2::<f32>()?;
+    let sum: f64 = rows.iter().map(|r| f64::from(emo_core::pessimistic_mdp::uncertainty(kind, r))).sum();
+    Ok(sum / rows.len().max(1) as f64)
+}
+
+/// Runs phase 2 on `net`.
+pub fn regularise(
+    net: &GaussianNet,
+    data: &TrainingData,
+    cfg: &ModelConfig,
+    rng: &mut SplitMix64,
+    observer: &mut dyn Observer,
+) -> Result<RegulariseReport, TrainError> {
+    let r = &cfg.regularise;
+    let rules = rules(cfg);
+    let mut policy = UniformPolicy::unit_box(data.act_dim);
+    let mut adam = Adam::new(net.vars(), r.lr)?;
+    let mut pool = RolloutPool::default();
+    let mut report = RegulariseReport { iterations: 0, refreshes: 0, last_l1: f32::NAN, last_l2: f32::NAN, holdout_mse: f32::NAN };
+    let dev = net.input_mean.device().clone();
+    let in_dim = data.in_dim();
+    let probe_rows = sample_rows(if data.holdout.is_empty() { &data.train } else { &data.holdout }, 1000, rng);
+    let (probe_x, _) = data.gather(&probe_rows);
+    observer.phase("regularise (steps)", r.iterations as u64);
+    for it in 0..r.iterations {
+        if it % r.refresh_every == 0 {
+            pool = rollouts(net, data, r.rollout_starts, r.horizon, &mut policy, rules.termination, rng)?;
+            report.refreshes += 1;
+            if pool.rows == 0 {
+                return Err(TrainError::Diverged(format!("step {it}: every rollout terminated at once")));
+            }
+        }
+        let rows = sample_rows(&data.train, r.batch_size, rng);
+        let (data_total, l1) = data_loss(net, data, &rows, cfg)?;
+        let xp = Tensor::from_slice(&sample_pool(&pool, in_dim, r.rollout_batch_size, rng), (r.rollout_batch_size, in_dim), &dev)?;
+        let h = net.hidden(&xp)?;
+        let h = match r.entropy_gradient {
+            EntropyGradient::TrunkAndHead => h,
+            EntropyGradient::HeadOnly => h.detach(),
+        };
+        let l2 = loss::entropy(&net.log_var(&h)?)?;
+        let total = (data_total + (&l2 * f64::from(r.alpha))?)?;
+        adam.backward_step(&total)?;
+        report.iterations = it + 1;
+        if (it + 1) % r.log_every == 0 || it + 1 == r.iterations {
+            let (l1, l2) = (l1.to_scalar::<f32>()?, l2.to_scalar::<f32>()?);
+            if !(l1.is_finite() && l2.is_finite()) {
+                return Err(TrainError::Diverged(format!("regularise step {}: L1 {l1}, L2 {l2}", it + 1)));
+            }
+            let (mse, nll) = holdout_metrics(net, data)?;
+            let u_data = mean_uncertainty(net, &probe_x, in_dim, rules.penalty.kind)?;
+            let u_pool = mean_uncertainty(net, &sample_pool(&pool, in_dim, 1000, rng), in_dim, rules.penalty.kind)?;
+            (report.last_l1, report.last_l2, report.holdout_mse) = (l1, l2, mse);
+            observer.record(&serde_json::json!({
+                "phase": "regularise", "step": it + 1, "l1": l1, "l2": l2, "holdout_mse": mse, "holdout_nll": nll,
+                "mean_u_data": u_data, "mean_u_rollouts": u_pool, "pool_rows": pool.rows,
+            }));
+        }
+        observer.advance(1);
+    }
+    Ok(report)
+}

@@ -1,0 +1,153 @@
+//! Algorithm 2 end to end: warm-up, export of the NLL model, regularisation, export of the EMO
+//! model, and the diagnostics of both.
+//!
+//! Randomness comes from the config's seed through separate streams (initialisation, split,
+//! warm-up batches, regularisation batches and rollouts, diagnostics), so changing one phase's
+//! draws does not shift another's, and the same seed on the same machine gives the same bytes.
+
+use candle_core::Device;
+use emo_core::SplitMix64;
+use serde::Serialize;
+
+use super::data::TrainingData;
+use super::diagnostics::{diagnostics, Diagnostics};
+use super::export::{export, Provenance};
+use super::network::GaussianNet;
+use super::regularise::{regularise, RegulariseReport};
+use super::warm_up::{warm_up, WarmUpReport};
+use super::TrainError;
+use crate::config::ModelConfig;
+use crate::dataset::Dataset;
+
+/// Where a long run reports how it is going (progress bars, metrics files); every method
+/// defaults to doing nothing.
+pub trait Observer {
+    /// A phase of `total` units begins.
+    fn phase(&mut self, _name: &str, _total: u64) {}
+    /// `n` units of the current phase are done.
+    fn advance(&mut self, _n: u64) {}
+    /// One metrics record (a JSON object), for the metrics file.
+    fn record(&mut self, _record: &serde_json::Value) {}
+    /// A line for the user.
+    fn message(&mut self, _text: &str) {}
+}
+
+/// An observer that ignores everything.
+#[derive(Debug, Default)]
+pub struct Quiet;
+
+impl Observer for Quiet {}
+
+/// A seeded generator for one purpose of the run.
+pub fn stream(seed: u64, purpose: u64) -> SplitMix64 {
+    SplitMix64::new(seed ^ purpose.wrapping_mul(0xd1b5_4a32_d192_ed03))
+}
+
+/// The streams.
+pub mod purpose {
+    /// Network initialisation.
+    pub const INIT: u64 = 1;
+    /// Holdout split.
+    pub const SPLIT: u64 = 2;
+    /// Warm-up batches.
+    pub const WARM_UP: u64 = 3;
+    /// Regularisation batches and rollouts.
+    pub const REGULARISE: u64 = 4;
+    /// Diagnostics.
+    pub const DIAGNOSTICS: u64 = 5;
+}
+
+/// Everything a run produces.
+#[derive(Debug)]
+pub struct TrainOutput {
+    /// The warm-up (NLL-only) model as a `.emo` file: the paper's `NLL + SAC` baselines use it.
+    pub warm_up_model: Vec<u8>,
+    /// The regularised (EMO) model as a `.emo` file.
+    pub model: Vec<u8>,
+    /// The summary of both phases and both models' diagnostics.
+    pub report: TrainReport,
+}
+
+/// What a run measured, saved as JSON beside the model.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainReport {
+    /// Weights and biases of the dynamics network (the paper: about 0.34M for its model).
+    pub parameter_count: usize,
+    /// Rows used for training and held out.
+    pub train_rows: usize,
+    /// Rows held out.
+    pub holdout_rows: usize,
+    /// Phase 1.
+    pub warm_up: WarmUpReport,
+    /// Phase 2.
+    pub regularise: RegulariseReport,
+    /// Tables 4 and 5 for the warm-up model.
+    pub warm_up_diagnostics: Diagnostics,
+    /// Tables 4 and 5 for the EMO model.
+    pub diagnostics: Diagnostics,
+}
+
+/// Trains the EMO dynamics model of `cfg` on `ds`.
+pub fn train(ds: &Dataset, cfg: &ModelConfig, observer: &mut dyn Observer) -> Result<TrainOutput, TrainError> {
+    let dev = Device::Cpu;
+    let data = TrainingData::new(
+        ds,
+        if cfg.mdp.reward == crate::config::RewardMode::Known { cfg.task() } else { None },
+        cfg.warm_up.holdout_fraction,
+        cfg.warm_up.holdout_max,
+        &mut stream(cfg.seed, purpose::SPLIT),
+    );
+    if data.train.is_empty() {
+        return Err(TrainError::Data { path: ds.path.display().to_string(), reason: "no rows to train on".into() });
+    }
+    if let Some(task) = cfg.task() {
+        if (task.obs_dim(), task.act_dim()) != (data.obs_dim, data.act_dim) {
+            return Err(TrainError::Data {
+                path: ds.path.display().to_string(),
+                reason: format!(
+                    "obs {} act {} do not match task {} (obs {} act {})",
+                    data.obs_dim,
+                    data.act_dim,
+                    task.name(),
+                    task.obs_dim(),
+                    task.act_dim()
+                ),
+            });
+        }
+    }
+    let net = GaussianNet::new(&cfg.network, &data, &mut stream(cfg.seed, purpose::INIT), &dev)?;
+    let parameter_count = net.parameter_count();
+    observer.message(&format!(
+        "dynamics network: {} -> {:?} -> 2 x {}: {parameter_count} parameters; {} training rows, {} held out",
+        data.in_dim(),
+        cfg.network.hidden,
+        data.out_dim(),
+        data.train.len(),
+        data.holdout.len()
+    ));
+    let provenance = Provenance::of(ds, cfg);
+
+    let warm = warm_up(&net, &data, cfg, &mut stream(cfg.seed, purpose::WARM_UP), observer)?;
+    let warm_up_model = export(&net, cfg, &provenance)?;
+    let warm_up_diagnostics = diagnostics(&warm_up_model, &data, cfg, &mut stream(cfg.seed, purpose::DIAGNOSTICS))?;
+    observer.message(&format!("warm-up model: {}", warm_up_diagnostics.summary()));
+
+    let reg = regularise(&net, &data, cfg, &mut stream(cfg.seed, purpose::REGULARISE), observer)?;
+    let model = export(&net, cfg, &provenance)?;
+    let diagnostics = diagnostics(&model, &data, cfg, &mut stream(cfg.seed, purpose::DIAGNOSTICS))?;
+    observer.message(&format!("EMO model:     {}", diagnostics.summary()));
+
+    Ok(TrainOutput {
+        warm_up_model,
+        model,
+        report: TrainReport {
+            parameter_count,
+            train_rows: data.train.len(),
+            holdout_rows: data.holdout.len(),
+            warm_up: warm,
+            regularise: reg,
+            warm_up_diagnostics,
+            diagnostics,
+        },
+    })
+}

@@ -1,0 +1,128 @@
+//! Phase 1 of algorithm 2: the Gaussian NLL (equation 2) on D, early-stopped on the holdout.
+//!
+//! An epoch is one pass over the shuffled training rows. After each, the holdout MSE of the
+//! mean decides: an epoch that improves the best by more than `min_improvement` (relative) is
+//! kept as a snapshot; after `patience` epochs without one, training stops and the best
+//! snapshot is restored (MOPO's rule).
+
+use candle_core::{Device, Tensor};
+use emo_core::SplitMix64;
+use serde::Serialize;
+
+use super::adam::Adam;
+use super::data::{shuffle, TrainingData};
+use super::loss;
+use super::network::GaussianNet;
+use super::train::Observer;
+use super::TrainError;
+use crate::config::ModelConfig;
+
+/// What the warm-up did.
+#[derive(Debug, Clone, Serialize)]
+pub struct WarmUpReport {
+    /// Epochs run.
+    pub epochs: usize,
+    /// The epoch whose snapshot was kept (from 1).
+    pub best_epoch: usize,
+    /// Its holdout MSE.
+    pub best_holdout_mse: f32,
+    /// Whether early stopping ended it (else `max_epochs` did).
+    pub stopped_early: bool,
+    /// Gradient steps taken.
+    pub steps: usize,
+}
+
+/// Mean and log-variance for `x` (row-major, `in_dim` wide) in chunks, without gradients.
+pub fn predict_rows(net: &GaussianNet, x: &[f32], in_dim: usize) -> candle_core::Result<(Tensor, Tensor)> {
+    let rows = x.len() / in_dim;
+    let dev = net.input_mean.device();
+    let mut means = Vec::new();
+    let mut lvs = Vec::new();
+    for start in (0..rows).step_by(4096) {
+        let n = (rows - start).min(4096);
+        let t = Tensor::from_slice(&x[start * in_dim..(start + n) * in_dim], (n, in_dim), dev)?;
+        let (m, lv) = net.forward(&t)?;
+        means.push(m.detach());
+        lvs.push(lv.detach());
+    }
+    Ok((Tensor::cat(&means, 0)?, Tensor::cat(&lvs, 0)?))
+}
+
+/// Holdout MSE and NLL (the training rows when nothing is held out).
+pub fn holdout_metrics(net: &GaussianNet, data: &TrainingData) -> candle_core::Result<(f32, f32)> {
+    let rows = if data.holdout.is_empty() { &data.train } else { &data.holdout };
+    let (x, y) = data.gather(rows);
+    let (mean, lv) = predict_rows(net, &x, data.in_dim())?;
+    let target = Tensor::from_slice(&y, (rows.len(), data.out_dim()), &Device::Cpu)?;
+    Ok((loss::mse(&mean, &target)?, loss::nll(&mean, &lv, &target)?.to_scalar::<f32>()?))
+}
+
+/// The loss of one batch of D: equation 2 plus weight decay and the bound term.
+pub fn data_loss(net: &GaussianNet, data: &TrainingData, rows: &[usize], cfg: &ModelConfig) -> candle_core::Result<(Tensor, Tensor)> {
+    let (x, y) = data.gather(rows);
+    let dev = net.input_mean.device();
+    let x = Tensor::from_slice(&x, (rows.len(), data.in_dim()), dev)?;
+    let y = Tensor::from_slice(&y, (rows.len(), data.out_dim()), dev)?;
+    let (mean, lv) = net.forward(&x)?;
+    let l1 = loss::nll(&mean, &lv, &y)?;
+    let total = ((&l1 + loss::weight_decay(net, &cfg.network.weight_decay)?)? + loss::bounds(net, cfg.network.bound_loss_weight)?)?;
+    Ok((total, l1))
+}
+
+/// Runs phase 1 on `net`, leaving it at the best holdout epoch.
+pub fn warm_up(
+    net: &GaussianNet,
+    data: &TrainingData,
+    cfg: &ModelConfig,
+    rng: &mut SplitMix64,
+    observer: &mut dyn Observer,
+) -> Result<WarmUpReport, TrainError> {
+    let w = &cfg.warm_up;
+    let mut adam = Adam::new(net.vars(), w.lr)?;
+    let mut order = data.train.clone();
+    let (mut best_mse, _) = holdout_metrics(net, data)?;
+    let mut best = net.snapshot()?;
+    let (mut best_epoch, mut since_best, mut epochs) = (0, 0, 0);
+    observer.phase("warm-up (epochs)", w.max_epochs as u64);
+    while epochs < w.max_epochs {
+        epochs += 1;
+        shuffle(&mut order, rng);
+        let mut sum_l1 = 0.0f64;
+        let batches = order.chunks(w.batch_size);
+        let n_batches = batches.len();
+        for rows in batches {
+            let (total, l1) = data_loss(net, data, rows, cfg)?;
+            let l1 = l1.to_scalar::<f32>()?;
+            if !l1.is_finite() {
+                return Err(TrainError::Diverged(format!("warm-up epoch {epochs}: NLL is {l1}")));
+            }
+            sum_l1 += f64::from(l1);
+            adam.backward_step(&total)?;
+        }
+        let (mse, nll) = holdout_metrics(net, data)?;
+        let improved = (best_mse - mse) / best_mse.max(f32::MIN_POSITIVE) > w.min_improvement as f32;
+        if improved {
+            best_mse = mse;
+            best = net.snapshot()?;
+            best_epoch = epochs;
+            since_best = 0;
+        } else {
+            since_best += 1;
+        }
+        observer.record(&serde_json::json!({
+            "phase": "warm-up", "epoch": epochs, "train_nll": sum_l1 / n_batches as f64,
+            "holdout_mse": mse, "holdout_nll": nll, "best_epoch": best_epoch,
+        }));
+        observer.advance(1);
+        if since_best >= w.patience {
+            break;
+        }
+    }
+    net.restore(&best)?;
+    let stopped_early = since_best >= w.patience;
+    observer.message(&format!(
+        "warm-up: {epochs} epochs ({}), best holdout MSE {best_mse:.5} at epoch {best_epoch}",
+        if stopped_early { "early stop" } else { "max_epochs" }
+    ));
+    Ok(WarmUpReport { epochs, best_epoch, best_holdout_mse: best_mse, stopped_early, steps: adam.t })
+}
