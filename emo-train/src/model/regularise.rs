@@ -46,6 +46,17 @@ pub fn mean_uncertainty(net: &GaussianNet, x: &[f32], in_dim: usize, kind: Penal
     Ok(sum / rows.len().max(1) as f64)
 }
 
+/// `L2` on rollout inputs `x`; with [`EntropyGradient::HeadOnly`] the hidden activation is
+/// detached, so the gradient reaches the log-variance head (and its learned bound) only.
+pub fn rollout_entropy(net: &GaussianNet, x: &Tensor, gradient: EntropyGradient) -> candle_core::Result<Tensor> {
+    let h = net.hidden(x)?;
+    let h = match gradient {
+        EntropyGradient::TrunkAndHead => h,
+        EntropyGradient::HeadOnly => h.detach(),
+    };
+    loss::entropy(&net.log_var(&h)?)
+}
+
 /// Runs phase 2 on `net`.
 pub fn regularise(
     net: &GaussianNet,
@@ -76,12 +87,7 @@ pub fn regularise(
         let rows = sample_rows(&data.train, r.batch_size, rng);
         let (data_total, l1) = data_loss(net, data, &rows, cfg)?;
         let xp = Tensor::from_slice(&sample_pool(&pool, in_dim, r.rollout_batch_size, rng), (r.rollout_batch_size, in_dim), &dev)?;
-        let h = net.hidden(&xp)?;
-        let h = match r.entropy_gradient {
-            EntropyGradient::TrunkAndHead => h,
-            EntropyGradient::HeadOnly => h.detach(),
-        };
-        let l2 = loss::entropy(&net.log_var(&h)?)?;
+        let l2 = rollout_entropy(net, &xp, r.entropy_gradient)?;
         let total = (data_total + (&l2 * f64::from(r.alpha))?)?;
         adam.backward_step(&total)?;
         report.iterations = it + 1;

@@ -1,0 +1,183 @@
+//! Algorithm 2 on the real fixtures: export parity with emo-core, the effect of the
+//! regularisation on OOD uncertainty, determinism, the known-reward mode, the L2 gradient
+//! option, and the `model` command's outputs.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, Tensor};
+use emo_core::format::{RewardRule, TerminationRule};
+use emo_core::{Model, Task};
+use emo_train::config::{EntropyGradient, ModelConfig};
+use emo_train::dataset::{Dataset, LoadOptions};
+use emo_train::model::data::TrainingData;
+use emo_train::model::export::{export, Provenance};
+use emo_train::model::network::GaussianNet;
+use emo_train::model::regularise::rollout_entropy;
+use emo_train::model::train::{stream, train, Quiet};
+use emo_train::model::warm_up::warm_up;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(name)
+}
+
+fn load(name: &str) -> Dataset {
+    Dataset::load(&fixture(name), &LoadOptions::default()).unwrap()
+}
+
+/// A short run of the paper's network.
+fn quick(preset: &str) -> ModelConfig {
+    let mut cfg = ModelConfig::preset(preset).unwrap();
+    cfg.warm_up.max_epochs = 4;
+    cfg.regularise.iterations = 60;
+    cfg.regularise.rollout_starts = 500;
+    cfg.regularise.refresh_every = 30;
+    cfg.regularise.log_every = 30;
+    cfg.diagnostics.samples = 200;
+    cfg
+}
+
+#[test]
+fn exported_model_predicts_what_the_candle_network_does_in_and_far_out_of_the_data() {
+    let ds = load("halfcheetah-random-4k-f64.hdf5");
+    let cfg = quick("halfcheetah-random");
+    let data = TrainingData::new(&ds, Some(Task::HalfCheetah), 0.2, 1000, &mut stream(1, 2));
+    let dev = Device::Cpu;
+    let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &dev).unwrap();
+    warm_up(&net, &data, &cfg, &mut stream(1, 3), &mut Quiet).unwrap();
+    let bytes = export(&net, &cfg, &Provenance::of(&ds, &cfg)).unwrap();
+    let model = Model::load(&bytes).unwrap();
+    assert_eq!(model.file().rules.reward, RewardRule::Velocity(Task::HalfCheetah));
+    assert_eq!(model.file().rules.termination, TerminationRule::Task(Task::HalfCheetah));
+    assert_eq!(model.file().provenance.dataset, "halfcheetah-random-4k-f64.hdf5");
+    assert_eq!(model.file().provenance.dataset_sha256, ds.sha256);
+
+    // 500 rows of the data and 500 rows 10 standard deviations away from them.
+    let in_dim = data.in_dim();
+    let mut x: Vec<f32> = data.inputs[..500 * in_dim].to_vec();
+    let mut rng = emo_core::SplitMix64::new(9);
+    for r in 0..500 {
+        for k in 0..in_dim {
+            let z = 2.0 * emo_core::rng::uniform_open0(&mut rng) - 1.0;
+            x.push(data.inputs[r * in_dim + k] + 10.0 * z * data.input_std[k]);
+        }
+    }
+    let (mean, lv) = net.forward(&Tensor::from_slice(&x, (1000, in_dim), &dev).unwrap()).unwrap();
+    let (mean, lv) = (mean.to_vec2::<f32>().unwrap(), lv.to_vec2::<f32>().unwrap());
+    let out = data.out_dim();
+    let (mut m, mut l) = (vec![0.0f32; out], vec![0.0f32; out]);
+    let mut worst = 0.0f32;
+    for r in 0..1000 {
+        let row = &x[r * in_dim..(r + 1) * in_dim];
+        model.gaussian(&row[..data.obs_dim], &row[data.obs_dim..], &mut m, &mut l).unwrap();
+        for k in 0..out {
+            worst = worst.max((m[k] - mean[r][k]).abs()).max((l[k] - lv[r][k]).abs());
+        }
+    }
+    eprintln!("max abs difference emo-core vs candle: {worst:.2e}");
+    assert!(worst <= 1e-4, "max abs difference {worst}");
+}
+
+#[test]
+fn regularisation_raises_ood_uncertainty_relative_to_the_data() {
+    let ds = load("hopper-random-5k.hdf5");
+    let mut cfg = ModelConfig::preset("hopper-random").unwrap();
+    cfg.warm_up.max_epochs = 25;
+    cfg.regularise.iterations = 800;
+    cfg.regularise.alpha = 0.5;
+    cfg.regularise.rollout_starts = 2000;
+    cfg.regularise.log_every = 400;
+    cfg.diagnostics.samples = 1000;
+    let out = train(&ds, &cfg, &mut Quiet).unwrap();
+    let (w, e) = (&out.report.warm_up_diagnostics, &out.report.diagnostics);
+    eprintln!("warm-up: {}\nEMO:     {}", w.summary(), e.summary());
+    assert!(e.ood_ratio_h5 > w.ood_ratio_h5, "EMO ratio {} not above warm-up ratio {}", e.ood_ratio_h5, w.ood_ratio_h5);
+    assert!(e.mean_u_rollouts_h5 > e.mean_u_data, "EMO is more uncertain away from the data");
+    assert!(out.report.warm_up.epochs >= 1 && out.report.regularise.iterations == 800);
+    assert_eq!(out.report.parameter_count, 14 * 200 + 200 + 3 * (200 * 200 + 200) + 2 * (200 * 12 + 12));
+}
+
+#[test]
+fn the_same_seed_gives_the_same_bytes() {
+    let ds = load("walker2d-random-3k-minari.hdf5");
+    let mut cfg = quick("walker2d-random");
+    cfg.warm_up.max_epochs = 2;
+    cfg.regularise.iterations = 20;
+    let a = train(&ds, &cfg, &mut Quiet).unwrap();
+    let b = train(&ds, &cfg, &mut Quiet).unwrap();
+    assert_eq!(a.model, b.model, "same seed, same EMO model bytes");
+    assert_eq!(a.warm_up_model, b.warm_up_model);
+    cfg.seed += 1;
+    let c = train(&ds, &cfg, &mut Quiet).unwrap();
+    assert_ne!(a.model, c.model, "another seed, another model");
+}
+
+#[test]
+fn head_only_keeps_the_entropy_gradient_out_of_the_trunk() {
+    let ds = load("hopper-random-5k.hdf5");
+    let cfg = quick("hopper-random");
+    let data = TrainingData::new(&ds, Some(Task::Hopper), 0.2, 1000, &mut stream(1, 2));
+    let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+    let (x, _) = data.gather(&[0, 1, 2, 3]);
+    let x = Tensor::from_slice(&x, (4, data.in_dim()), &Device::Cpu).unwrap();
+    for (mode, trunk_grad) in [(EntropyGradient::TrunkAndHead, true), (EntropyGradient::HeadOnly, false)] {
+        let grads = rollout_entropy(&net, &x, mode).unwrap().backward().unwrap();
+        assert_eq!(grads.get(&net.trunk[0].w).is_some(), trunk_grad, "{mode:?}");
+        assert!(grads.get(&net.log_var_head.w).is_some(), "{mode:?}: the head always learns");
+        assert!(grads.get(&net.mean_head.w).is_none(), "{mode:?}: L2 never moves the mean");
+    }
+}
+
+#[test]
+fn known_reward_targets_are_the_velocity_and_the_model_returns_the_reward() {
+    let ds = load("hopper-random-5k.hdf5");
+    let data = TrainingData::new(&ds, Some(Task::Hopper), 0.2, 1000, &mut stream(1, 2));
+    for i in [0, 17, 4999] {
+        let y = data.targets[i * data.out_dim() + data.obs_dim];
+        // velocity + 1 - 1e-3 |a|^2 is the reward again.
+        assert!((Task::Hopper.reward(y, ds.act(i)) - ds.rewards[i]).abs() < 1e-5);
+    }
+    let learned = TrainingData::new(&ds, None, 0.2, 1000, &mut stream(1, 2));
+    assert_eq!(learned.targets[data.obs_dim], ds.rewards[0]);
+}
+
+#[test]
+fn the_model_command_writes_the_model_and_everything_beside_it() {
+    let dir = std::env::temp_dir().join(format!("emo-model-cmd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("tiny.toml");
+    std::fs::write(&cfg, "[warm_up]\nmax_epochs = 2\n[regularise]\niterations = 20\nrollout_starts = 200\nlog_every = 10\n[diagnostics]\nsamples = 100\n").unwrap();
+    let out = dir.join("m.emo");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["model", "--quiet", "--dataset"])
+        .arg(fixture("halfcheetah-random-4k.npz"))
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&status.stdout);
+    assert!(status.status.success(), "{}\n{}", stdout, String::from_utf8_lossy(&status.stderr));
+    assert!(stdout.contains("parameters: 132636"), "{stdout}");
+    for f in ["m.emo", "m.warm-up.emo", "m.config.toml", "m.report.json", "m.metrics.jsonl"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let bytes = std::fs::read(&out).unwrap();
+    let model = Model::load(&bytes).unwrap();
+    // The preset came from the file name; the config file's values were layered over it.
+    let saved: ModelConfig = toml::from_str(model.file().provenance.config).unwrap();
+    assert_eq!((saved.mdp.task.as_str(), saved.warm_up.max_epochs), ("halfcheetah", 2));
+    let metrics = std::fs::read_to_string(dir.join("m.metrics.jsonl")).unwrap();
+    assert_eq!(metrics.lines().filter(|l| l.contains("\"phase\":\"warm-up\"")).count(), 2);
+    assert_eq!(metrics.lines().filter(|l| l.contains("\"phase\":\"regularise\"")).count(), 2);
+    // A missing dataset is a clear error naming it.
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["model", "--quiet", "--dataset", "/no/such/file.hdf5", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("/no/such/file.hdf5"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
