@@ -234,8 +234,8 @@ impl ModelConfig {
         if n.weight_decay.len() != n.hidden.len() + 1 {
             return invalid("network.weight_decay", format!("{:?}", n.weight_decay), "needs one value per hidden layer plus one for the heads");
         }
-        if !(n.log_var_min < n.log_var_max) {
-            return invalid("network.log_var_min", n.log_var_min.to_string(), "must be below network.log_var_max");
+        if !(n.log_var_min.is_finite() && n.log_var_max.is_finite()) || n.log_var_min >= n.log_var_max {
+            return invalid("network.log_var_min", n.log_var_min.to_string(), "must be finite and below network.log_var_max");
         }
         let w = &self.warm_up;
         if w.batch_size == 0 || !(0.0..1.0).contains(&w.holdout_fraction) || w.max_epochs == 0 {
@@ -245,10 +245,10 @@ impl ModelConfig {
         if r.batch_size == 0 || r.rollout_batch_size == 0 || r.rollout_starts == 0 || r.horizon == 0 || r.refresh_every == 0 || r.log_every == 0 {
             return invalid("regularise", format!("{r:?}"), "batch sizes, rollout_starts, horizon, refresh_every and log_every must be > 0");
         }
-        if !(r.alpha >= 0.0) {
+        if !r.alpha.is_finite() || r.alpha < 0.0 {
             return invalid("regularise.alpha", r.alpha.to_string(), "must be >= 0");
         }
-        if !(self.mdp.lambda >= 0.0) {
+        if !self.mdp.lambda.is_finite() || self.mdp.lambda < 0.0 {
             return invalid("mdp.lambda", self.mdp.lambda.to_string(), "must be >= 0");
         }
         if !self.mdp.task.is_empty() && emo_core::Task::from_name(&self.mdp.task).is_none() {

@@ -1,5 +1,10 @@
 //! `emo-train`: everything of EMO that needs a heap, threads or files: datasets, dynamics
 //! training (warm-up, regularisation), export to `.emo`, and the `emo-train` command's parts.
 
+pub mod config;
+pub mod dataset;
 pub mod inspect;
+pub mod model;
+pub mod model_command;
+pub mod observer;
 pub mod output;
