@@ -26,6 +26,12 @@ impl SplitMix64 {
     pub const fn new(seed: u64) -> Self {
         SplitMix64 { state: seed }
     }
+
+    /// The whole state: `SplitMix64::new(g.state())` continues exactly where `g` is, which is
+    /// how a checkpointed run resumes its random stream.
+    pub const fn state(&self) -> u64 {
+        self.state
+    }
 }
 
 impl Rng for SplitMix64 {

@@ -48,6 +48,9 @@ enum Command {
         /// No progress bars.
         #[arg(long)]
         quiet: bool,
+        /// Continue a killed run from its checkpoint (same config and dataset).
+        #[arg(long)]
+        resume: bool,
     },
     /// Print a .emo file's shapes, rules, parameter counts and provenance, and one query.
     Inspect {
@@ -72,8 +75,8 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Model { dataset, config, preset, out, seed, drop_nonfinite, quiet } => {
-            let args = ModelArgs { dataset, config, preset, out, seed, drop_nonfinite, quiet };
+        Command::Model { dataset, config, preset, out, seed, drop_nonfinite, quiet, resume } => {
+            let args = ModelArgs { dataset, config, preset, out, seed, drop_nonfinite, quiet, resume };
             threads_for(&args);
             model_command::run(&args).map_err(|e| e.to_string())
         }

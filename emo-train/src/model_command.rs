@@ -3,13 +3,16 @@
 //! For `--out DIR/name.emo` the run writes, each atomically:
 //! `name.emo` (the EMO model), `name.warm-up.emo` (the NLL model after phase 1),
 //! `name.config.toml` (the resolved config), `name.report.json` (phases, parameter count,
-//! tables 4 and 5 for both models), and streams `name.metrics.jsonl` as it goes.
+//! tables 4 and 5 for both models), and streams `name.metrics.jsonl` as it goes. While it runs
+//! it keeps a checkpoint beside them (see [`crate::model::checkpoint`]); `--resume` continues a
+//! killed run from it, and a finished run removes it.
 
 use std::path::{Path, PathBuf};
 
 use crate::config::{ConfigError, ModelConfig, PRESETS};
 use crate::dataset::{Dataset, DatasetError, LoadOptions};
-use crate::model::train::{train, Observer};
+use crate::model::checkpoint::Checkpointer;
+use crate::model::train::{train_with_checkpoints, Observer};
 use crate::model::TrainError;
 use crate::observer::Console;
 use crate::output::{write_atomic, WriteError};
@@ -51,6 +54,8 @@ pub struct ModelArgs {
     pub drop_nonfinite: bool,
     /// No progress bars.
     pub quiet: bool,
+    /// Continue from the checkpoint a killed run of the same config and dataset left.
+    pub resume: bool,
 }
 
 /// The preset whose name the dataset's file name contains (the longest such), else `default`.
@@ -88,17 +93,19 @@ pub fn run(args: &ModelArgs) -> Result<(), ModelCommandError> {
     let cfg = resolve_config(args)?;
     let ds = Dataset::load(&args.dataset, &LoadOptions { drop_nonfinite: args.drop_nonfinite, ..LoadOptions::default() })?;
     let metrics_path = beside(&args.out, ".metrics.jsonl");
-    let mut console = Console::new(&metrics_path, args.quiet).map_err(|source| ModelCommandError::Metrics { path: metrics_path.clone(), source })?;
+    let mut console = Console::new(&metrics_path, args.quiet, args.resume).map_err(|source| ModelCommandError::Metrics { path: metrics_path.clone(), source })?;
     console.message(&format!("dataset: {}", ds.summary()));
     for w in &ds.warnings {
         console.message(&format!("warning: {w}"));
     }
     write_atomic(&beside(&args.out, ".config.toml"), cfg.to_toml().as_bytes())?;
-    let out = train(&ds, &cfg, &mut console)?;
+    let mut checkpoint = Checkpointer::new(&args.out, &cfg.to_toml(), &ds.sha256);
+    let out = train_with_checkpoints(&ds, &cfg, &mut console, Some(&mut checkpoint), args.resume)?;
     write_atomic(&beside(&args.out, ".warm-up.emo"), &out.warm_up_model)?;
     write_atomic(&args.out, &out.model)?;
     let report = serde_json::to_string_pretty(&out.report).unwrap_or_default();
     write_atomic(&beside(&args.out, ".report.json"), report.as_bytes())?;
+    checkpoint.remove();
     drop(console);
     let r = &out.report;
     println!("parameters: {}", r.parameter_count);

@@ -18,9 +18,11 @@ pub struct Console {
 }
 
 impl Console {
-    /// Writes metrics to `metrics_path` (truncating it); `quiet` hides the bars.
-    pub fn new(metrics_path: &Path, quiet: bool) -> std::io::Result<Console> {
-        Ok(Console { bar: None, metrics: Some(BufWriter::new(File::create(metrics_path)?)), quiet })
+    /// Writes metrics to `metrics_path` (appending when `append`, as a resumed run does, else
+    /// truncating it); `quiet` hides the bars.
+    pub fn new(metrics_path: &Path, quiet: bool, append: bool) -> std::io::Result<Console> {
+        let file = std::fs::OpenOptions::new().create(true).write(true).append(append).truncate(!append).open(metrics_path)?;
+        Ok(Console { bar: None, metrics: Some(BufWriter::new(file)), quiet })
     }
 
     fn finish_bar(&mut self) {

@@ -44,7 +44,7 @@ fn exported_model_predicts_what_the_candle_network_does_in_and_far_out_of_the_da
     let data = TrainingData::new(&ds, Some(Task::HalfCheetah), 0.2, 1000, &mut stream(1, 2));
     let dev = Device::Cpu;
     let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &dev).unwrap();
-    warm_up(&net, &data, &cfg, &mut stream(1, 3), &mut Quiet).unwrap();
+    warm_up(&net, &data, &cfg, &mut stream(1, 3), &mut Quiet, None, None).unwrap();
     let bytes = export(&net, &cfg, &Provenance::of(&ds, &cfg)).unwrap();
     let model = Model::load(&bytes).unwrap();
     assert_eq!(model.file().rules.reward, RewardRule::Velocity(Task::HalfCheetah));
@@ -179,5 +179,65 @@ fn the_model_command_writes_the_model_and_everything_beside_it() {
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("/no/such/file.hdf5"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Runs `emo-train model` on the halfcheetah NPZ fixture with `cfg`, writing `out`.
+fn model_command(cfg: &Path, out: &Path, resume: bool) -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"));
+    c.args(["model", "--quiet", "--dataset"]).arg(fixture("halfcheetah-random-4k.npz")).arg("--config").arg(cfg).arg("--out").arg(out);
+    if resume {
+        c.arg("--resume");
+    }
+    c.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null());
+    c
+}
+
+#[test]
+fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
+    let dir = std::env::temp_dir().join(format!("emo-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "[warm_up]\nmax_epochs = 8\npatience = 100\n[regularise]\niterations = 240\nrefresh_every = 30\nrollout_starts = 300\nlog_every = 30\n[diagnostics]\nsamples = 100\n",
+    )
+    .unwrap();
+    let reference = dir.join("ref.emo");
+    assert!(model_command(&cfg, &reference, false).status().unwrap().success());
+    let want = std::fs::read(&reference).unwrap();
+    assert!(!dir.join("ref.checkpoint.json").exists(), "a finished run removes its checkpoint");
+
+    // Kill (SIGKILL) once a checkpoint of the phase shows, then resume.
+    for (name, marker) in [("warm", "\"WarmUp\""), ("reg", "\"step\":90")] {
+        let out = dir.join(format!("{name}.emo"));
+        let ckpt = dir.join(format!("{name}.checkpoint.json"));
+        let mut child = model_command(&cfg, &out, false).spawn().unwrap();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+        loop {
+            if std::fs::read_to_string(&ckpt).is_ok_and(|t| t.contains(marker)) {
+                break;
+            }
+            assert!(child.try_wait().unwrap().is_none(), "{name}: the run ended before it could be killed");
+            assert!(std::time::Instant::now() < deadline, "{name}: no checkpoint seen");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(!out.exists(), "{name}: killed before the model was written");
+        assert!(model_command(&cfg, &out, true).status().unwrap().success(), "{name}: resume failed");
+        assert_eq!(std::fs::read(&out).unwrap(), want, "{name}: the resumed run's model differs");
+    }
+    // A checkpoint of another config is refused, not resumed.
+    let mut child = model_command(&cfg, &dir.join("x.emo"), false).spawn().unwrap();
+    while !dir.join("x.checkpoint.json").exists() {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    std::fs::write(&cfg, "seed = 99\n").unwrap();
+    let out = model_command(&cfg, &dir.join("x.emo"), true).stderr(std::process::Stdio::piped()).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("another config"), "{}", String::from_utf8_lossy(&out.stderr));
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -30,6 +30,29 @@ impl Adam {
         Ok(Adam { vars, m, v, t: 0, lr })
     }
 
+    /// The moments, for a checkpoint.
+    pub fn moments(&self) -> (&[Tensor], &[Tensor]) {
+        (&self.m, &self.v)
+    }
+
+    /// Continues from checkpointed moments and step count.
+    pub fn restore(&mut self, m: Vec<Tensor>, v: Vec<Tensor>, t: usize) -> candle_core::Result<()> {
+        if m.len() != self.vars.len() || v.len() != self.vars.len() {
+            return Err(candle_core::Error::Msg(format!(
+                "checkpoint has {} moments for {} variables",
+                m.len(),
+                self.vars.len()
+            )));
+        }
+        for ((mi, vi), var) in m.iter().zip(&v).zip(&self.vars) {
+            if mi.dims() != var.dims() || vi.dims() != var.dims() {
+                return Err(candle_core::Error::Msg("checkpoint moments of the wrong shape".into()));
+            }
+        }
+        (self.m, self.v, self.t) = (m, v, t);
+        Ok(())
+    }
+
     /// Minimises `loss` by one step.
     pub fn backward_step(&mut self, loss: &Tensor) -> candle_core::Result<()> {
         let grads = loss.backward()?;

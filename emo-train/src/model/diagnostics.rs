@@ -15,7 +15,7 @@ use super::TrainError;
 use crate::config::ModelConfig;
 
 /// Tables 4 and 5 for one model.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Diagnostics {
     /// Mean `u` over samples of D (table 4's column).
     pub mean_u_data: f64,

@@ -11,6 +11,7 @@
 //! - [`train`]: the whole of algorithm 2, as the `model` command runs it.
 
 pub mod adam;
+pub mod checkpoint;
 pub mod data;
 pub mod diagnostics;
 pub mod export;
@@ -33,6 +34,9 @@ pub enum TrainError {
     /// The trained network could not be written as a valid `.emo` file.
     #[error("exported model is invalid: {0}")]
     Export(#[from] emo_core::Error),
+    /// A checkpoint cannot be written, read, or does not belong to this run.
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
     /// Training diverged.
     #[error("training diverged: {0}")]
     Diverged(String),

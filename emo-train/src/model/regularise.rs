@@ -13,6 +13,9 @@ use emo_core::SplitMix64;
 use serde::Serialize;
 
 use super::adam::Adam;
+use super::checkpoint::{Checkpointer, Restored, Saved};
+use super::diagnostics::Diagnostics;
+use super::warm_up::WarmUpReport;
 use super::data::{sample_rows, TrainingData};
 use super::export::rules;
 use super::loss;
@@ -24,7 +27,7 @@ use super::TrainError;
 use crate::config::{EntropyGradient, ModelConfig};
 
 /// What the regularisation did.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct RegulariseReport {
     /// Gradient steps.
     pub iterations: usize,
@@ -64,20 +67,47 @@ pub fn regularise(
     cfg: &ModelConfig,
     rng: &mut SplitMix64,
     observer: &mut dyn Observer,
+    checkpoint: Option<(&mut Checkpointer, &WarmUpReport, &Diagnostics)>,
+    resume: Option<&Restored>,
 ) -> Result<RegulariseReport, TrainError> {
     let r = &cfg.regularise;
     let rules = rules(cfg);
     let mut policy = UniformPolicy::unit_box(data.act_dim);
     let mut adam = Adam::new(net.vars(), r.lr)?;
     let mut pool = RolloutPool::default();
-    let mut report = RegulariseReport { iterations: 0, refreshes: 0, last_l1: f32::NAN, last_l2: f32::NAN, holdout_mse: f32::NAN };
+    let mut report = RegulariseReport { iterations: 0, refreshes: 0, last_l1: 0.0, last_l2: 0.0, holdout_mse: 0.0 };
+    let mut checkpoint = checkpoint;
     let dev = net.input_mean.device().clone();
     let in_dim = data.in_dim();
     let probe_rows = sample_rows(if data.holdout.is_empty() { &data.train } else { &data.holdout }, 1000, rng);
     let (probe_x, _) = data.gather(&probe_rows);
     observer.phase("regularise (steps)", r.iterations as u64);
-    for it in 0..r.iterations {
+    let mut first = 0;
+    if let Some(restored) = resume {
+        if let Saved::Regularise { step, refreshes, rng: state, adam_t, .. } = &restored.saved {
+            restored.apply(net, &mut adam, *adam_t)?;
+            (first, report.refreshes, report.iterations) = (*step, *refreshes, *step);
+            *rng = SplitMix64::new(*state);
+            observer.advance(first as u64);
+            observer.message(&format!("resumed the regularisation at step {first}"));
+        }
+    }
+    for it in first..r.iterations {
         if it % r.refresh_every == 0 {
+            // A resumed run starts here with the saved state, and regenerates the same pool.
+            if let Some((c, warm_up, warm_up_diagnostics)) = checkpoint.as_mut() {
+                if it != first || resume.is_none() {
+                    let saved = Saved::Regularise {
+                        warm_up: (*warm_up).clone(),
+                        warm_up_diagnostics: (*warm_up_diagnostics).clone(),
+                        step: it,
+                        refreshes: report.refreshes,
+                        rng: rng.state(),
+                        adam_t: adam.t,
+                    };
+                    c.save(net, &adam, &[], saved)?;
+                }
+            }
             pool = rollouts(net, data, r.rollout_starts, r.horizon, &mut policy, rules.termination, rng)?;
             report.refreshes += 1;
             if pool.rows == 0 {

@@ -9,6 +9,7 @@ use candle_core::Device;
 use emo_core::SplitMix64;
 use serde::Serialize;
 
+use super::checkpoint::{Checkpointer, Restored, Saved};
 use super::data::TrainingData;
 use super::diagnostics::{diagnostics, Diagnostics};
 use super::export::{export, Provenance};
@@ -18,6 +19,7 @@ use super::warm_up::{warm_up, WarmUpReport};
 use super::TrainError;
 use crate::config::ModelConfig;
 use crate::dataset::Dataset;
+use crate::output::write_atomic;
 
 /// Where a long run reports how it is going (progress bars, metrics files); every method
 /// defaults to doing nothing.
@@ -89,6 +91,18 @@ pub struct TrainReport {
 
 /// Trains the EMO dynamics model of `cfg` on `ds`.
 pub fn train(ds: &Dataset, cfg: &ModelConfig, observer: &mut dyn Observer) -> Result<TrainOutput, TrainError> {
+    train_with_checkpoints(ds, cfg, observer, None, false)
+}
+
+/// As [`train`], saving checkpoints with `checkpoint` and, with `resume`, continuing from the
+/// last one (a run with none starts from the beginning).
+pub fn train_with_checkpoints(
+    ds: &Dataset,
+    cfg: &ModelConfig,
+    observer: &mut dyn Observer,
+    mut checkpoint: Option<&mut Checkpointer>,
+    resume: bool,
+) -> Result<TrainOutput, TrainError> {
     let dev = Device::Cpu;
     let data = TrainingData::new(
         ds,
@@ -105,7 +119,7 @@ pub fn train(ds: &Dataset, cfg: &ModelConfig, observer: &mut dyn Observer) -> Re
             return Err(TrainError::Data {
                 path: ds.path.display().to_string(),
                 reason: format!(
-                    "obs {} act {} do not match task {} (obs {} act {})",
+                    "obs {} act {} do not match task {} (obs {} act {}): choose a preset or mdp.task for this dataset",
                     data.obs_dim,
                     data.act_dim,
                     task.name(),
@@ -126,13 +140,40 @@ pub fn train(ds: &Dataset, cfg: &ModelConfig, observer: &mut dyn Observer) -> Re
         data.holdout.len()
     ));
     let provenance = Provenance::of(ds, cfg);
+    let restored = match (&mut checkpoint, resume) {
+        (Some(c), true) => c.load(&dev)?,
+        _ => None,
+    };
 
-    let warm = warm_up(&net, &data, cfg, &mut stream(cfg.seed, purpose::WARM_UP), observer)?;
-    let warm_up_model = export(&net, cfg, &provenance)?;
-    let warm_up_diagnostics = diagnostics(&warm_up_model, &data, cfg, &mut stream(cfg.seed, purpose::DIAGNOSTICS))?;
+    let (warm, warm_up_model, warm_up_diagnostics) = match &restored {
+        Some(Restored { saved: Saved::Regularise { warm_up, warm_up_diagnostics, .. }, .. }) => {
+            let path = checkpoint.as_ref().map(|c| c.warm_up_model_path()).unwrap_or_default();
+            let bytes = std::fs::read(&path).map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
+            observer.message("resuming after the warm-up");
+            (warm_up.clone(), bytes, warm_up_diagnostics.clone())
+        }
+        _ => {
+            let warm = warm_up(&net, &data, cfg, &mut stream(cfg.seed, purpose::WARM_UP), observer, checkpoint.as_deref_mut(), restored.as_ref())?;
+            let bytes = export(&net, cfg, &provenance)?;
+            let diag = diagnostics(&bytes, &data, cfg, &mut stream(cfg.seed, purpose::DIAGNOSTICS))?;
+            if let Some(c) = checkpoint.as_deref_mut() {
+                write_atomic(&c.warm_up_model_path(), &bytes).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
+            }
+            (warm, bytes, diag)
+        }
+    };
     observer.message(&format!("warm-up model: {}", warm_up_diagnostics.summary()));
 
-    let reg = regularise(&net, &data, cfg, &mut stream(cfg.seed, purpose::REGULARISE), observer)?;
+    let reg_resume = restored.as_ref().filter(|r| matches!(r.saved, Saved::Regularise { .. }));
+    let reg = regularise(
+        &net,
+        &data,
+        cfg,
+        &mut stream(cfg.seed, purpose::REGULARISE),
+        observer,
+        checkpoint.map(|c| (c, &warm, &warm_up_diagnostics)),
+        reg_resume,
+    )?;
     let model = export(&net, cfg, &provenance)?;
     let diagnostics = diagnostics(&model, &data, cfg, &mut stream(cfg.seed, purpose::DIAGNOSTICS))?;
     observer.message(&format!("EMO model:     {}", diagnostics.summary()));

@@ -10,6 +10,7 @@ use emo_core::SplitMix64;
 use serde::Serialize;
 
 use super::adam::Adam;
+use super::checkpoint::{Checkpointer, Restored, Saved};
 use super::data::{shuffle, TrainingData};
 use super::loss;
 use super::network::GaussianNet;
@@ -18,7 +19,7 @@ use super::TrainError;
 use crate::config::ModelConfig;
 
 /// What the warm-up did.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct WarmUpReport {
     /// Epochs run.
     pub epochs: usize,
@@ -76,6 +77,8 @@ pub fn warm_up(
     cfg: &ModelConfig,
     rng: &mut SplitMix64,
     observer: &mut dyn Observer,
+    mut checkpoint: Option<&mut Checkpointer>,
+    resume: Option<&Restored>,
 ) -> Result<WarmUpReport, TrainError> {
     let w = &cfg.warm_up;
     let mut adam = Adam::new(net.vars(), w.lr)?;
@@ -84,7 +87,16 @@ pub fn warm_up(
     let mut best = net.snapshot()?;
     let (mut best_epoch, mut since_best, mut epochs) = (0, 0, 0);
     observer.phase("warm-up (epochs)", w.max_epochs as u64);
-    while epochs < w.max_epochs {
+    if let Some(restored) = resume {
+        if let Saved::WarmUp { epochs: e, best_epoch: b, since_best: s, best_mse: m, order: o, rng: r, adam_t } = &restored.saved {
+            best = restored.apply(net, &mut adam, *adam_t)?;
+            (epochs, best_epoch, since_best, best_mse, order) = (*e, *b, *s, *m, o.clone());
+            *rng = SplitMix64::new(*r);
+            observer.advance(epochs as u64);
+            observer.message(&format!("resumed the warm-up after epoch {epochs}"));
+        }
+    }
+    while epochs < w.max_epochs && since_best < w.patience {
         epochs += 1;
         shuffle(&mut order, rng);
         let mut sum_l1 = 0.0f64;
@@ -114,8 +126,9 @@ pub fn warm_up(
             "holdout_mse": mse, "holdout_nll": nll, "best_epoch": best_epoch,
         }));
         observer.advance(1);
-        if since_best >= w.patience {
-            break;
+        if let Some(c) = checkpoint.as_deref_mut() {
+            let saved = Saved::WarmUp { epochs, best_epoch, since_best, best_mse, order: order.clone(), rng: rng.state(), adam_t: adam.t };
+            c.save(net, &adam, &best, saved)?;
         }
     }
     net.restore(&best)?;
