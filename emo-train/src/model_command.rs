@@ -91,6 +91,9 @@ pub fn beside(out: &Path, suffix: &str) -> PathBuf {
 /// Runs the command.
 pub fn run(args: &ModelArgs) -> Result<(), ModelCommandError> {
     let cfg = resolve_config(args)?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| WriteError { path: dir.to_path_buf(), source })?;
+    }
     let ds = Dataset::load(&args.dataset, &LoadOptions { drop_nonfinite: args.drop_nonfinite, ..LoadOptions::default() })?;
     let metrics_path = beside(&args.out, ".metrics.jsonl");
     let mut console = Console::new(&metrics_path, args.quiet, args.resume).map_err(|source| ModelCommandError::Metrics { path: metrics_path.clone(), source })?;

@@ -64,9 +64,10 @@ impl Observer for Console {
     }
 
     fn message(&mut self, text: &str) {
+        // A bar draws nothing when stderr is not a terminal, and prints nothing either.
         match &self.bar {
-            Some(bar) => bar.println(text),
-            None => eprintln!("{text}"),
+            Some(bar) if !bar.is_hidden() => bar.println(text),
+            _ => eprintln!("{text}"),
         }
     }
 }
