@@ -84,7 +84,7 @@ fn regularisation_raises_ood_uncertainty_relative_to_the_data() {
     let mut cfg = ModelConfig::preset("hopper-random").unwrap();
     cfg.warm_up.max_epochs = 25;
     cfg.regularise.iterations = 800;
-    cfg.regularise.alpha = 0.5;
+    cfg.regularise.alpha = 1.0; // strong, for a clear margin on random data (docs/training.md)
     cfg.regularise.rollout_starts = 2000;
     cfg.regularise.log_every = 400;
     cfg.diagnostics.samples = 1000;

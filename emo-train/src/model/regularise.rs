@@ -22,7 +22,7 @@ use super::loss;
 use super::network::GaussianNet;
 use super::rollouts::{rollouts, sample_pool, RolloutPool, UniformPolicy};
 use super::train::Observer;
-use super::warm_up::{data_loss, holdout_metrics, predict_rows};
+use super::warm_up::{data_loss, holdout_metrics, predict_rows, HoldoutMetrics};
 use super::TrainError;
 use crate::config::{EntropyGradient, ModelConfig};
 
@@ -79,8 +79,6 @@ pub fn regularise(
     let mut checkpoint = checkpoint;
     let dev = net.input_mean.device().clone();
     let in_dim = data.in_dim();
-    let probe_rows = sample_rows(if data.holdout.is_empty() { &data.train } else { &data.holdout }, 1000, rng);
-    let (probe_x, _) = data.gather(&probe_rows);
     observer.phase("regularise (steps)", r.iterations as u64);
     let mut first = 0;
     if let Some(restored) = resume {
@@ -126,8 +124,7 @@ pub fn regularise(
             if !(l1.is_finite() && l2.is_finite()) {
                 return Err(TrainError::Diverged(format!("regularise step {}: L1 {l1}, L2 {l2}", it + 1)));
             }
-            let (mse, nll) = holdout_metrics(net, data)?;
-            let u_data = mean_uncertainty(net, &probe_x, in_dim, rules.penalty.kind)?;
+            let HoldoutMetrics { mse, nll, mean_u: u_data } = holdout_metrics(net, data, rules.penalty.kind)?;
             let u_pool = mean_uncertainty(net, &sample_pool(&pool, in_dim, 1000, rng), in_dim, rules.penalty.kind)?;
             (report.last_l1, report.last_l2, report.holdout_mse) = (l1, l2, mse);
             observer.record(&serde_json::json!({

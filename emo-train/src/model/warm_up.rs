@@ -6,6 +6,7 @@
 //! snapshot is restored (MOPO's rule).
 
 use candle_core::{Device, Tensor};
+use emo_core::format::PenaltyKind;
 use emo_core::SplitMix64;
 use serde::Serialize;
 
@@ -49,13 +50,29 @@ pub fn predict_rows(net: &GaussianNet, x: &[f32], in_dim: usize) -> candle_core:
     Ok((Tensor::cat(&means, 0)?, Tensor::cat(&lvs, 0)?))
 }
 
-/// Holdout MSE and NLL (the training rows when nothing is held out).
-pub fn holdout_metrics(net: &GaussianNet, data: &TrainingData) -> candle_core::Result<(f32, f32)> {
+/// How the model does on the held-out rows.
+#[derive(Debug, Clone, Copy)]
+pub struct HoldoutMetrics {
+    /// MSE of the mean (the early-stopping measure).
+    pub mse: f32,
+    /// Equation 2.
+    pub nll: f32,
+    /// Mean `u(s, a)`, with emo-core's definition of `u`.
+    pub mean_u: f64,
+}
+
+/// The metrics on the holdout (on the training rows when nothing is held out).
+pub fn holdout_metrics(net: &GaussianNet, data: &TrainingData, kind: PenaltyKind) -> candle_core::Result<HoldoutMetrics> {
     let rows = if data.holdout.is_empty() { &data.train } else { &data.holdout };
     let (x, y) = data.gather(rows);
     let (mean, lv) = predict_rows(net, &x, data.in_dim())?;
     let target = Tensor::from_slice(&y, (rows.len(), data.out_dim()), &Device::Cpu)?;
-    Ok((loss::mse(&mean, &target)?, loss::nll(&mean, &lv, &target)?.to_scalar::<f32>()?))
+    let u: f64 = lv.to_vec2::<f32>()?.iter().map(|r| f64::from(emo_core::pessimistic_mdp::uncertainty(kind, r))).sum();
+    Ok(HoldoutMetrics {
+        mse: loss::mse(&mean, &target)?,
+        nll: loss::nll(&mean, &lv, &target)?.to_scalar::<f32>()?,
+        mean_u: u / rows.len().max(1) as f64,
+    })
 }
 
 /// The loss of one batch of D: equation 2 plus weight decay and the bound term.
@@ -83,7 +100,8 @@ pub fn warm_up(
     let w = &cfg.warm_up;
     let mut adam = Adam::new(net.vars(), w.lr)?;
     let mut order = data.train.clone();
-    let (mut best_mse, _) = holdout_metrics(net, data)?;
+    let kind = super::export::rules(cfg).penalty.kind;
+    let mut best_mse = holdout_metrics(net, data, kind)?.mse;
     let mut best = net.snapshot()?;
     let (mut best_epoch, mut since_best, mut epochs) = (0, 0, 0);
     observer.phase("warm-up (epochs)", w.max_epochs as u64);
@@ -111,7 +129,7 @@ pub fn warm_up(
             sum_l1 += f64::from(l1);
             adam.backward_step(&total)?;
         }
-        let (mse, nll) = holdout_metrics(net, data)?;
+        let HoldoutMetrics { mse, nll, mean_u } = holdout_metrics(net, data, kind)?;
         let improved = (best_mse - mse) / best_mse.max(f32::MIN_POSITIVE) > w.min_improvement as f32;
         if improved {
             best_mse = mse;
@@ -123,7 +141,7 @@ pub fn warm_up(
         }
         observer.record(&serde_json::json!({
             "phase": "warm-up", "epoch": epochs, "train_nll": sum_l1 / n_batches as f64,
-            "holdout_mse": mse, "holdout_nll": nll, "best_epoch": best_epoch,
+            "holdout_mse": mse, "holdout_nll": nll, "mean_u_data": mean_u, "best_epoch": best_epoch,
         }));
         observer.advance(1);
         if let Some(c) = checkpoint.as_deref_mut() {
