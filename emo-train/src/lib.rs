@@ -3,8 +3,10 @@
 
 pub mod config;
 pub mod dataset;
+pub mod dataset_info;
 pub mod inspect;
 pub mod model;
 pub mod model_command;
 pub mod observer;
 pub mod output;
+pub mod score;

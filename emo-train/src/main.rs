@@ -52,6 +52,14 @@ enum Command {
         #[arg(long)]
         resume: bool,
     },
+    /// Print a dataset's size, episodes, returns and their D4RL normalised scores.
+    DatasetInfo {
+        /// The dataset: D4RL HDF5, Minari HDF5, or NPZ.
+        file: PathBuf,
+        /// Skip rows with NaN or infinite values instead of refusing the dataset.
+        #[arg(long)]
+        drop_nonfinite: bool,
+    },
     /// Print a .emo file's shapes, rules, parameter counts and provenance, and one query.
     Inspect {
         /// The .emo file.
@@ -79,6 +87,9 @@ fn main() -> ExitCode {
             let args = ModelArgs { dataset, config, preset, out, seed, drop_nonfinite, quiet, resume };
             threads_for(&args);
             model_command::run(&args).map_err(|e| e.to_string())
+        }
+        Command::DatasetInfo { file, drop_nonfinite } => {
+            emo_train::dataset_info::run(&file, drop_nonfinite).map_err(|e| e.to_string())
         }
         Command::Inspect { file } => inspect::run(&file).map_err(|e| e.to_string()),
         Command::RandomModel { out, seed, no_policy } => {
