@@ -6,9 +6,6 @@
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
-    if std::env::var_os("CARGO_FEATURE_MUJOCO").is_none() {
-        return;
-    }
     #[cfg(feature = "mujoco")]
     mujoco::build();
 }

@@ -92,6 +92,12 @@ impl MujocoEnv {
         self.last_x_velocity
     }
 
+    /// The state every reset perturbs: the model's `qpos0` and zero velocity (Gymnasium's
+    /// `init_qpos`, `init_qvel`).
+    pub fn init_state(&self) -> (&[f64], &[f64]) {
+        (&self.init_qpos, &self.init_qvel)
+    }
+
     /// The full simulator state, qpos then qvel (Gymnasium's `state_vector`).
     pub fn qpos(&self) -> &[f64] {
         self.sim.qpos()

@@ -65,4 +65,5 @@ extern "C" {
 
     pub fn emo_mj_layout_of(m: *const MjModel, d: *mut MjData, out: *mut Layout);
     pub fn emo_mj_header_version() -> c_int;
+    pub fn emo_mj_install_warning_handler();
 }

@@ -4,6 +4,7 @@
 use std::ffi::{c_char, CStr, CString};
 use std::path::Path;
 use std::ptr::NonNull;
+use std::sync::Once;
 
 use super::ffi::{self, Layout, MjData, MjModel};
 use crate::EnvError;
@@ -36,6 +37,10 @@ impl Sim {
         if expected != found {
             return Err(EnvError::Version { expected, found });
         }
+        static QUIET: Once = Once::new();
+        // SAFETY: sets MuJoCo's global warning hook to a C function that lives as long as the
+        // program; Once makes it a single write, before any model of this crate exists.
+        QUIET.call_once(|| unsafe { ffi::emo_mj_install_warning_handler() });
         let shown = path.display().to_string();
         let load_error = |message: String| EnvError::Load { path: shown.clone(), message };
         let c_path = CString::new(path.as_os_str().as_encoded_bytes())
