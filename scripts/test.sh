@@ -7,6 +7,12 @@ echo "== unit, integration and doc tests (all crates, all targets)"
 cargo test --workspace --all-targets
 cargo test --workspace --doc
 
+echo "== MuJoCo 3.17.0 and the Gymnasium task files into third_party/mujoco (fast when done)"
+./scripts/setup-mujoco.sh
+
+echo "== emo-env on MuJoCo: Gymnasium v4 parity, the tasks' tests"
+cargo test -p emo-env --features mujoco
+
 echo "== no_std consumer: emo-core linked with no std and no alloc"
 cargo build --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary
 
@@ -20,6 +26,7 @@ fi
 
 echo "== lints"
 cargo clippy --workspace --all-targets -- -D warnings
+cargo clippy -p emo-env --all-targets --features mujoco -- -D warnings
 cargo clippy --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary -- -D warnings
 
 echo "== all tests passed"

@@ -17,8 +17,13 @@
 //! # Ok(()) }
 //! ```
 //!
-//! Speed (`cargo bench -p emo-env --features mujoco`, one thread, random actions in the bounds,
-//! resets included; see docs/environments.md for the machine): see the table there.
+//! Speed (`cargo bench -p emo-env --features mujoco`; one thread, uniform random actions, resets
+//! included; a loaded 2-core Xeon, docs/environments.md): Pendulum-v1 55 ns a step (18 M/s),
+//! HalfCheetah-v4 32 us (31,600/s), Hopper-v4 75 us (13,400/s), Walker2d-v4 82 us (12,300/s).
+//!
+//! MuJoCo comes through this crate's own thin bindings (`mujoco` module docs say why, not
+//! mujoco-rs). Dependents that link it and build binaries add the library folder to their rpath
+//! from `DEP_MUJOCO_LIB_DIR` in their build script (docs/environments.md).
 //!
 //! Seeding: a seed names one initial state on every platform (ChaCha8), but not the state that
 //! Gymnasium's numpy generator gives for the same seed; code that needs Gymnasium's exact start
