@@ -12,6 +12,7 @@ echo "== MuJoCo 3.17.0 and the Gymnasium task files into third_party/mujoco (fas
 
 echo "== emo-env on MuJoCo: Gymnasium v4 parity, the tasks' tests"
 cargo test -p emo-env --features mujoco
+cargo test -p emo-train --features mujoco --test eval
 
 echo "== no_std consumer: emo-core linked with no std and no alloc"
 cargo build --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary
@@ -26,7 +27,7 @@ fi
 
 echo "== lints"
 cargo clippy --workspace --all-targets -- -D warnings
-cargo clippy -p emo-env --all-targets --features mujoco -- -D warnings
+cargo clippy -p emo-env -p emo-train --all-targets --features emo-env/mujoco,emo-train/mujoco -- -D warnings
 cargo clippy --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary -- -D warnings
 
 echo "== all tests passed"

@@ -4,6 +4,7 @@
 pub mod config;
 pub mod dataset;
 pub mod dataset_info;
+pub mod eval;
 pub mod inspect;
 pub mod model;
 pub mod model_command;

@@ -52,6 +52,25 @@ enum Command {
         #[arg(long)]
         resume: bool,
     },
+    /// Run the file's deterministic policy in the real simulator; print and save mean and std
+    /// of the return and of the D4RL normalised score.
+    Eval {
+        /// The .emo file with a policy.
+        #[arg(long)]
+        agent: PathBuf,
+        /// HalfCheetah-v4, Hopper-v4, Walker2d-v4 (built with --features mujoco), Pendulum-v1.
+        #[arg(long)]
+        env: String,
+        /// Episodes.
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Seed of the first episode's reset (episode k uses seed + k).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Where to write the JSON report (default: beside the agent, NAME.eval.json).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Print a dataset's size, episodes, returns and their D4RL normalised scores.
     DatasetInfo {
         /// The dataset: D4RL HDF5, Minari HDF5, or NPZ.
@@ -87,6 +106,9 @@ fn main() -> ExitCode {
             let args = ModelArgs { dataset, config, preset, out, seed, drop_nonfinite, quiet, resume };
             threads_for(&args);
             model_command::run(&args).map_err(|e| e.to_string())
+        }
+        Command::Eval { agent, env, episodes, seed, out } => {
+            emo_train::eval::run(&agent, &env, episodes, seed, out.as_deref()).map(|_| ()).map_err(|e| e.to_string())
         }
         Command::DatasetInfo { file, drop_nonfinite } => {
             emo_train::dataset_info::run(&file, drop_nonfinite).map_err(|e| e.to_string())

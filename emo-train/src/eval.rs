@@ -1,0 +1,137 @@
+//! `emo-train eval`: the file's deterministic policy in the real simulator.
+//!
+//! Episode `k` resets with seed `seed + k`, runs `tanh(mu(s))` (scaled to the action bounds, as
+//! `emo_core::Model::act` defines it) until termination or the time limit, and records the
+//! undiscounted return. For the D4RL tasks the returns are also given as normalised scores.
+
+use std::path::{Path, PathBuf};
+
+use emo_core::Task;
+use emo_env::{Env, EnvError};
+use serde::Serialize;
+
+use crate::output::{write_atomic, WriteError};
+use crate::score::{mean_std, normalised_score};
+
+/// What evaluation can fail on.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The agent file cannot be read.
+    #[error("cannot read {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    /// The agent file is not a valid `.emo` file, or a query failed.
+    #[error("{path}: {source}")]
+    Model { path: PathBuf, source: emo_core::Error },
+    /// The file holds no policy.
+    #[error("{path} holds no policy: train one with `emo-train policy` first")]
+    NoPolicy { path: PathBuf },
+    /// The environment cannot be made or stepped.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// The file's shapes are not the environment's.
+    #[error("{path}: the model has obs {model_obs} act {model_act}, {env} has obs {env_obs} act {env_act}")]
+    Shapes { path: PathBuf, env: String, model_obs: usize, model_act: usize, env_obs: usize, env_act: usize },
+    /// The results cannot be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+}
+
+/// The result of an evaluation, as saved.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    /// The environment.
+    pub env: String,
+    /// Episodes run.
+    pub episodes: usize,
+    /// The first seed.
+    pub seed: u64,
+    /// Each episode's return.
+    pub returns: Vec<f64>,
+    /// Each episode's length.
+    pub lengths: Vec<usize>,
+    /// Mean return.
+    pub return_mean: f64,
+    /// Std of the returns.
+    pub return_std: f64,
+    /// Mean D4RL normalised score (D4RL tasks only).
+    pub score_mean: Option<f64>,
+    /// Its std.
+    pub score_std: Option<f64>,
+}
+
+/// The D4RL task an environment name is, if any.
+pub fn task_of_env(name: &str) -> Option<Task> {
+    let lower = name.to_ascii_lowercase();
+    Task::ALL.into_iter().find(|t| lower.starts_with(t.name()))
+}
+
+/// Runs `episodes` episodes of `model`'s policy in `env`.
+pub fn evaluate(model: &emo_core::Model<'_>, env: &mut dyn Env, episodes: usize, seed: u64) -> Result<EvalReport, EvalError> {
+    let (mut returns, mut lengths) = (Vec::new(), Vec::new());
+    let mut action = vec![0.0f32; model.act_dim()];
+    for k in 0..episodes {
+        let mut obs = env.reset(Some(seed + k as u64))?;
+        let (mut ret, mut len) = (0.0, 0);
+        loop {
+            let s: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
+            model.act(&s, &mut action).map_err(|source| EvalError::Model { path: PathBuf::new(), source })?;
+            let a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
+            let step = env.step(&a)?;
+            ret += step.reward;
+            len += 1;
+            if step.done() {
+                break;
+            }
+            obs = step.obs;
+        }
+        returns.push(ret);
+        lengths.push(len);
+    }
+    let (return_mean, return_std) = mean_std(&returns);
+    let scores: Option<Vec<f64>> = task_of_env(env.name()).map(|t| returns.iter().map(|&r| normalised_score(t, r)).collect());
+    let (score_mean, score_std) = match &scores {
+        Some(s) => {
+            let (m, sd) = mean_std(s);
+            (Some(m), Some(sd))
+        }
+        None => (None, None),
+    };
+    Ok(EvalReport { env: env.name().into(), episodes, seed, returns, lengths, return_mean, return_std, score_mean, score_std })
+}
+
+/// `emo-train eval`: evaluates, prints, and writes the report to `out` (default: beside the
+/// agent, `NAME.eval.json`).
+pub fn run(agent: &Path, env_name: &str, episodes: usize, seed: u64, out: Option<&Path>) -> Result<EvalReport, EvalError> {
+    let bytes = std::fs::read(agent).map_err(|source| EvalError::Read { path: agent.into(), source })?;
+    let model = emo_core::Model::load(&bytes).map_err(|source| EvalError::Model { path: agent.into(), source })?;
+    if !model.has_policy() {
+        return Err(EvalError::NoPolicy { path: agent.into() });
+    }
+    let mut env = emo_env::make(env_name)?;
+    if (env.obs_dim(), env.act_dim()) != (model.obs_dim(), model.act_dim()) {
+        return Err(EvalError::Shapes {
+            path: agent.into(),
+            env: env.name().into(),
+            model_obs: model.obs_dim(),
+            model_act: model.act_dim(),
+            env_obs: env.obs_dim(),
+            env_act: env.act_dim(),
+        });
+    }
+    let report = evaluate(&model, env.as_mut(), episodes, seed)?;
+    println!(
+        "{}: {} episodes, return {:.2} +- {:.2}{}",
+        report.env,
+        report.episodes,
+        report.return_mean,
+        report.return_std,
+        match (report.score_mean, report.score_std) {
+            (Some(m), Some(s)) => format!(", D4RL normalised score {m:.2} +- {s:.2}"),
+            _ => String::new(),
+        }
+    );
+    let out = out.map(Path::to_path_buf).unwrap_or_else(|| crate::model_command::beside(agent, ".eval.json"));
+    write_atomic(&out, serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
+    println!("wrote {}", out.display());
+    Ok(report)
+}

@@ -1,0 +1,110 @@
+//! `emo-train eval`: the policy's actions drive the real environment, returns are summed per
+//! seeded episode, and bad agents are refused with a clear error.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+
+use emo_core::format::{F32s, Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
+use emo_core::random::RandomSpec;
+use emo_core::Model;
+use emo_train::eval::{evaluate, run, EvalError};
+
+/// A Pendulum-shaped file whose policy always answers `tanh(b)`: a linear policy with zero
+/// weights and bias `b`.
+fn constant_policy(b: f32) -> Vec<u8> {
+    let spec = RandomSpec {
+        obs_dim: 3,
+        act_dim: 1,
+        hidden: &[16],
+        policy_hidden: Some(&[]),
+        rules: Rules {
+            penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
+            reward: RewardRule::Learned,
+            termination: TerminationRule::Generic { max_abs: 100.0 },
+        },
+    };
+    // Declared before the file that borrows them.
+    let zeros = vec![0u8; 3 * 4];
+    let bias = b.to_le_bytes();
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let mut file = spec.build(1, &mut scratch).unwrap();
+    let p = file.policy.as_mut().unwrap();
+    p.obs_norm = None;
+    p.mean_head.weight = F32s::from_le_bytes(&zeros);
+    p.mean_head.bias = F32s::from_le_bytes(&bias);
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    bytes
+}
+
+#[test]
+fn returns_are_the_environments_rewards_under_the_policys_actions() {
+    let bytes = constant_policy(0.5);
+    let model = Model::load(&bytes).unwrap();
+    let mut env = emo_env::make("Pendulum-v1").unwrap();
+    let report = evaluate(&model, env.as_mut(), 3, 7).unwrap();
+    assert_eq!(report.lengths, vec![200, 200, 200]);
+    // The same episodes stepped by hand with the policy's constant action (about tanh(0.5),
+    // as emo-core computes it in f32).
+    let mut act = [0.0f32];
+    model.act(&[0.3, -0.2, 5.0], &mut act).unwrap();
+    assert!((act[0] - 0.5f32.tanh()).abs() < 1e-6);
+    let a = [f64::from(act[0])];
+    for (k, &got) in report.returns.iter().enumerate() {
+        let mut e = emo_env::make("Pendulum-v1").unwrap();
+        e.reset(Some(7 + k as u64)).unwrap();
+        let want: f64 = (0..200).map(|_| e.step(&a).unwrap().reward).sum();
+        assert!((got - want).abs() < 1e-9, "episode {k}: {got} vs {want}");
+    }
+    assert_ne!(report.returns[0], report.returns[1], "each episode has its own seed");
+    assert!(report.score_mean.is_none(), "Pendulum has no D4RL score");
+}
+
+#[test]
+fn bad_agents_are_refused_with_the_reason() {
+    let dir = std::env::temp_dir().join(format!("emo-eval-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let agent = dir.join("a.emo");
+    std::fs::write(&agent, constant_policy(0.1)).unwrap();
+    let report = run(&agent, "Pendulum-v1", 2, 0, None).unwrap();
+    let saved: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("a.eval.json")).unwrap()).unwrap();
+    assert_eq!(saved["returns"].as_array().unwrap().len(), 2);
+    assert!((saved["return_mean"].as_f64().unwrap() - report.return_mean).abs() < 1e-12);
+
+    let cheetah = dir.join("c.emo");
+    let spec = RandomSpec::halfcheetah();
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(1, &mut scratch).unwrap();
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    std::fs::write(&cheetah, &bytes).unwrap();
+    let e = run(&cheetah, "Pendulum-v1", 1, 0, None).unwrap_err();
+    assert!(matches!(e, EvalError::Shapes { .. }) && e.to_string().contains("obs 17 act 6"), "{e}");
+
+    let none = dir.join("n.emo");
+    let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(1, &mut scratch).unwrap();
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    std::fs::write(&none, &bytes).unwrap();
+    assert!(matches!(run(&none, "HalfCheetah-v4", 1, 0, None).unwrap_err(), EvalError::NoPolicy { .. }));
+    assert!(run(&dir.join("missing.emo"), "Pendulum-v1", 1, 0, None).unwrap_err().to_string().contains("missing.emo"));
+    assert!(run(&agent, "Ant-v4", 1, 0, None).is_err());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_policy_runs_in_mujoco_with_the_d4rl_score() {
+    let spec = RandomSpec::halfcheetah();
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(3, &mut scratch).unwrap();
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    let model = Model::load(&bytes).unwrap();
+    let mut env = emo_env::make("HalfCheetah-v4").unwrap();
+    let r = evaluate(&model, env.as_mut(), 2, 0).unwrap();
+    assert_eq!(r.lengths, vec![1000, 1000], "halfcheetah never terminates");
+    let (lo, hi) = emo_train::score::reference_returns(emo_core::Task::HalfCheetah);
+    let scores: Vec<f64> = r.returns.iter().map(|x| 100.0 * (x - lo) / (hi - lo)).collect();
+    assert!((r.score_mean.unwrap() - (scores[0] + scores[1]) / 2.0).abs() < 1e-9);
+}
