@@ -12,7 +12,7 @@ echo "== MuJoCo 3.17.0 and the Gymnasium task files into third_party/mujoco (fas
 
 echo "== emo-env on MuJoCo: Gymnasium v4 parity, the tasks' tests"
 cargo test -p emo-env --features mujoco
-cargo test -p emo-train --features mujoco --test eval
+cargo test -p emo-train --features mujoco --test eval --test calibrate
 
 echo "== no_std consumer: emo-core linked with no std and no alloc"
 cargo build --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary

@@ -1,6 +1,7 @@
 //! `emo-train`: everything of EMO that needs a heap, threads or files: datasets, dynamics
 //! training (warm-up, regularisation), export to `.emo`, and the `emo-train` command's parts.
 
+pub mod calibrate;
 pub mod config;
 pub mod dataset;
 pub mod dataset_info;

@@ -71,6 +71,31 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Measure whether u(s, a) tracks the model's true one-step error, in and out of the data,
+    /// with the real simulator (Spearman correlation, JSON and a PNG scatter plot).
+    Calibrate {
+        /// The .emo model.
+        #[arg(long)]
+        model: PathBuf,
+        /// HalfCheetah-v4, Hopper-v4, Walker2d-v4 (built with --features mujoco).
+        #[arg(long)]
+        env: String,
+        /// A dataset with infos/qpos and infos/qvel.
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Rows of the dataset to start from.
+        #[arg(long, default_value_t = 1000)]
+        samples: usize,
+        /// Random-policy rollout horizon.
+        #[arg(long, default_value_t = 5)]
+        horizon: usize,
+        /// Seed of the row choice and the random actions.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output prefix (default: the model's path without .emo).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Print a dataset's size, episodes, returns and their D4RL normalised scores.
     DatasetInfo {
         /// The dataset: D4RL HDF5, Minari HDF5, or NPZ.
@@ -109,6 +134,9 @@ fn main() -> ExitCode {
         }
         Command::Eval { agent, env, episodes, seed, out } => {
             emo_train::eval::run(&agent, &env, episodes, seed, out.as_deref()).map(|_| ()).map_err(|e| e.to_string())
+        }
+        Command::Calibrate { model, env, dataset, samples, horizon, seed, out } => {
+            emo_train::calibrate::run(&model, &env, &dataset, samples, horizon, seed, out.as_deref()).map(|_| ()).map_err(|e| e.to_string())
         }
         Command::DatasetInfo { file, drop_nonfinite } => {
             emo_train::dataset_info::run(&file, drop_nonfinite).map_err(|e| e.to_string())

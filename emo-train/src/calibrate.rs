@@ -1,0 +1,290 @@
+//! `emo-train calibrate`: does `u(s, a)` track the model's true error? (beyond the paper)
+//!
+//! The paper claims `u` bounds the model's error away from the data; Yu et al. (2021) found
+//! ensemble variance often does not track true error. With the real simulator this is measured:
+//! - **in the data**: rows of D whose `infos/qpos` and `infos/qvel` give the simulator state:
+//!   set it, step the row's action, compare the true next observation with the prediction;
+//! - **out of the data**: from such states, random-policy rollouts in the real simulator for
+//!   horizon 1..5: at each step `k` the pair `(s_k, a_k)` is `k - 1` random steps away from D.
+//!
+//! The error of a pair is the Euclidean norm of predicted minus true next observation. Reported:
+//! mean `u` and mean error per group, and the Spearman rank correlation between `u` and the
+//! error, as JSON and as a PNG scatter plot.
+
+use std::path::{Path, PathBuf};
+
+use emo_core::rng::{uniform_open0, Rng};
+use emo_core::{Model, SplitMix64};
+use emo_env::{Env, EnvError};
+use serde::Serialize;
+
+use crate::dataset::{Dataset, DatasetError, LoadOptions};
+use crate::output::{write_atomic, WriteError};
+
+/// What calibration can fail on.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    /// The model cannot be read or queried.
+    #[error("{path}: {reason}")]
+    Model { path: PathBuf, reason: String },
+    /// The dataset cannot be read.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// The dataset holds no simulator states.
+    #[error("{path} has no infos/qpos and infos/qvel: its (s, a) pairs cannot be replayed in the simulator")]
+    NoStates { path: PathBuf },
+    /// Shapes disagree.
+    #[error("{what}")]
+    Shapes { what: String },
+    /// The environment failed.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// An output cannot be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// The plot cannot be drawn.
+    #[error("cannot draw {path}: {reason}")]
+    Plot { path: PathBuf, reason: String },
+}
+
+/// One measured pair.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Pair {
+    /// 0 for rows of D, `k` for the `k`-th step of a random rollout from D (`k - 1` steps away).
+    pub group: usize,
+    /// `u(s, a)`.
+    pub u: f64,
+    /// `|| predicted s' - true s' ||`.
+    pub error: f64,
+}
+
+/// The figures of one group of pairs.
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupStats {
+    /// 0: the data; k: rollout step k.
+    pub group: usize,
+    /// Pairs.
+    pub n: usize,
+    /// Mean `u`.
+    pub mean_u: f64,
+    /// Mean true error.
+    pub mean_error: f64,
+    /// Spearman correlation of `u` and error within the group.
+    pub spearman: f64,
+}
+
+/// The report, as saved.
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrationReport {
+    /// The environment.
+    pub env: String,
+    /// Spearman correlation of `u` and error over every pair.
+    pub spearman: f64,
+    /// Group 0 (the data), then rollout steps 1..=horizon.
+    pub groups: Vec<GroupStats>,
+    /// Largest difference between the dataset's own next observation and the simulator's on
+    /// the replayed rows: 0 when the dataset was made with this simulator and environment.
+    pub replay_max_abs_diff: f64,
+}
+
+/// Ranks (1-based, ties averaged).
+pub fn ranks(xs: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..xs.len()).collect();
+    idx.sort_by(|&a, &b| xs[a].total_cmp(&xs[b]));
+    let mut r = vec![0.0; xs.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && xs[idx[j + 1]] == xs[idx[i]] {
+            j += 1;
+        }
+        let avg = (i + j) as f64 / 2.0 + 1.0;
+        for &k in &idx[i..=j] {
+            r[k] = avg;
+        }
+        i = j + 1;
+    }
+    r
+}
+
+/// Spearman's rank correlation (Pearson's on the ranks); NaN for fewer than 2 pairs or no spread.
+pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
+    let (rx, ry) = (ranks(x), ranks(y));
+    let n = rx.len() as f64;
+    let (mx, my) = (rx.iter().sum::<f64>() / n, ry.iter().sum::<f64>() / n);
+    let cov: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let vx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
+    let vy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
+    cov / (vx * vy).sqrt()
+}
+
+fn f32s(x: &[f64]) -> Vec<f32> {
+    x.iter().map(|&v| v as f32).collect()
+}
+
+/// Measures `model` in `env` from `samples` rows of `ds`, with rollouts of `horizon` steps.
+pub fn calibrate(
+    model: &Model<'_>,
+    env: &mut dyn Env,
+    ds: &Dataset,
+    samples: usize,
+    horizon: usize,
+    seed: u64,
+) -> Result<(CalibrationReport, Vec<Pair>), CalibrateError> {
+    let (Some((nq, qpos)), Some((nv, qvel))) = (&ds.qpos, &ds.qvel) else {
+        return Err(CalibrateError::NoStates { path: ds.path.clone() });
+    };
+    if (*nq, *nv) != env.state_dims() || (model.obs_dim(), model.act_dim()) != (env.obs_dim(), env.act_dim()) {
+        return Err(CalibrateError::Shapes {
+            what: format!(
+                "model obs {} act {}, dataset qpos {nq} qvel {nv}, {} obs {} act {} with qpos/qvel {:?}",
+                model.obs_dim(),
+                model.act_dim(),
+                env.name(),
+                env.obs_dim(),
+                env.act_dim(),
+                env.state_dims()
+            ),
+        });
+    }
+    let d = model.obs_dim();
+    let (mut next, mut var) = (vec![0.0f32; d], vec![0.0f32; d + 1]);
+    let mut rng = SplitMix64::new(seed);
+    let mut pairs = Vec::new();
+    let mut replay_max_abs_diff = 0.0f64;
+    let (low, high) = {
+        let (l, h) = env.action_bounds();
+        (l.to_vec(), h.to_vec())
+    };
+    let mut measure = |obs: &[f64], act: &[f64], true_next: &[f64], group: usize| -> Result<Pair, CalibrateError> {
+        let step = model
+            .predict(&f32s(obs), &f32s(act), &mut next, &mut var)
+            .map_err(|e| CalibrateError::Model { path: PathBuf::new(), reason: e.to_string() })?;
+        let error = next.iter().zip(true_next).map(|(p, t)| (f64::from(*p) - t).powi(2)).sum::<f64>().sqrt();
+        Ok(Pair { group, u: f64::from(step.uncertainty), error })
+    };
+    for _ in 0..samples {
+        let i = (rng.next_u64() % ds.len() as u64) as usize;
+        let obs = env.set_state(&qpos[i * nq..(i + 1) * nq], &qvel[i * nv..(i + 1) * nv])?;
+        let act: Vec<f64> = ds.act(i).iter().map(|&v| f64::from(v)).collect();
+        let truth = env.step(&act)?;
+        for (t, s2) in truth.obs.iter().zip(ds.next_obs(i)) {
+            replay_max_abs_diff = replay_max_abs_diff.max((t - f64::from(*s2)).abs());
+        }
+        pairs.push(measure(&obs, &act, &truth.obs, 0)?);
+        // Out of the data: random actions from the same real state.
+        let mut s = env.set_state(&qpos[i * nq..(i + 1) * nq], &qvel[i * nv..(i + 1) * nv])?;
+        for k in 1..=horizon {
+            let act: Vec<f64> = low.iter().zip(&high).map(|(lo, hi)| lo + (hi - lo) * f64::from(uniform_open0(&mut rng))).collect();
+            let truth = env.step(&act)?;
+            pairs.push(measure(&s, &act, &truth.obs, k)?);
+            if truth.done() {
+                break;
+            }
+            s = truth.obs;
+        }
+    }
+    let stats = |group: usize| {
+        let g: Vec<&Pair> = pairs.iter().filter(|p| p.group == group).collect();
+        let n = g.len().max(1) as f64;
+        let (u, e): (Vec<f64>, Vec<f64>) = g.iter().map(|p| (p.u, p.error)).unzip();
+        GroupStats { group, n: g.len(), mean_u: u.iter().sum::<f64>() / n, mean_error: e.iter().sum::<f64>() / n, spearman: spearman(&u, &e) }
+    };
+    let groups = (0..=horizon).map(stats).collect();
+    let (u, e): (Vec<f64>, Vec<f64>) = pairs.iter().map(|p| (p.u, p.error)).unzip();
+    Ok((CalibrationReport { env: env.name().into(), spearman: spearman(&u, &e), groups, replay_max_abs_diff }, pairs))
+}
+
+const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+
+/// The scatter plot of `u` against the true error, log-log, one colour per group.
+pub fn plot(pairs: &[Pair], horizon: usize, path: &Path) -> Result<(), CalibrateError> {
+    use plotters::prelude::*;
+    let err = |e: &dyn std::fmt::Display| CalibrateError::Plot { path: path.into(), reason: e.to_string() };
+    let labelled = match std::fs::read(FONT) {
+        Ok(bytes) => plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(bytes.into_boxed_slice())).is_ok(),
+        Err(_) => false,
+    };
+    let tiny = 1e-6;
+    let (umin, umax) = pairs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.u.max(tiny)), b.max(p.u)));
+    let (emin, emax) = pairs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.error.max(tiny)), b.max(p.error)));
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (900, 700)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        let mut builder = ChartBuilder::on(&root);
+        builder.margin(20);
+        if labelled {
+            builder.caption("u(s, a) against the true one-step error", ("sans-serif", 24)).x_label_area_size(50).y_label_area_size(70);
+        }
+        let mut chart = builder
+            .build_cartesian_2d((umin * 0.9..umax * 1.1).log_scale(), (emin * 0.9..emax * 1.1).log_scale())
+            .map_err(|e| err(&e))?;
+        let mut mesh = chart.configure_mesh();
+        if labelled {
+            mesh.x_desc("u(s, a)")
+                .y_desc("|| predicted s' - true s' ||")
+                .x_label_formatter(&|v| format!("{v:.3}"))
+                .y_label_formatter(&|v| format!("{v:.3}"));
+        } else {
+            mesh.disable_x_axis().disable_y_axis();
+        }
+        mesh.draw().map_err(|e| err(&e))?;
+        for g in 0..=horizon {
+            let colour = Palette99::pick(g).to_rgba();
+            let series = chart
+                .draw_series(pairs.iter().filter(|p| p.group == g).map(|p| Circle::new((p.u.max(tiny), p.error.max(tiny)), 2, colour.filled())))
+                .map_err(|e| err(&e))?;
+            if labelled {
+                let name = if g == 0 { "data".to_string() } else { format!("rollout step {g}") };
+                series.label(name).legend(move |(x, y)| Circle::new((x, y), 4, colour.filled()));
+            }
+        }
+        if labelled {
+            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(&e))?;
+        }
+        root.present().map_err(|e| err(&e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| err(&e))
+}
+
+/// `emo-train calibrate`: measures, prints, writes `PREFIX.calibration.json` and `.png`.
+pub fn run(model_path: &Path, env_name: &str, dataset: &Path, samples: usize, horizon: usize, seed: u64, out: Option<&Path>) -> Result<CalibrationReport, CalibrateError> {
+    let bytes = std::fs::read(model_path).map_err(|e| CalibrateError::Model { path: model_path.into(), reason: e.to_string() })?;
+    let model = Model::load(&bytes).map_err(|e| CalibrateError::Model { path: model_path.into(), reason: e.to_string() })?;
+    let ds = Dataset::load(dataset, &LoadOptions::default())?;
+    let mut env = emo_env::make(env_name)?;
+    let (report, pairs) = calibrate(&model, env.as_mut(), &ds, samples, horizon, seed)?;
+    println!("{}: Spearman(u, true error) over {} pairs: {:.3}", report.env, pairs.len(), report.spearman);
+    println!("group              pairs    mean u   mean error   Spearman");
+    for g in &report.groups {
+        let name = if g.group == 0 { "data".to_string() } else { format!("rollout step {}", g.group) };
+        println!("{name:16} {:7} {:9.4} {:12.4} {:10.3}", g.n, g.mean_u, g.mean_error, g.spearman);
+    }
+    if report.replay_max_abs_diff > 1e-5 {
+        println!("note: the simulator's next observations differ from the dataset's by up to {:.2e}", report.replay_max_abs_diff);
+    }
+    let base = out.map(Path::to_path_buf).unwrap_or_else(|| crate::model_command::beside(model_path, ""));
+    let json = base.with_file_name(format!("{}.calibration.json", base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()));
+    let png = json.with_extension("png");
+    write_atomic(&json, serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
+    plot(&pairs, horizon, &png)?;
+    println!("wrote {} and {}", json.display(), png.display());
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spearman_of_known_rankings() {
+        assert!((spearman(&[1.0, 2.0, 3.0, 4.0], &[10.0, 20.0, 30.0, 40.0]) - 1.0).abs() < 1e-12);
+        assert!((spearman(&[1.0, 2.0, 3.0, 4.0], &[4.0, 3.0, 2.0, 1.0]) + 1.0).abs() < 1e-12);
+        // Monotone but not linear: still 1.
+        assert!((spearman(&[1.0, 2.0, 3.0], &[1.0, 100.0, 1e6]) - 1.0).abs() < 1e-12);
+        // Ties share the average rank: x ranks 1.5 1.5 3, y ranks 1 2 3 -> r = sqrt(3)/2.
+        assert!((spearman(&[5.0, 5.0, 7.0], &[1.0, 2.0, 3.0]) - 0.75f64.sqrt()).abs() < 1e-12);
+        assert_eq!(ranks(&[3.0, 1.0, 2.0, 1.0]), vec![4.0, 1.5, 3.0, 1.5]);
+    }
+}
