@@ -200,30 +200,9 @@ fn walker2d_minari_is_flattened() {
     let mut row = 0;
     for (id, episode) in episodes.iter().enumerate() {
         let g = format!("episode_{id}");
-        let obs: Vec<f64> = h5
-            .dataset(&format!("{g}/observations"))
-            .unwrap()
-            .read_array::<f64>()
-            .unwrap()
-            .iter()
-            .copied()
-            .collect();
-        let act: Vec<f32> = h5
-            .dataset(&format!("{g}/actions"))
-            .unwrap()
-            .read_array::<f32>()
-            .unwrap()
-            .iter()
-            .copied()
-            .collect();
-        let rew: Vec<f64> = h5
-            .dataset(&format!("{g}/rewards"))
-            .unwrap()
-            .read_array::<f64>()
-            .unwrap()
-            .iter()
-            .copied()
-            .collect();
+        let obs: Vec<f64> = read(&h5, &format!("{g}/observations"));
+        let act: Vec<f32> = read(&h5, &format!("{g}/actions"));
+        let rew: Vec<f64> = read(&h5, &format!("{g}/rewards"));
         let steps = rew.len();
         assert_eq!(obs.len(), (steps + 1) * 17);
         assert_eq!(*episode, row..row + steps, "{g}");
@@ -247,4 +226,12 @@ fn a_missing_file_is_an_io_error_naming_it() {
     assert!(matches!(err, emo_train::dataset::DatasetError::Io { .. }), "{err}");
     assert!(err.to_string().contains("no-such-file.hdf5"), "{err}");
     assert_eq!(err.file(), path);
+}
+
+/// One whole dataset of a Minari file, read directly with hdf5_reader.
+fn read<T: Copy>(h5: &hdf5_reader::Hdf5File, key: &str) -> Vec<T>
+where
+    T: hdf5_reader::H5Type,
+{
+    h5.dataset(key).unwrap().read_array::<T>().unwrap().iter().copied().collect()
 }
