@@ -229,9 +229,6 @@ fn a_missing_file_is_an_io_error_naming_it() {
 }
 
 /// One whole dataset of a Minari file, read directly with hdf5_reader.
-fn read<T: Copy>(h5: &hdf5_reader::Hdf5File, key: &str) -> Vec<T>
-where
-    T: hdf5_reader::H5Type,
-{
+fn read<T: Copy + hdf5_reader::H5Type>(h5: &hdf5_reader::Hdf5File, key: &str) -> Vec<T> {
     h5.dataset(key).unwrap().read_array::<T>().unwrap().iter().copied().collect()
 }
