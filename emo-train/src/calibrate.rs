@@ -27,6 +27,9 @@ pub enum CalibrateError {
     /// The model cannot be read or queried.
     #[error("{path}: {reason}")]
     Model { path: PathBuf, reason: String },
+    /// A model query failed (a state the network overflows on).
+    #[error("model query failed: {0}")]
+    Query(emo_core::Error),
     /// The dataset cannot be read.
     #[error(transparent)]
     Dataset(#[from] DatasetError),
@@ -159,7 +162,7 @@ pub fn calibrate(
     let mut measure = |obs: &[f64], act: &[f64], true_next: &[f64], group: usize| -> Result<Pair, CalibrateError> {
         let step = model
             .predict(&f32s(obs), &f32s(act), &mut next, &mut var)
-            .map_err(|e| CalibrateError::Model { path: PathBuf::new(), reason: e.to_string() })?;
+            .map_err(CalibrateError::Query)?;
         let error = next.iter().zip(true_next).map(|(p, t)| (f64::from(*p) - t).powi(2)).sum::<f64>().sqrt();
         Ok(Pair { group, u: f64::from(step.uncertainty), error })
     };

@@ -6,12 +6,11 @@
 
 use std::path::{Path, PathBuf};
 
-use emo_core::Task;
 use emo_env::{Env, EnvError};
 use serde::Serialize;
 
 use crate::output::{write_atomic, WriteError};
-use crate::score::{mean_std, normalised_score};
+use crate::score::{mean_std, normalised_score, task_of};
 
 /// What evaluation can fail on.
 #[derive(Debug, thiserror::Error)]
@@ -22,6 +21,9 @@ pub enum EvalError {
     /// The agent file is not a valid `.emo` file, or a query failed.
     #[error("{path}: {source}")]
     Model { path: PathBuf, source: emo_core::Error },
+    /// A policy query failed (an observation the network overflows on).
+    #[error("policy query failed: {0}")]
+    Query(emo_core::Error),
     /// The file holds no policy.
     #[error("{path} holds no policy: train one with `emo-train policy` first")]
     NoPolicy { path: PathBuf },
@@ -59,12 +61,6 @@ pub struct EvalReport {
     pub score_std: Option<f64>,
 }
 
-/// The D4RL task an environment name is, if any.
-pub fn task_of_env(name: &str) -> Option<Task> {
-    let lower = name.to_ascii_lowercase();
-    Task::ALL.into_iter().find(|t| lower.starts_with(t.name()))
-}
-
 /// Runs `episodes` episodes of `model`'s policy in `env`.
 pub fn evaluate(model: &emo_core::Model<'_>, env: &mut dyn Env, episodes: usize, seed: u64) -> Result<EvalReport, EvalError> {
     let (mut returns, mut lengths) = (Vec::new(), Vec::new());
@@ -74,7 +70,7 @@ pub fn evaluate(model: &emo_core::Model<'_>, env: &mut dyn Env, episodes: usize,
         let (mut ret, mut len) = (0.0, 0);
         loop {
             let s: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-            model.act(&s, &mut action).map_err(|source| EvalError::Model { path: PathBuf::new(), source })?;
+            model.act(&s, &mut action).map_err(EvalError::Query)?;
             let a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
             let step = env.step(&a)?;
             ret += step.reward;
@@ -88,7 +84,7 @@ pub fn evaluate(model: &emo_core::Model<'_>, env: &mut dyn Env, episodes: usize,
         lengths.push(len);
     }
     let (return_mean, return_std) = mean_std(&returns);
-    let scores: Option<Vec<f64>> = task_of_env(env.name()).map(|t| returns.iter().map(|&r| normalised_score(t, r)).collect());
+    let scores: Option<Vec<f64>> = task_of(env.name(), env.obs_dim(), env.act_dim()).map(|t| returns.iter().map(|&r| normalised_score(t, r)).collect());
     let (score_mean, score_std) = match &scores {
         Some(s) => {
             let (m, sd) = mean_std(s);

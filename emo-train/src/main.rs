@@ -129,7 +129,6 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Model { dataset, config, preset, out, seed, drop_nonfinite, quiet, resume } => {
             let args = ModelArgs { dataset, config, preset, out, seed, drop_nonfinite, quiet, resume };
-            threads_for(&args);
             model_command::run(&args).map_err(|e| e.to_string())
         }
         Command::Eval { agent, env, episodes, seed, out } => {
@@ -152,14 +151,5 @@ fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
-    }
-}
-
-/// candle reads `RAYON_NUM_THREADS` once, at its first parallel op; without it every CPU matmul
-/// re-parses /proc/cpuinfo (toolchain notes). Set it from the config before anything runs.
-fn threads_for(args: &ModelArgs) {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        let threads = model_command::resolve_config(args).map(|c| c.threads).unwrap_or(1);
-        std::env::set_var("RAYON_NUM_THREADS", threads.to_string());
     }
 }

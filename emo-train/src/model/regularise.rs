@@ -22,7 +22,7 @@ use super::loss;
 use super::network::GaussianNet;
 use super::rollouts::{rollouts, sample_pool, RolloutPool, UniformPolicy};
 use super::train::Observer;
-use super::warm_up::{data_loss, holdout_metrics, predict_rows, HoldoutMetrics};
+use super::warm_up::{data_loss, holdout_metrics, mean_u, predict_rows, HoldoutMetrics};
 use super::TrainError;
 use crate::config::{EntropyGradient, ModelConfig};
 
@@ -44,9 +44,7 @@ pub struct RegulariseReport {
 /// Mean `u(s, a)` over rows of `x`, with emo-core's definition of `u`.
 pub fn mean_uncertainty(net: &GaussianNet, x: &[f32], in_dim: usize, kind: PenaltyKind) -> candle_core::Result<f64> {
     let (_, lv) = predict_rows(net, x, in_dim)?;
-    let rows = lv.to_vec2::<f32>()?;
-    let sum: f64 = rows.iter().map(|r| f64::from(emo_core::pessimistic_mdp::uncertainty(kind, r))).sum();
-    Ok(sum / rows.len().max(1) as f64)
+    mean_u(&lv, kind)
 }
 
 /// `L2` on rollout inputs `x`; with [`EntropyGradient::HeadOnly`] the hidden activation is

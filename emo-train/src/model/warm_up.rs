@@ -67,12 +67,18 @@ pub fn holdout_metrics(net: &GaussianNet, data: &TrainingData, kind: PenaltyKind
     let (x, y) = data.gather(rows);
     let (mean, lv) = predict_rows(net, &x, data.in_dim())?;
     let target = Tensor::from_slice(&y, (rows.len(), data.out_dim()), &Device::Cpu)?;
-    let u: f64 = lv.to_vec2::<f32>()?.iter().map(|r| f64::from(emo_core::pessimistic_mdp::uncertainty(kind, r))).sum();
     Ok(HoldoutMetrics {
         mse: loss::mse(&mean, &target)?,
         nll: loss::nll(&mean, &lv, &target)?.to_scalar::<f32>()?,
-        mean_u: u / rows.len().max(1) as f64,
+        mean_u: mean_u(&lv, kind)?,
     })
+}
+
+/// Mean `u(s, a)` over the rows of a bounded log-variance `[B, d + 1]`, with emo-core's `u`.
+pub fn mean_u(log_var: &Tensor, kind: PenaltyKind) -> candle_core::Result<f64> {
+    let rows = log_var.to_vec2::<f32>()?;
+    let sum: f64 = rows.iter().map(|r| f64::from(emo_core::pessimistic_mdp::uncertainty(kind, r))).sum();
+    Ok(sum / rows.len().max(1) as f64)
 }
 
 /// The loss of one batch of D: equation 2 plus weight decay and the bound term.
