@@ -49,6 +49,9 @@ pub trait Env: std::fmt::Debug + Send {
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError>;
     /// Sizes of the simulator state `(nq, nv)` that `set_state` takes.
     fn state_dims(&self) -> (usize, usize);
+    /// The simulator state now, `(qpos, qvel)` (what D4RL files keep as `infos/qpos`,
+    /// `infos/qvel`, and `set_state` takes back).
+    fn state(&self) -> (Vec<f64>, Vec<f64>);
     /// Puts the simulator in the given state, starts an episode there (step counter at zero)
     /// and returns its observation. Used to replay data and to check a model against the truth.
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError>;

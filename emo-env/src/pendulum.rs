@@ -122,6 +122,10 @@ impl Env for Pendulum {
         (1, 1)
     }
 
+    fn state(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![self.th], vec![self.thdot])
+    }
+
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
         check_state(NAME, "qpos", 1, qpos)?;
         check_state(NAME, "qvel", 1, qvel)?;

@@ -198,16 +198,11 @@ pub fn calibrate(
     Ok((CalibrationReport { env: env.name().into(), spearman: spearman(&u, &e), groups, replay_max_abs_diff }, pairs))
 }
 
-const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
-
 /// The scatter plot of `u` against the true error, log-log, one colour per group.
 pub fn plot(pairs: &[Pair], horizon: usize, path: &Path) -> Result<(), CalibrateError> {
     use plotters::prelude::*;
     let err = |e: &dyn std::fmt::Display| CalibrateError::Plot { path: path.into(), reason: e.to_string() };
-    let labelled = match std::fs::read(FONT) {
-        Ok(bytes) => plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(bytes.into_boxed_slice())).is_ok(),
-        Err(_) => false,
-    };
+    let labelled = crate::curve::register_font();
     let tiny = 1e-6;
     let (umin, umax) = pairs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.u.max(tiny)), b.max(p.u)));
     let (emin, emax) = pairs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.error.max(tiny)), b.max(p.error)));

@@ -145,6 +145,128 @@ pub struct DiagnosticsConfig {
     pub samples: usize,
 }
 
+/// SAC (reference-facts.md section 6: the MOPO family's settings).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SacConfig {
+    /// Hidden widths of the actor and of each critic (ReLU).
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of the actor.
+    pub actor_lr: f64,
+    /// Adam learning rate of the critics.
+    pub critic_lr: f64,
+    /// Adam learning rate of `log alpha`.
+    pub alpha_lr: f64,
+    /// Discount.
+    pub gamma: f64,
+    /// Target network update rate.
+    pub tau: f64,
+    /// Batch size of an update.
+    pub batch_size: usize,
+    /// The entropy weight alpha at the start.
+    pub initial_alpha: f64,
+    /// Tune alpha towards the target entropy (else it stays at `initial_alpha`).
+    pub auto_alpha: bool,
+    /// Target entropy per action dimension: the target is `-target_entropy_scale * |A|`.
+    pub target_entropy_scale: f64,
+    /// Clamp of the actor's log-std, low end.
+    pub log_std_min: f32,
+    /// ... and high end.
+    pub log_std_max: f32,
+}
+
+/// Algorithm 5: SAC in the pessimistic MDP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// Epochs of `steps_per_epoch` SAC updates.
+    pub epochs: usize,
+    /// SAC updates per epoch.
+    pub steps_per_epoch: usize,
+    /// A round of model rollouts every this many updates.
+    pub rollout_every: usize,
+    /// b: start states drawn from D per round.
+    pub rollout_starts: usize,
+    /// h: rollout horizon.
+    pub horizon: usize,
+    /// Rounds of rollouts the model buffer keeps (the retention window).
+    pub retain_rounds: usize,
+    /// Share of each batch drawn from D instead of the model buffer (paper 0, MOPO 0.05).
+    pub real_ratio: f64,
+    /// Sample the next state from the Gaussian instead of taking its mean.
+    pub stochastic_model: bool,
+    /// Evaluate the deterministic policy in the real environment every this many epochs.
+    pub eval_every: usize,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Evaluations averaged into the reported score (the last ones).
+    pub score_last: usize,
+    /// Save a checkpoint every this many epochs.
+    pub checkpoint_every: usize,
+}
+
+/// Algorithm 4 (`emo-informed`): the regularisation explores with the current policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InformedConfig {
+    /// Alternations of K3 model steps and K4 policy epochs, after which policy training goes
+    /// on in the final model for the rest of `policy.epochs`.
+    pub rounds: usize,
+    /// K3: regularisation steps per round.
+    pub model_steps: usize,
+    /// K4: policy epochs per round.
+    pub policy_epochs: usize,
+}
+
+/// The `mopo` baseline: an ensemble of Gaussian networks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnsembleConfig {
+    /// Members trained (MOPO: 7).
+    pub members: usize,
+    /// Members kept by holdout MSE (MOPO: 5).
+    pub elites: usize,
+    /// lambda of MOPO's penalty `max_k ||sigma_k||`.
+    pub lambda: f32,
+}
+
+/// Online SAC on a real environment (the Pendulum check, and `collect`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OnlineConfig {
+    /// Environment steps in all.
+    pub steps: usize,
+    /// Uniformly random actions for this many first steps.
+    pub start_steps: usize,
+    /// No updates before this many steps.
+    pub update_after: usize,
+    /// Updates per environment step.
+    pub updates_per_step: usize,
+    /// Replay buffer capacity.
+    pub buffer_size: usize,
+    /// Evaluate the deterministic policy every this many steps.
+    pub eval_every: usize,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+}
+
+impl OnlineConfig {
+    /// Settings for `env` that this machine can afford: Pendulum learns in a few thousand steps,
+    /// the MuJoCo tasks get SAC's usual schedule with the step budget left to the caller.
+    pub fn for_env(env: &str, steps: usize) -> OnlineConfig {
+        let pendulum = env.starts_with("Pendulum");
+        OnlineConfig {
+            steps,
+            start_steps: if pendulum { 1000 } else { 10_000 },
+            update_after: if pendulum { 500 } else { 5_000 },
+            updates_per_step: 1,
+            buffer_size: 1_000_000,
+            eval_every: if pendulum { 1000 } else { 10_000 },
+            eval_episodes: if pendulum { 5 } else { 3 },
+        }
+    }
+}
+
 /// A whole dynamics-model run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -163,6 +285,14 @@ pub struct ModelConfig {
     pub mdp: MdpConfig,
     /// Tables 4 and 5.
     pub diagnostics: DiagnosticsConfig,
+    /// SAC.
+    pub sac: SacConfig,
+    /// Algorithm 5.
+    pub policy: PolicyConfig,
+    /// Algorithm 4 (`emo-informed`).
+    pub informed: InformedConfig,
+    /// The `mopo` baseline.
+    pub ensemble: EnsembleConfig,
 }
 
 /// The presets shipped in `emo-train/presets/`, compiled in so the binary needs no files.
@@ -256,6 +386,24 @@ impl ModelConfig {
         }
         if self.mdp.reward == RewardMode::Known && self.mdp.task.is_empty() {
             return invalid("mdp.reward", "known".into(), "needs mdp.task");
+        }
+        let s = &self.sac;
+        if s.hidden.is_empty() || s.hidden.iter().any(|&w| w == 0 || w > emo_core::limits::MAX_WIDTH) || s.hidden.len() > emo_core::limits::MAX_LAYERS {
+            return invalid("sac.hidden", format!("{:?}", s.hidden), "needs 1 to 8 layers of 1 to 512 units (the .emo policy's limits)");
+        }
+        if s.batch_size == 0 || !(0.0..=1.0).contains(&s.gamma) || !(0.0..=1.0).contains(&s.tau) || s.initial_alpha <= 0.0 || s.log_std_min >= s.log_std_max {
+            return invalid("sac", format!("{s:?}"), "batch_size > 0, gamma and tau in [0, 1], initial_alpha > 0, log_std_min < log_std_max");
+        }
+        let p = &self.policy;
+        if p.epochs == 0 || p.steps_per_epoch == 0 || p.rollout_every == 0 || p.rollout_starts == 0 || p.horizon == 0 || p.retain_rounds == 0 || p.eval_every == 0 || p.eval_episodes == 0 || p.score_last == 0 || p.checkpoint_every == 0 {
+            return invalid("policy", format!("{p:?}"), "every count must be > 0");
+        }
+        if !(0.0..=1.0).contains(&p.real_ratio) {
+            return invalid("policy.real_ratio", p.real_ratio.to_string(), "must be in [0, 1]");
+        }
+        let e = &self.ensemble;
+        if e.members == 0 || e.elites == 0 || e.elites > e.members || !e.lambda.is_finite() || e.lambda < 0.0 {
+            return invalid("ensemble", format!("{e:?}"), "needs 1 <= elites <= members and lambda >= 0");
         }
         if self.threads == 0 {
             return invalid("threads", "0".into(), "must be >= 1");

@@ -24,6 +24,9 @@ pub enum EvalError {
     /// A policy query failed (an observation the network overflows on).
     #[error("policy query failed: {0}")]
     Query(emo_core::Error),
+    /// The trainer's own policy network failed.
+    #[error("policy network failed: {0}")]
+    Network(#[from] candle_core::Error),
     /// The file holds no policy.
     #[error("{path} holds no policy: train one with `emo-train policy` first")]
     NoPolicy { path: PathBuf },
@@ -63,14 +66,25 @@ pub struct EvalReport {
 
 /// Runs `episodes` episodes of `model`'s policy in `env`.
 pub fn evaluate(model: &emo_core::Model<'_>, env: &mut dyn Env, episodes: usize, seed: u64) -> Result<EvalReport, EvalError> {
+    run_episodes(env, episodes, seed, &mut |s, a| model.act(s, a).map_err(EvalError::Query))
+}
+
+/// Runs `episodes` episodes of any deterministic `policy` (observation in, action out) in
+/// `env`: episode `k` resets with seed `seed + k`.
+pub fn run_episodes(
+    env: &mut dyn Env,
+    episodes: usize,
+    seed: u64,
+    policy: &mut dyn FnMut(&[f32], &mut [f32]) -> Result<(), EvalError>,
+) -> Result<EvalReport, EvalError> {
     let (mut returns, mut lengths) = (Vec::new(), Vec::new());
-    let mut action = vec![0.0f32; model.act_dim()];
+    let mut action = vec![0.0f32; env.act_dim()];
     for k in 0..episodes {
         let mut obs = env.reset(Some(seed + k as u64))?;
         let (mut ret, mut len) = (0.0, 0);
         loop {
             let s: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-            model.act(&s, &mut action).map_err(EvalError::Query)?;
+            policy(&s, &mut action)?;
             let a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
             let step = env.step(&a)?;
             ret += step.reward;

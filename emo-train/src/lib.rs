@@ -3,6 +3,7 @@
 
 pub mod calibrate;
 pub mod config;
+pub mod curve;
 pub mod dataset;
 pub mod dataset_info;
 pub mod eval;
@@ -11,4 +12,5 @@ pub mod model;
 pub mod model_command;
 pub mod observer;
 pub mod output;
+pub mod sac;
 pub mod score;

@@ -194,6 +194,10 @@ impl Env for MujocoEnv {
     /// Like an episode start from a recorded state: `mj_resetData` first (so nothing from the
     /// previous episode, the solver's warm start included, carries over), then qpos, qvel and
     /// `mj_forward`, as Gymnasium's `reset` does around `set_state`.
+    fn state(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.sim.qpos().to_vec(), self.sim.qvel().to_vec())
+    }
+
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
         let name = self.task.name();
         check_state(name, "qpos", self.sim.nq(), qpos)?;

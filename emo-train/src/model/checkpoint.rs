@@ -65,7 +65,7 @@ struct Meta {
     dataset_sha256: String,
     generation: u64,
     tensors: String,
-    saved: Saved,
+    saved: serde_json::Value,
 }
 
 /// Saves and finds the checkpoints of one run.
@@ -128,7 +128,6 @@ impl Checkpointer {
 
     /// Saves the network, the optimiser, an optional best snapshot and the counters.
     pub fn save(&mut self, net: &GaussianNet, adam: &Adam, best: &[Tensor], saved: Saved) -> Result<(), TrainError> {
-        self.generation += 1;
         let mut tensors: HashMap<String, Tensor> = HashMap::new();
         for (i, t) in net.snapshot()?.into_iter().enumerate() {
             tensors.insert(format!("net.{i}"), t);
@@ -141,14 +140,21 @@ impl Checkpointer {
         for (i, t) in best.iter().enumerate() {
             tensors.insert(format!("best.{i}"), t.clone());
         }
+        self.save_tensors(&tensors, &saved)
+    }
+
+    /// Saves any named tensors with any serialisable counters: the one checkpoint mechanism,
+    /// which the policy and collect runs use too.
+    pub fn save_tensors<S: Serialize>(&mut self, tensors: &HashMap<String, Tensor>, saved: &S) -> Result<(), TrainError> {
+        self.generation += 1;
         let file = self.base.with_extension(format!("checkpoint-{}.safetensors", self.generation));
-        candle_core::safetensors::save(&tensors, &file)?;
+        candle_core::safetensors::save(tensors, &file)?;
         let meta = Meta {
             config: self.config.clone(),
             dataset_sha256: self.dataset_sha256.clone(),
             generation: self.generation,
             tensors: file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-            saved,
+            saved: serde_json::to_value(saved).map_err(|e| TrainError::Checkpoint(e.to_string()))?,
         };
         let json = serde_json::to_vec(&meta).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
         write_atomic(&self.meta_path(), &json).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
@@ -160,6 +166,11 @@ impl Checkpointer {
 
     /// The checkpoint of this run, if one exists; one of another config or dataset is an error.
     pub fn load(&mut self, dev: &Device) -> Result<Option<Restored>, TrainError> {
+        Ok(self.load_tensors(dev)?.map(|(saved, tensors)| Restored { saved, tensors }))
+    }
+
+    /// The counters and tensors [`Checkpointer::save_tensors`] wrote, if a checkpoint exists.
+    pub fn load_tensors<S: serde::de::DeserializeOwned>(&mut self, dev: &Device) -> Result<Option<(S, HashMap<String, Tensor>)>, TrainError> {
         let path = self.meta_path();
         let text = match std::fs::read(&path) {
             Ok(t) => t,
@@ -173,11 +184,12 @@ impl Checkpointer {
                 path.display()
             )));
         }
+        let saved: S = serde_json::from_value(meta.saved).map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
         let file = self.base.with_file_name(&meta.tensors);
         let tensors = candle_core::safetensors::load(&file, dev)?;
         self.generation = meta.generation;
         self.previous = Some(file);
-        Ok(Some(Restored { saved: meta.saved, tensors }))
+        Ok(Some((saved, tensors)))
     }
 
     /// Removes the checkpoint files once the run is complete.

@@ -6,7 +6,7 @@
 //! kept `[fan_in][fan_out]`, the `.emo` layout, so export is a copy.
 
 use candle_core::{DType, Device, Tensor, Var};
-use emo_core::rng::standard_normal;
+use emo_core::rng::{standard_normal, uniform_open0};
 use emo_core::SplitMix64;
 
 use super::data::TrainingData;
@@ -40,8 +40,35 @@ impl Dense {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+    /// PyTorch's default `nn.Linear` initialisation, `U(-k, k)` with `k = 1 / sqrt(fan_in)` for
+    /// weights and biases: what the SAC networks of the MOPO family start from.
+    pub fn uniform(fan_in: usize, fan_out: usize, rng: &mut SplitMix64, dev: &Device) -> candle_core::Result<Dense> {
+        let k = 1.0 / (fan_in as f32).sqrt();
+        let mut draw = |n: usize| -> Vec<f32> { (0..n).map(|_| k * (2.0 * uniform_open0(rng) - 1.0)).collect() };
+        let (w, b) = (draw(fan_in * fan_out), draw(fan_out));
+        Ok(Dense {
+            w: Var::from_tensor(&Tensor::from_vec(w, (fan_in, fan_out), dev)?)?,
+            b: Var::from_tensor(&Tensor::from_vec(b, fan_out, dev)?)?,
+        })
+    }
+
+    /// A layer holding `w` (`[fan_in, fan_out]`) and `b`, e.g. read from a `.emo` file.
+    pub fn from_values(w: &[f32], b: &[f32], fan_in: usize, fan_out: usize, dev: &Device) -> candle_core::Result<Dense> {
+        Ok(Dense {
+            w: Var::from_tensor(&Tensor::from_slice(w, (fan_in, fan_out), dev)?)?,
+            b: Var::from_tensor(&Tensor::from_slice(b, fan_out, dev)?)?,
+        })
+    }
+
+    /// `x W + b`.
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         x.matmul(self.w.as_tensor())?.broadcast_add(self.b.as_tensor())
+    }
+
+    /// `(fan_in, fan_out)`.
+    pub fn dims(&self) -> (usize, usize) {
+        let d = self.w.as_tensor().dims();
+        (d[0], d[1])
     }
 }
 

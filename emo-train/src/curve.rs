@@ -1,0 +1,109 @@
+//! Learning curves (the paper's figure 3): evaluation points, as CSV and as a PNG plot.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::output::{write_atomic, WriteError};
+
+/// One evaluation of the deterministic policy in the real environment.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvalPoint {
+    /// Gradient updates (policy learning) or environment steps (online SAC) so far.
+    pub step: usize,
+    /// Mean undiscounted return.
+    pub return_mean: f64,
+    /// Its std over the episodes.
+    pub return_std: f64,
+    /// Mean D4RL normalised score, for the D4RL tasks.
+    pub score: Option<f64>,
+}
+
+impl EvalPoint {
+    /// The score where there is one, else the return: what a curve plots.
+    pub fn value(&self) -> f64 {
+        self.score.unwrap_or(self.return_mean)
+    }
+}
+
+/// What the curve's CSV and plot failed on.
+#[derive(Debug, thiserror::Error)]
+pub enum CurveError {
+    /// The CSV could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// The plot could not be drawn or written.
+    #[error("cannot draw {path}: {reason}")]
+    Plot { path: String, reason: String },
+}
+
+/// The CSV: `step,return_mean,return_std,score`.
+pub fn write_csv(points: &[EvalPoint], path: &Path) -> Result<(), CurveError> {
+    let mut text = String::from("step,return_mean,return_std,score\n");
+    for p in points {
+        let score = p.score.map(|s| format!("{s:.4}")).unwrap_or_default();
+        text.push_str(&format!("{},{:.4},{:.4},{score}\n", p.step, p.return_mean, p.return_std));
+    }
+    write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+/// The mean of the last `n` evaluations' [`EvalPoint::value`] (the paper's reported score).
+pub fn final_score(points: &[EvalPoint], n: usize) -> Option<f64> {
+    let tail = &points[points.len().saturating_sub(n)..];
+    (!tail.is_empty()).then(|| tail.iter().map(EvalPoint::value).sum::<f64>() / tail.len() as f64)
+}
+
+/// Registers DejaVu Sans for the plots' text; false where it is not installed (plots are then
+/// drawn without text rather than not at all).
+pub fn register_font() -> bool {
+    const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+    match std::fs::read(FONT) {
+        Ok(bytes) => plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, Box::leak(bytes.into_boxed_slice())).is_ok(),
+        Err(_) => false,
+    }
+}
+
+/// One line per named curve, score (or return) against steps.
+pub fn plot(curves: &[(String, Vec<EvalPoint>)], y_label: &str, path: &Path) -> Result<(), CurveError> {
+    use plotters::prelude::*;
+    let err = |e: &dyn std::fmt::Display| CurveError::Plot { path: path.display().to_string(), reason: e.to_string() };
+    let labelled = register_font();
+    let all = || curves.iter().flat_map(|(_, p)| p.iter());
+    let x_max = all().map(|p| p.step).max().unwrap_or(1).max(1) as f64;
+    let (lo, hi) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.value()), b.max(p.value())));
+    let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.min(0.0).max(-1.0), lo.max(0.0) + 1.0) };
+    let pad = 0.05 * (hi - lo);
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        let mut builder = ChartBuilder::on(&root);
+        builder.margin(20);
+        if labelled {
+            builder.caption("learning curve (deterministic policy, real environment)", ("sans-serif", 22)).x_label_area_size(50).y_label_area_size(70);
+        }
+        let mut chart = builder.build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad)).map_err(|e| err(&e))?;
+        let mut mesh = chart.configure_mesh();
+        if labelled {
+            mesh.x_desc("steps").y_desc(y_label);
+        } else {
+            mesh.disable_x_axis().disable_y_axis();
+        }
+        mesh.draw().map_err(|e| err(&e))?;
+        for (k, (name, points)) in curves.iter().enumerate() {
+            let colour = Palette99::pick(k).to_rgba();
+            let series = chart
+                .draw_series(LineSeries::new(points.iter().map(|p| (p.step as f64, p.value())), colour.stroke_width(2)))
+                .map_err(|e| err(&e))?;
+            if labelled {
+                series.label(name.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+            }
+        }
+        if labelled && curves.len() > 1 {
+            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(&e))?;
+        }
+        root.present().map_err(|e| err(&e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| err(&e))
+}

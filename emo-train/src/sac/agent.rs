@@ -1,0 +1,193 @@
+//! One SAC agent: the actor, twin critics with target copies, `log alpha`, and their optimisers.
+//!
+//! [`Sac::update`] is one gradient step of each part, in the usual order: the critics towards
+//! `r + gamma (1 - done) (min_k Q'_k(s', a') - alpha log pi(a' | s'))` with `a' ~ pi(s')`; the
+//! actor towards `min_k Q_k(s, a~) - alpha log pi(a~ | s)`; alpha towards the target entropy;
+//! then the targets move by `tau`.
+
+use candle_core::{Device, Tensor, Var};
+use emo_core::SplitMix64;
+use serde::Serialize;
+
+use super::actor::{noise, Actor};
+use super::critic::Critic;
+use super::replay::Batch;
+use crate::config::SacConfig;
+use crate::model::adam::Adam;
+
+/// What an update measured.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct UpdateMetrics {
+    /// Mean squared TD error of both critics, summed.
+    pub critic_loss: f32,
+    /// `mean(alpha log pi - min Q)`.
+    pub actor_loss: f32,
+    /// The entropy weight after the update.
+    pub alpha: f32,
+    /// `-mean(log pi)`, an estimate of the policy's entropy.
+    pub entropy: f32,
+    /// Mean `Q_1(s, a)` of the batch.
+    pub q: f32,
+}
+
+/// The agent.
+#[derive(Debug)]
+pub struct Sac {
+    /// The policy.
+    pub actor: Actor,
+    /// The twin critics.
+    pub critics: [Critic; 2],
+    /// Their targets.
+    pub targets: [Critic; 2],
+    /// `log alpha`, `[1]`.
+    pub log_alpha: Var,
+    /// Optimisers: actor, critics (both), alpha.
+    pub optimisers: [Adam; 3],
+    /// Updates done.
+    pub updates: usize,
+    target_entropy: f64,
+    cfg: SacConfig,
+}
+
+impl Sac {
+    /// A fresh agent for states of `obs_dim` and actions in `[low, high]`.
+    pub fn new(obs_dim: usize, low: &[f32], high: &[f32], cfg: &SacConfig, rng: &mut SplitMix64) -> candle_core::Result<Sac> {
+        let dev = Device::Cpu;
+        let act_dim = low.len();
+        let actor = Actor::new(obs_dim, low, high, &cfg.hidden, (cfg.log_std_min, cfg.log_std_max), rng, &dev)?;
+        let critics = [Critic::new(obs_dim + act_dim, &cfg.hidden, rng, &dev)?, Critic::new(obs_dim + act_dim, &cfg.hidden, rng, &dev)?];
+        let targets = [critics[0].deep_copy()?, critics[1].deep_copy()?];
+        let log_alpha = Var::from_tensor(&Tensor::from_vec(vec![cfg.initial_alpha.ln() as f32], 1, &dev)?)?;
+        let critic_vars = critics.iter().flat_map(Critic::vars).collect();
+        let optimisers = [
+            Adam::new(actor.vars(), cfg.actor_lr)?,
+            Adam::new(critic_vars, cfg.critic_lr)?,
+            Adam::new(vec![log_alpha.clone()], cfg.alpha_lr)?,
+        ];
+        Ok(Sac { actor, critics, targets, log_alpha, optimisers, updates: 0, target_entropy: -cfg.target_entropy_scale * act_dim as f64, cfg: cfg.clone() })
+    }
+
+    /// The entropy weight alpha.
+    pub fn alpha(&self) -> candle_core::Result<f32> {
+        self.log_alpha.as_tensor().exp()?.squeeze(0)?.to_scalar::<f32>()
+    }
+
+    fn min_q(critics: &[Critic; 2], x: &Tensor) -> candle_core::Result<Tensor> {
+        critics[0].forward(x)?.minimum(&critics[1].forward(x)?)
+    }
+
+    /// One update on `batch`.
+    pub fn update(&mut self, batch: &Batch, rng: &mut SplitMix64) -> candle_core::Result<UpdateMetrics> {
+        let n = batch.reward.dims1()?;
+        let a = self.actor.act_dim();
+        let dev = batch.obs.device().clone();
+        let alpha = self.log_alpha.as_tensor().exp()?.detach();
+
+        // Critics.
+        let next = self.actor.sample(&batch.next_obs, &noise(n, a, rng, &dev)?)?;
+        let x_next = Tensor::cat(&[&batch.next_obs, &next.action], 1)?;
+        let soft_next = (Self::min_q(&self.targets, &x_next)? - next.log_prob.broadcast_mul(&alpha)?)?;
+        let not_done = batch.done.affine(-1.0, 1.0)?;
+        let y = (&batch.reward + (soft_next * not_done)?.affine(self.cfg.gamma, 0.0)?)?.detach();
+        let x = Tensor::cat(&[&batch.obs, &batch.act], 1)?;
+        let q1 = self.critics[0].forward(&x)?;
+        let q2 = self.critics[1].forward(&x)?;
+        let critic_loss = ((&q1 - &y)?.sqr()?.mean_all()? + (&q2 - &y)?.sqr()?.mean_all()?)?;
+        self.optimisers[1].backward_step(&critic_loss)?;
+
+        // Actor: its gradient reaches the critics' weights too, but only the actor's optimiser
+        // steps on it.
+        let new = self.actor.sample(&batch.obs, &noise(n, a, rng, &dev)?)?;
+        let q_new = Self::min_q(&self.critics, &Tensor::cat(&[&batch.obs, &new.action], 1)?)?;
+        let actor_loss = (new.log_prob.broadcast_mul(&alpha)? - q_new)?.mean_all()?;
+        let grads = actor_loss.backward()?;
+        self.optimisers[0].step(&grads)?;
+
+        // Alpha: minimise -log_alpha * (log pi + target entropy).
+        let log_prob = new.log_prob.detach();
+        if self.cfg.auto_alpha {
+            let gap = log_prob.affine(1.0, self.target_entropy)?.mean_all()?;
+            let alpha_loss = (self.log_alpha.as_tensor().squeeze(0)? * gap)?.neg()?;
+            self.optimisers[2].backward_step(&alpha_loss)?;
+        }
+
+        // Targets.
+        let tau = self.cfg.tau;
+        for (target, online) in self.targets.iter().zip(&self.critics) {
+            for (t, o) in target.vars().iter().zip(online.vars()) {
+                t.set(&((t.as_tensor() * (1.0 - tau))? + (o.as_tensor().detach() * tau)?)?)?;
+            }
+        }
+        self.updates += 1;
+        Ok(UpdateMetrics {
+            critic_loss: critic_loss.to_scalar::<f32>()?,
+            actor_loss: actor_loss.to_scalar::<f32>()?,
+            alpha: self.alpha()?,
+            entropy: -log_prob.mean_all()?.to_scalar::<f32>()?,
+            q: q1.mean_all()?.to_scalar::<f32>()?,
+        })
+    }
+
+    /// Every variable of the agent, named, for a checkpoint (optimiser moments included).
+    pub fn named_tensors(&self) -> Vec<(String, Tensor)> {
+        let mut out = Vec::new();
+        let groups: [(&str, Vec<Var>); 5] = [
+            ("actor", self.actor.vars()),
+            ("critic0", self.critics[0].vars()),
+            ("critic1", self.critics[1].vars()),
+            ("target0", self.targets[0].vars()),
+            ("target1", self.targets[1].vars()),
+        ];
+        for (name, vars) in groups {
+            out.extend(vars.iter().enumerate().map(|(i, v)| (format!("{name}.{i}"), v.as_tensor().clone())));
+        }
+        out.push(("log_alpha".into(), self.log_alpha.as_tensor().clone()));
+        for (k, opt) in self.optimisers.iter().enumerate() {
+            let (m, v) = opt.moments();
+            out.extend(m.iter().enumerate().map(|(i, t)| (format!("adam{k}.m.{i}"), t.clone())));
+            out.extend(v.iter().enumerate().map(|(i, t)| (format!("adam{k}.v.{i}"), t.clone())));
+        }
+        out
+    }
+
+    /// Optimiser step counts, for a checkpoint.
+    pub fn optimiser_steps(&self) -> [usize; 3] {
+        [self.optimisers[0].t, self.optimisers[1].t, self.optimisers[2].t]
+    }
+
+    /// Restores what [`Sac::named_tensors`] and [`Sac::optimiser_steps`] saved.
+    pub fn restore(&mut self, tensors: &std::collections::HashMap<String, Tensor>, steps: [usize; 3], updates: usize) -> candle_core::Result<()> {
+        let get = |name: String| tensors.get(&name).cloned().ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {name}")));
+        let groups: [(&str, Vec<Var>); 5] = [
+            ("actor", self.actor.vars()),
+            ("critic0", self.critics[0].vars()),
+            ("critic1", self.critics[1].vars()),
+            ("target0", self.targets[0].vars()),
+            ("target1", self.targets[1].vars()),
+        ];
+        for (name, vars) in groups {
+            for (i, v) in vars.iter().enumerate() {
+                v.set(&get(format!("{name}.{i}"))?)?;
+            }
+        }
+        self.log_alpha.set(&get("log_alpha".into())?)?;
+        for (k, opt) in self.optimisers.iter_mut().enumerate() {
+            let count = opt.moments().0.len();
+            let m = (0..count).map(|i| get(format!("adam{k}.m.{i}"))).collect::<candle_core::Result<Vec<_>>>()?;
+            let v = (0..count).map(|i| get(format!("adam{k}.v.{i}"))).collect::<candle_core::Result<Vec<_>>>()?;
+            opt.restore(m, v, steps[k])?;
+        }
+        self.updates = updates;
+        Ok(())
+    }
+
+    /// The device the agent lives on.
+    pub fn device(&self) -> Device {
+        self.log_alpha.as_tensor().device().clone()
+    }
+
+    /// The configured batch size.
+    pub fn batch_size(&self) -> usize {
+        self.cfg.batch_size
+    }
+}

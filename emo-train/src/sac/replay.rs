@@ -1,0 +1,175 @@
+//! A ring buffer of transitions `(s, a, r, s', done)`, row-major `f32` arrays.
+//!
+//! One type serves every source: online SAC's experience, the model rollouts of algorithm 5
+//! (where the capacity is the retention window: `retain_rounds` rounds of rollouts), and the
+//! dataset rows mixed in at the real-data ratio. `done` is the termination flag only: a time
+//! limit is not an end of the task, so its transitions still bootstrap.
+
+use candle_core::{Device, Tensor};
+use emo_core::rng::Rng;
+use emo_core::SplitMix64;
+
+/// A batch as tensors.
+#[derive(Debug)]
+pub struct Batch {
+    /// `[B, D]`.
+    pub obs: Tensor,
+    /// `[B, A]`.
+    pub act: Tensor,
+    /// `[B]`.
+    pub reward: Tensor,
+    /// `[B, D]`.
+    pub next_obs: Tensor,
+    /// `[B]`, 1 where the next state is terminal.
+    pub done: Tensor,
+}
+
+/// The buffer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayBuffer {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    /// Next slot to write.
+    head: usize,
+    /// Rows held.
+    len: usize,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    reward: Vec<f32>,
+    next_obs: Vec<f32>,
+    done: Vec<f32>,
+}
+
+/// Rows gathered from buffers, before they become tensors.
+#[derive(Debug, Default)]
+pub struct Rows {
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    reward: Vec<f32>,
+    next_obs: Vec<f32>,
+    done: Vec<f32>,
+}
+
+impl Rows {
+    /// The rows as a [`Batch`].
+    pub fn into_batch(self, obs_dim: usize, act_dim: usize, dev: &Device) -> candle_core::Result<Batch> {
+        let n = self.reward.len();
+        Ok(Batch {
+            obs: Tensor::from_vec(self.obs, (n, obs_dim), dev)?,
+            act: Tensor::from_vec(self.act, (n, act_dim), dev)?,
+            reward: Tensor::from_vec(self.reward, n, dev)?,
+            next_obs: Tensor::from_vec(self.next_obs, (n, obs_dim), dev)?,
+            done: Tensor::from_vec(self.done, n, dev)?,
+        })
+    }
+}
+
+impl ReplayBuffer {
+    /// An empty buffer holding at most `capacity` rows (the oldest go first).
+    pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> ReplayBuffer {
+        ReplayBuffer {
+            obs_dim,
+            act_dim,
+            capacity: capacity.max(1),
+            head: 0,
+            len: 0,
+            obs: Vec::new(),
+            act: Vec::new(),
+            reward: Vec::new(),
+            next_obs: Vec::new(),
+            done: Vec::new(),
+        }
+    }
+
+    /// Rows held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether it holds nothing.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The most rows it holds.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// `(obs_dim, act_dim)`.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.obs_dim, self.act_dim)
+    }
+
+    /// Adds one transition, replacing the oldest when full.
+    pub fn push(&mut self, obs: &[f32], act: &[f32], reward: f32, next_obs: &[f32], done: bool) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        debug_assert!(obs.len() == d && next_obs.len() == d && act.len() == a);
+        if self.len < self.capacity {
+            self.obs.extend_from_slice(obs);
+            self.act.extend_from_slice(act);
+            self.reward.push(reward);
+            self.next_obs.extend_from_slice(next_obs);
+            self.done.push(f32::from(u8::from(done)));
+            self.len += 1;
+        } else {
+            let i = self.head;
+            self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+            self.act[i * a..(i + 1) * a].copy_from_slice(act);
+            self.reward[i] = reward;
+            self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
+            self.done[i] = f32::from(u8::from(done));
+        }
+        self.head = (self.head + 1) % self.capacity;
+    }
+
+    /// Appends `n` rows drawn uniformly (with replacement) to `rows`.
+    pub fn sample_into(&self, n: usize, rng: &mut SplitMix64, rows: &mut Rows) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        if self.len == 0 {
+            return;
+        }
+        for _ in 0..n {
+            let i = (rng.next_u64() % self.len as u64) as usize;
+            rows.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
+            rows.act.extend_from_slice(&self.act[i * a..(i + 1) * a]);
+            rows.reward.push(self.reward[i]);
+            rows.next_obs.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+            rows.done.push(self.done[i]);
+        }
+    }
+
+    /// `n` rows drawn uniformly, as a batch.
+    pub fn sample(&self, n: usize, rng: &mut SplitMix64, dev: &Device) -> candle_core::Result<Batch> {
+        let mut rows = Rows::default();
+        self.sample_into(n, rng, &mut rows);
+        rows.into_batch(self.obs_dim, self.act_dim, dev)
+    }
+
+    /// The row `i` in insertion order, oldest first: `(obs, act, reward, next_obs, done)`.
+    pub fn row(&self, i: usize) -> (&[f32], &[f32], f32, &[f32], bool) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        let start = if self.len < self.capacity { 0 } else { self.head };
+        let j = (start + i) % self.len.max(1);
+        (&self.obs[j * d..(j + 1) * d], &self.act[j * a..(j + 1) * a], self.reward[j], &self.next_obs[j * d..(j + 1) * d], self.done[j] != 0.0)
+    }
+
+    /// The arrays, for a checkpoint: `(head, [obs, act, reward, next_obs, done])`.
+    pub fn arrays(&self) -> (usize, [&[f32]; 5]) {
+        (self.head, [&self.obs, &self.act, &self.reward, &self.next_obs, &self.done])
+    }
+
+    /// A buffer from checkpointed arrays; `None` when their lengths do not fit.
+    pub fn from_arrays(obs_dim: usize, act_dim: usize, capacity: usize, head: usize, arrays: [Vec<f32>; 5]) -> Option<ReplayBuffer> {
+        let [obs, act, reward, next_obs, done] = arrays;
+        let len = reward.len();
+        let fits = len <= capacity.max(1)
+            && head < capacity.max(1)
+            && obs.len() == len * obs_dim
+            && next_obs.len() == len * obs_dim
+            && act.len() == len * act_dim
+            && done.len() == len;
+        fits.then_some(ReplayBuffer { obs_dim, act_dim, capacity: capacity.max(1), head, len, obs, act, reward, next_obs, done })
+    }
+}
