@@ -2,6 +2,7 @@
 //! training (warm-up, regularisation), export to `.emo`, and the `emo-train` command's parts.
 
 pub mod calibrate;
+pub mod collect;
 pub mod config;
 pub mod curve;
 pub mod dataset;

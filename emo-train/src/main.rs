@@ -96,6 +96,40 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Make a D4RL-layout HDF5 dataset the D4RL way: random actions, or online SAC policies
+    /// (medium = stopped at a share of the expert return; medium-replay = its replay buffer).
+    Collect {
+        /// HalfCheetah-v4, Hopper-v4, Walker2d-v4 (built with --features mujoco), Pendulum-v1.
+        #[arg(long)]
+        env: String,
+        /// random, medium, medium-replay, expert, medium-expert.
+        #[arg(long, value_enum)]
+        kind: emo_train::collect::Kind,
+        /// Rows to write (medium-replay: at most this many).
+        #[arg(long)]
+        size: usize,
+        /// The HDF5 file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Seed of the SAC run and of the episodes' resets.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// SAC's budget of environment steps.
+        #[arg(long, default_value_t = 300_000)]
+        train_steps: usize,
+        /// Medium = the first evaluation reaching this share of the expert reference return.
+        #[arg(long, default_value_t = 1.0 / 3.0)]
+        medium_fraction: f64,
+        /// A TOML file with a [sac] table changing the SAC settings.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Continue a killed run from its checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Print a dataset's size, episodes, returns and their D4RL normalised scores.
     DatasetInfo {
         /// The dataset: D4RL HDF5, Minari HDF5, or NPZ.
@@ -139,6 +173,10 @@ fn main() -> ExitCode {
         }
         Command::DatasetInfo { file, drop_nonfinite } => {
             emo_train::dataset_info::run(&file, drop_nonfinite).map_err(|e| e.to_string())
+        }
+        Command::Collect { env, kind, size, out, seed, train_steps, medium_fraction, config, resume, quiet } => {
+            let args = emo_train::collect::CollectArgs { env, kind, size, out, seed, train_steps, medium_fraction, config, resume, quiet };
+            emo_train::collect::run(&args).map(|_| ()).map_err(|e| e.to_string())
         }
         Command::Inspect { file } => inspect::run(&file).map_err(|e| e.to_string()),
         Command::RandomModel { out, seed, no_policy } => {

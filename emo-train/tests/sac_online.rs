@@ -28,7 +28,7 @@ fn sac_learns_pendulum() {
     let mut buffer = ReplayBuffer::new(env.obs_dim(), env.act_dim(), cfg.buffer_size);
     let mut state = OnlineState { rng: 7, ..OnlineState::default() };
     let mut best = f64::NEG_INFINITY;
-    let mut hook = |s: &OnlineState, _: &Sac, _: &ReplayBuffer, _| {
+    let mut hook = |s: &OnlineState, _: &Sac, _: &ReplayBuffer, _: Option<&_>, _| {
         if let Some(p) = s.curve.last() {
             best = best.max(p.return_mean);
         }
@@ -37,7 +37,7 @@ fn sac_learns_pendulum() {
         let done = n >= 2 && s.curve[n - 2..].iter().all(|p| p.return_mean >= -300.0);
         Ok(if done { Control::Stop } else { Control::Continue })
     };
-    train_online(env.as_mut(), eval_env.as_mut(), &mut sac, &mut buffer, &cfg, 0, &mut state, &mut Quiet, &mut hook).unwrap();
+    train_online(env.as_mut(), eval_env.as_mut(), &mut sac, &mut buffer, &cfg, 0, &mut state, &mut Quiet, None, &mut hook).unwrap();
     let curve: Vec<(usize, i64)> = state.curve.iter().map(|p| (p.step, p.return_mean as i64)).collect();
     eprintln!("curve: {curve:?}");
     let last = state.curve.last().unwrap();

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::agent::Sac;
 use super::replay::ReplayBuffer;
+use crate::collect::writer::{D4rlRows, Row};
 use crate::config::OnlineConfig;
 use crate::curve::EvalPoint;
 use crate::eval::{run_episodes, EvalError};
@@ -73,8 +74,8 @@ pub enum OnlineError {
     Hook(String),
 }
 
-/// The hook's type: `(state, agent, buffer, event) -> Control`.
-pub type Hook<'h> = dyn FnMut(&OnlineState, &Sac, &ReplayBuffer, Event) -> Result<Control, OnlineError> + 'h;
+/// The hook's type: `(state, agent, buffer, recorded rows, event) -> Control`.
+pub type Hook<'h> = dyn FnMut(&OnlineState, &Sac, &ReplayBuffer, Option<&D4rlRows>, Event) -> Result<Control, OnlineError> + 'h;
 
 /// The deterministic policy of `sac` evaluated in `env`.
 pub fn evaluate(sac: &Sac, env: &mut dyn Env, episodes: usize, step: usize) -> Result<EvalPoint, OnlineError> {
@@ -98,6 +99,7 @@ pub fn train_online(
     seed: u64,
     state: &mut OnlineState,
     observer: &mut dyn Observer,
+    mut record: Option<&mut D4rlRows>,
     hook: &mut Hook<'_>,
 ) -> Result<(), OnlineError> {
     let mut rng = SplitMix64::new(state.rng);
@@ -114,9 +116,13 @@ pub fn train_online(
         } else {
             sac.actor.act(&obs, 1, true, &mut rng)?
         };
+        let before = record.is_some().then(|| env.state());
         let step = env.step(&action.iter().map(|&a| f64::from(a)).collect::<Vec<_>>())?;
         let next = to_f32(&step.obs);
         buffer.push(&obs, &action, step.reward as f32, &next, step.terminated);
+        if let (Some(rows), Some((qpos, qvel))) = (record.as_deref_mut(), before) {
+            rows.push(Row { obs: &obs, act: &action, reward: step.reward as f32, next_obs: &next, terminal: step.terminated, timeout: step.truncated, qpos: &qpos, qvel: &qvel });
+        }
         ret += step.reward;
         state.step += 1;
         observer.advance(1);
@@ -136,13 +142,13 @@ pub fn train_online(
             observer.message(&format!("step {}: return {:.1} +- {:.1}", state.step, point.return_mean, point.return_std));
             state.curve.push(point);
             state.rng = rng.state();
-            stop = hook(state, sac, buffer, Event::Evaluated)? == Control::Stop;
+            stop = hook(state, sac, buffer, record.as_deref(), Event::Evaluated)? == Control::Stop;
         }
         if step.done() || stop || state.step == cfg.steps {
             state.episode_returns.push(ret);
             ret = 0.0;
             state.rng = rng.state();
-            if stop || hook(state, sac, buffer, Event::EpisodeEnd)? == Control::Stop {
+            if stop || hook(state, sac, buffer, record.as_deref(), Event::EpisodeEnd)? == Control::Stop {
                 return Ok(());
             }
             if state.step < cfg.steps {

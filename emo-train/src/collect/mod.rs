@@ -1,0 +1,377 @@
+//! `emo-train collect`: D4RL-style datasets made the D4RL way, in the project's own MuJoCo.
+//!
+//! - `random`: uniform actions in the action box;
+//! - `medium`: online SAC stopped at the first evaluation whose return reaches
+//!   `medium_fraction` (default 1/3) of the task's expert reference return, then `size` rows of
+//!   that policy's stochastic actions;
+//! - `medium-replay`: that run's replay buffer up to the stop, with simulator states;
+//! - `expert`: online SAC for the whole step budget, then `size` rows of its stochastic actions;
+//! - `medium-expert`: `size / 2` medium rows then `size / 2` expert rows, from one SAC run.
+//!
+//! Episodes reset with seeds `seed + k`. Rows keep `infos/qpos` and `infos/qvel` (the state
+//! before the step) so `calibrate` can replay them; the last row is closed as a timeout where
+//! the data cuts an episode. Training checkpoints at episode ends (every `checkpoint_every`
+//! episodes), and `--resume` continues after a kill, in SAC and in the data generation that
+//! follows (which is redone from the last checkpoint: it takes seconds).
+
+pub mod writer;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use candle_core::{DType, Device, Tensor};
+use emo_core::rng::uniform_open0;
+use emo_core::SplitMix64;
+use emo_env::{Env, EnvError};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{ConfigError, ModelConfig, OnlineConfig};
+use crate::model::checkpoint::Checkpointer;
+use crate::model::train::Observer;
+use crate::model::TrainError;
+use crate::observer::Console;
+use crate::sac::online::{to_f32, train_online, Control, Event, OnlineError, OnlineState};
+use crate::sac::{ReplayBuffer, Sac};
+use crate::score::{reference_returns, task_of};
+use writer::{write_d4rl, D4rlRows, Row, WriteD4rlError};
+
+/// The kinds of D4RL dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Kind {
+    /// Uniform random actions.
+    Random,
+    /// An early-stopped SAC policy.
+    Medium,
+    /// The replay buffer of the medium run.
+    MediumReplay,
+    /// A fully trained SAC policy.
+    Expert,
+    /// Medium then expert rows.
+    MediumExpert,
+}
+
+impl Kind {
+    fn needs_medium(self) -> bool {
+        matches!(self, Kind::Medium | Kind::MediumReplay | Kind::MediumExpert)
+    }
+}
+
+/// The command's arguments.
+#[derive(Debug, Clone)]
+pub struct CollectArgs {
+    /// Gymnasium id.
+    pub env: String,
+    /// Which dataset.
+    pub kind: Kind,
+    /// Rows to write (medium-replay: the most).
+    pub size: usize,
+    /// The HDF5 file.
+    pub out: PathBuf,
+    /// Seed of everything.
+    pub seed: u64,
+    /// SAC's environment-step budget (default 300k; expert data wants 1M+).
+    pub train_steps: usize,
+    /// Medium = this share of the expert reference return.
+    pub medium_fraction: f64,
+    /// A TOML file whose `[sac]` table changes the SAC settings.
+    pub config: Option<PathBuf>,
+    /// Continue a killed run.
+    pub resume: bool,
+    /// No progress bars.
+    pub quiet: bool,
+}
+
+/// What `collect` can fail on.
+#[derive(Debug, thiserror::Error)]
+pub enum CollectError {
+    /// Bad config.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The environment failed.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// Training failed.
+    #[error(transparent)]
+    Online(#[from] OnlineError),
+    /// A checkpoint failed.
+    #[error(transparent)]
+    Checkpoint(#[from] TrainError),
+    /// The file could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteD4rlError),
+    /// An argument is out of range.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl From<candle_core::Error> for CollectError {
+    fn from(e: candle_core::Error) -> Self {
+        CollectError::Online(OnlineError::Candle(e))
+    }
+}
+
+/// `size` rows of `policy` in `env`, episodes reset with `seed + k`.
+pub fn generate(
+    env: &mut dyn Env,
+    size: usize,
+    seed: u64,
+    policy: &mut dyn FnMut(&[f32], &mut SplitMix64) -> Result<Vec<f32>, CollectError>,
+    rng: &mut SplitMix64,
+    observer: &mut dyn Observer,
+) -> Result<D4rlRows, CollectError> {
+    let (nq, nv) = env.state_dims();
+    let mut rows = D4rlRows::new(env.obs_dim(), env.act_dim(), nq, nv);
+    let mut episode = 0u64;
+    observer.phase("generating rows", size as u64);
+    while rows.len() < size {
+        let mut obs = to_f32(&env.reset(Some(seed + episode))?);
+        episode += 1;
+        loop {
+            let action = policy(&obs, rng)?;
+            let (qpos, qvel) = env.state();
+            let step = env.step(&action.iter().map(|&a| f64::from(a)).collect::<Vec<_>>())?;
+            let next = to_f32(&step.obs);
+            rows.push(Row { obs: &obs, act: &action, reward: step.reward as f32, next_obs: &next, terminal: step.terminated, timeout: step.truncated, qpos: &qpos, qvel: &qvel });
+            observer.advance(1);
+            if step.done() || rows.len() == size {
+                break;
+            }
+            obs = next;
+        }
+    }
+    rows.close_last_episode();
+    Ok(rows)
+}
+
+/// Uniform actions in the box.
+fn random_policy(low: Vec<f32>, high: Vec<f32>) -> impl FnMut(&[f32], &mut SplitMix64) -> Result<Vec<f32>, CollectError> {
+    move |_, rng| Ok(low.iter().zip(&high).map(|(l, h)| l + (h - l) * uniform_open0(rng)).collect())
+}
+
+/// Where a SAC collection run is, saved at episode ends.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Progress {
+    online: OnlineState,
+    sac_steps: [usize; 3],
+    sac_updates: usize,
+    buffer_head: usize,
+    /// The medium policy's rows, once made.
+    medium_done: bool,
+    /// The return the medium policy reached.
+    medium_return: Option<f64>,
+}
+
+fn rows_to_tensors(rows: &D4rlRows, prefix: &str, dev: &Device, out: &mut HashMap<String, Tensor>) -> candle_core::Result<()> {
+    let b = |v: &[bool]| v.iter().map(|&x| u8::from(x)).collect::<Vec<u8>>();
+    out.insert(format!("{prefix}.observations"), Tensor::from_slice(&rows.observations, rows.observations.len(), dev)?);
+    out.insert(format!("{prefix}.actions"), Tensor::from_slice(&rows.actions, rows.actions.len(), dev)?);
+    out.insert(format!("{prefix}.rewards"), Tensor::from_slice(&rows.rewards, rows.rewards.len(), dev)?);
+    out.insert(format!("{prefix}.next_observations"), Tensor::from_slice(&rows.next_observations, rows.next_observations.len(), dev)?);
+    out.insert(format!("{prefix}.terminals"), Tensor::from_vec(b(&rows.terminals), rows.terminals.len(), dev)?);
+    out.insert(format!("{prefix}.timeouts"), Tensor::from_vec(b(&rows.timeouts), rows.timeouts.len(), dev)?);
+    out.insert(format!("{prefix}.qpos"), Tensor::from_slice(&rows.qpos, rows.qpos.len(), dev)?);
+    out.insert(format!("{prefix}.qvel"), Tensor::from_slice(&rows.qvel, rows.qvel.len(), dev)?);
+    Ok(())
+}
+
+fn rows_from_tensors(t: &HashMap<String, Tensor>, prefix: &str, like: &D4rlRows) -> candle_core::Result<D4rlRows> {
+    let get = |k: &str| t.get(&format!("{prefix}.{k}")).cloned().ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {prefix}.{k}")));
+    let f32s = |k: &str| get(k)?.to_vec1::<f32>();
+    let f64s = |k: &str| get(k)?.to_dtype(DType::F64)?.to_vec1::<f64>();
+    let bools = |k: &str| Ok::<_, candle_core::Error>(get(k)?.to_vec1::<u8>()?.into_iter().map(|x| x != 0).collect());
+    Ok(D4rlRows {
+        observations: f32s("observations")?,
+        actions: f32s("actions")?,
+        rewards: f32s("rewards")?,
+        next_observations: f32s("next_observations")?,
+        terminals: bools("terminals")?,
+        timeouts: bools("timeouts")?,
+        qpos: f64s("qpos")?,
+        qvel: f64s("qvel")?,
+        ..D4rlRows::new(like.obs_dim, like.act_dim, like.nq, like.nv)
+    })
+}
+
+/// Episodes between checkpoints.
+const CHECKPOINT_EVERY: usize = 10;
+
+/// Runs the command; returns the rows written.
+pub fn run(args: &CollectArgs) -> Result<usize, CollectError> {
+    if args.size == 0 {
+        return Err(CollectError::Invalid("--size must be at least 1".into()));
+    }
+    if !(args.medium_fraction > 0.0 && args.medium_fraction < 1.0) {
+        return Err(CollectError::Invalid(format!("--medium-fraction {} must be in (0, 1)", args.medium_fraction)));
+    }
+    let mut cfg = ModelConfig::default_preset();
+    // Online SAC's own learning rates (Haarnoja et al.): the offline preset's slower actor rate
+    // is MOPO's choice for model data.
+    (cfg.sac.actor_lr, cfg.sac.alpha_lr) = (3e-4, 3e-4);
+    if let Some(path) = &args.config {
+        cfg = cfg.with_file(path)?;
+    }
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", cfg.threads.to_string());
+    }
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| WriteD4rlError::Write(crate::output::WriteError { path: dir.into(), source }))?;
+    }
+    let mut env = emo_env::make(&args.env)?;
+    let mut data_env = emo_env::make(&args.env)?;
+    let metrics = crate::model_command::beside(&args.out, ".metrics.jsonl");
+    let mut console = Console::new(&metrics, args.quiet, args.resume).map_err(|e| CollectError::Invalid(format!("cannot create {}: {e}", metrics.display())))?;
+    let (low, high) = env.action_bounds();
+    let (low, high): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
+    let data_seed = args.seed.wrapping_add(1 << 40);
+    let mut rng = SplitMix64::new(args.seed ^ 0x00c0_11ec7);
+
+    let rows = if args.kind == Kind::Random {
+        generate(data_env.as_mut(), args.size, data_seed, &mut random_policy(low, high), &mut rng, &mut console)?
+    } else {
+        collect_with_sac(args, &cfg, env.as_mut(), data_env.as_mut(), &low, &high, data_seed, &mut console)?
+    };
+    write_d4rl(&rows, &args.out)?;
+    let episodes = rows.terminals.iter().zip(&rows.timeouts).filter(|(t, o)| **t || **o).count();
+    let mean_reward = rows.rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / rows.len().max(1) as f64;
+    println!("wrote {} ({} rows, {episodes} episodes, mean reward {mean_reward:.3})", args.out.display(), rows.len());
+    Ok(rows.len())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn collect_with_sac(
+    args: &CollectArgs,
+    cfg: &ModelConfig,
+    env: &mut dyn Env,
+    data_env: &mut dyn Env,
+    low: &[f32],
+    high: &[f32],
+    data_seed: u64,
+    console: &mut Console,
+) -> Result<D4rlRows, CollectError> {
+    let dev = Device::Cpu;
+    let task = task_of(env.name(), env.obs_dim(), env.act_dim());
+    let threshold = match (task, args.kind.needs_medium()) {
+        (Some(t), true) => Some(args.medium_fraction * reference_returns(t).1),
+        (None, true) => return Err(CollectError::Invalid(format!("{}: medium data needs a D4RL task's expert return", env.name()))),
+        _ => None,
+    };
+    let online_cfg = OnlineConfig::for_env(env.name(), args.train_steps);
+    let mut eval_env = emo_env::make(&args.env)?;
+    let mut sac = Sac::new(env.obs_dim(), low, high, &cfg.sac, &mut SplitMix64::new(args.seed))?;
+    let (nq, nv) = env.state_dims();
+    let empty = D4rlRows::new(env.obs_dim(), env.act_dim(), nq, nv);
+    let mut buffer = ReplayBuffer::new(env.obs_dim(), env.act_dim(), online_cfg.buffer_size);
+    let mut replay_rows = (args.kind == Kind::MediumReplay).then(|| empty.clone());
+    let mut medium_rows: Option<D4rlRows> = None;
+    let mut progress = Progress { online: OnlineState { rng: args.seed, ..OnlineState::default() }, sac_steps: [0; 3], sac_updates: 0, buffer_head: 0, medium_done: false, medium_return: None };
+    let identity = format!("collect {} {:?} size {} seed {} steps {} fraction {}\n{}", args.env, args.kind, args.size, args.seed, args.train_steps, args.medium_fraction, toml::to_string(&cfg.sac).unwrap_or_default());
+    let mut checkpoint = Checkpointer::new(&args.out, &identity, "");
+    if args.resume {
+        if let Some((saved, tensors)) = checkpoint.load_tensors::<Progress>(&dev)? {
+            sac.restore(&tensors, saved.sac_steps, saved.sac_updates)?;
+            let get = |k: &str| tensors.get(k).ok_or_else(|| TrainError::Checkpoint(format!("checkpoint lacks {k}"))).and_then(|t| Ok(t.to_vec1::<f32>()?));
+            let arrays = [get("buffer.obs")?, get("buffer.act")?, get("buffer.reward")?, get("buffer.next_obs")?, get("buffer.done")?];
+            buffer = ReplayBuffer::from_arrays(env.obs_dim(), env.act_dim(), online_cfg.buffer_size, saved.buffer_head, arrays)
+                .ok_or_else(|| TrainError::Checkpoint("the checkpoint's replay buffer has the wrong size".into()))?;
+            if replay_rows.is_some() {
+                replay_rows = Some(rows_from_tensors(&tensors, "replay", &empty)?);
+            }
+            if saved.medium_done && args.kind == Kind::MediumExpert {
+                medium_rows = Some(rows_from_tensors(&tensors, "medium", &empty)?);
+            }
+            console.message(&format!("resumed at step {} (episode {})", saved.online.step, saved.online.episode));
+            progress = saved;
+        }
+    }
+    let medium_size = if args.kind == Kind::MediumExpert { args.size / 2 } else { args.size };
+    let mut episodes_since = 0usize;
+    let mut state = progress.online.clone();
+    let mut stop_reason: Option<String> = None;
+    let train = state.step < online_cfg.steps && !(progress.medium_done && args.kind != Kind::MediumExpert);
+    {
+        let mut hook = |s: &OnlineState, sac: &Sac, buf: &ReplayBuffer, recorded: Option<&D4rlRows>, event: Event| -> Result<Control, OnlineError> {
+            match event {
+                Event::Evaluated => {
+                    let reached = match (threshold, s.curve.last()) {
+                        (Some(t), Some(p)) if !progress.medium_done => p.return_mean >= t,
+                        _ => false,
+                    };
+                    if reached {
+                        let ret = s.curve.last().map(|p| p.return_mean);
+                        progress.medium_done = true;
+                        progress.medium_return = ret;
+                        stop_reason = Some(format!("medium policy at step {}: return {:.1}", s.step, ret.unwrap_or_default()));
+                        if args.kind == Kind::MediumExpert {
+                            let mut policy = |o: &[f32], r: &mut SplitMix64| Ok(sac.actor.act(o, 1, true, r)?);
+                            let mut rng = SplitMix64::new(data_seed);
+                            medium_rows = Some(generate(data_env, medium_size, data_seed, &mut policy, &mut rng, &mut crate::model::train::Quiet).map_err(|e| OnlineError::Hook(e.to_string()))?);
+                            return Ok(Control::Continue);
+                        }
+                        return Ok(Control::Stop);
+                    }
+                    Ok(Control::Continue)
+                }
+                Event::EpisodeEnd => {
+                    episodes_since += 1;
+                    if episodes_since >= CHECKPOINT_EVERY {
+                        episodes_since = 0;
+                        let mut tensors = HashMap::new();
+                        let mut save = || -> Result<(), TrainError> {
+                            for (k, t) in sac.named_tensors() {
+                                tensors.insert(k, t);
+                            }
+                            let (head, arrays) = buf.arrays();
+                            for (name, a) in ["obs", "act", "reward", "next_obs", "done"].iter().zip(arrays) {
+                                tensors.insert(format!("buffer.{name}"), Tensor::from_slice(a, a.len(), &dev)?);
+                            }
+                            if let Some(r) = recorded {
+                                rows_to_tensors(r, "replay", &dev, &mut tensors)?;
+                            }
+                            if let Some(r) = &medium_rows {
+                                rows_to_tensors(r, "medium", &dev, &mut tensors)?;
+                            }
+                            let p = Progress { online: s.clone(), sac_steps: sac.optimiser_steps(), sac_updates: sac.updates, buffer_head: head, ..progress.clone() };
+                            checkpoint.save_tensors(&tensors, &p)
+                        };
+                        save().map_err(|e| OnlineError::Hook(e.to_string()))?;
+                    }
+                    Ok(Control::Continue)
+                }
+            }
+        };
+        if train {
+            train_online(env, eval_env.as_mut(), &mut sac, &mut buffer, &online_cfg, args.seed, &mut state, console, replay_rows.as_mut(), &mut hook)?;
+        }
+    }
+    if let Some(reason) = &stop_reason {
+        console.message(reason);
+    }
+    if threshold.is_some() && !progress.medium_done {
+        console.message(&format!(
+            "warning: SAC did not reach {:.0} (medium) in {} steps; the final policy (last evaluation {:.1}) stands in for it",
+            threshold.unwrap_or_default(),
+            args.train_steps,
+            state.curve.last().map(|p| p.return_mean).unwrap_or(f64::NAN)
+        ));
+    }
+    crate::curve::write_csv(&state.curve, &crate::model_command::beside(&args.out, ".sac-curve.csv")).map_err(|e| CollectError::Invalid(e.to_string()))?;
+    let mut policy = |o: &[f32], r: &mut SplitMix64| Ok(sac.actor.act(o, 1, true, r)?);
+    let rows = match args.kind {
+        Kind::Random => return Err(CollectError::Invalid("random data is made without SAC".into())),
+        Kind::MediumReplay => replay_rows.unwrap_or(empty).truncated(args.size),
+        Kind::Medium => generate(data_env, args.size, data_seed, &mut policy, &mut SplitMix64::new(data_seed), console)?,
+        Kind::Expert => generate(data_env, args.size, data_seed, &mut policy, &mut SplitMix64::new(data_seed), console)?,
+        Kind::MediumExpert => {
+            let mut rows = match medium_rows {
+                Some(m) => m,
+                None => generate(data_env, medium_size, data_seed, &mut policy, &mut SplitMix64::new(data_seed), console)?,
+            };
+            let expert_seed = data_seed.wrapping_add(1 << 20);
+            rows.extend(&generate(data_env, args.size - medium_size, expert_seed, &mut policy, &mut SplitMix64::new(expert_seed), console)?);
+            rows
+        }
+    };
+    checkpoint.remove();
+    Ok(rows)
+}
