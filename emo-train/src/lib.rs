@@ -13,5 +13,7 @@ pub mod model;
 pub mod model_command;
 pub mod observer;
 pub mod output;
+pub mod pipeline;
+pub mod policy;
 pub mod sac;
 pub mod score;

@@ -1,8 +1,9 @@
 //! `emo-train`: the command-line front of the trainer.
 //!
-//! `model` trains an EMO dynamics model; `inspect` shows a `.emo` file; `random-model` writes an
-//! untrained one for trying bindings. The policy, evaluation and pipeline commands come with
-//! their issues.
+//! `pipeline` does the whole job (model, policy, evaluation, report); `model` and `policy` are
+//! its two training stages on their own; `collect` makes D4RL-style datasets; `eval`,
+//! `calibrate`, `dataset-info` and `inspect` look at what was made; `random-model` writes an
+//! untrained file for trying bindings.
 
 use emo_train::inspect;
 use emo_train::model_command::{self, ModelArgs};
@@ -51,6 +52,71 @@ enum Command {
         /// Continue a killed run from its checkpoint (same config and dataset).
         #[arg(long)]
         resume: bool,
+    },
+    /// Learn a SAC policy in the file's pessimistic MDP (algorithm 5) and write the file again
+    /// with the policy in it.
+    Policy {
+        /// The .emo model.
+        #[arg(long)]
+        model: PathBuf,
+        /// The dataset it was trained on (rollout start states).
+        #[arg(long)]
+        dataset: PathBuf,
+        /// The environment to evaluate in: HalfCheetah-v4, Hopper-v4, Walker2d-v4, Pendulum-v1.
+        #[arg(long)]
+        env: String,
+        /// The agent file to write (model + policy).
+        #[arg(long)]
+        out: PathBuf,
+        /// A shipped preset (default: the one named in the dataset's file name).
+        #[arg(long)]
+        preset: Option<String>,
+        /// A TOML file of config values, layered over the preset.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Overrides the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Overrides the file's lambda.
+        #[arg(long)]
+        lambda: Option<f32>,
+        /// Continue a killed run from its checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Dataset in, evaluated agent out: model, policy, evaluation in the real environment, and a
+    /// report (JSON and Markdown), for one of the paper's methods or the MOPO baseline.
+    Pipeline {
+        /// The dataset.
+        #[arg(long)]
+        dataset: PathBuf,
+        /// The environment to evaluate in.
+        #[arg(long)]
+        env: String,
+        /// The output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// emo, nll (lambda 0), nll-penalty, emo-informed (algorithm 4), mopo (ensemble).
+        #[arg(long, value_enum, default_value_t = emo_train::pipeline::Method::Emo)]
+        method: emo_train::pipeline::Method,
+        /// A shipped preset (default: the one named in the dataset's file name).
+        #[arg(long)]
+        preset: Option<String>,
+        /// A TOML file of config values, layered over the preset.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Overrides the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Continue a killed run: finished stages are kept, a running one resumes.
+        #[arg(long)]
+        resume: bool,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Run the file's deterministic policy in the real simulator; print and save mean and std
     /// of the return and of the D4RL normalised score.
@@ -164,6 +230,14 @@ fn main() -> ExitCode {
         Command::Model { dataset, config, preset, out, seed, drop_nonfinite, quiet, resume } => {
             let args = ModelArgs { dataset, config, preset, out, seed, drop_nonfinite, quiet, resume };
             model_command::run(&args).map_err(|e| e.to_string())
+        }
+        Command::Policy { model, dataset, env, out, preset, config, seed, lambda, resume, quiet } => {
+            let args = emo_train::policy::command::PolicyArgs { model, dataset, env, out, preset, config, seed, lambda, resume, quiet };
+            emo_train::policy::command::run(&args).map(|_| ()).map_err(|e| e.to_string())
+        }
+        Command::Pipeline { dataset, env, out, method, preset, config, seed, resume, quiet } => {
+            let args = emo_train::pipeline::PipelineArgs { dataset, env, out, method, preset, config, seed, resume, quiet };
+            emo_train::pipeline::run(&args).map(|_| ()).map_err(|e| e.to_string())
         }
         Command::Eval { agent, env, episodes, seed, out } => {
             emo_train::eval::run(&agent, &env, episodes, seed, out.as_deref()).map(|_| ()).map_err(|e| e.to_string())

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use crate::config::{ConfigError, ModelConfig, PRESETS};
 use crate::dataset::{Dataset, DatasetError, LoadOptions};
 use crate::model::checkpoint::Checkpointer;
-use crate::model::train::{train_with_checkpoints, Observer};
+use crate::model::train::{train_with_checkpoints, Observer, TrainOutput};
 use crate::model::TrainError;
 use crate::observer::Console;
 use crate::output::{write_atomic, WriteError};
@@ -88,6 +88,19 @@ pub fn beside(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}{suffix}"))
 }
 
+/// Trains (resuming from a checkpoint when asked) and writes the model, the warm-up model and
+/// the report beside `out`; removes the checkpoint once everything is written.
+pub fn train_and_write(ds: &Dataset, cfg: &ModelConfig, out: &Path, resume: bool, observer: &mut dyn Observer) -> Result<TrainOutput, ModelCommandError> {
+    let mut checkpoint = Checkpointer::new(out, &cfg.to_toml(), &ds.sha256);
+    let trained = train_with_checkpoints(ds, cfg, observer, Some(&mut checkpoint), resume)?;
+    write_atomic(&beside(out, ".warm-up.emo"), &trained.warm_up_model)?;
+    write_atomic(out, &trained.model)?;
+    let report = serde_json::to_string_pretty(&trained.report).unwrap_or_default();
+    write_atomic(&beside(out, ".report.json"), report.as_bytes())?;
+    checkpoint.remove();
+    Ok(trained)
+}
+
 /// Runs the command.
 pub fn run(args: &ModelArgs) -> Result<(), ModelCommandError> {
     let cfg = resolve_config(args)?;
@@ -107,13 +120,7 @@ pub fn run(args: &ModelArgs) -> Result<(), ModelCommandError> {
         console.message(&format!("warning: {w}"));
     }
     write_atomic(&beside(&args.out, ".config.toml"), cfg.to_toml().as_bytes())?;
-    let mut checkpoint = Checkpointer::new(&args.out, &cfg.to_toml(), &ds.sha256);
-    let out = train_with_checkpoints(&ds, &cfg, &mut console, Some(&mut checkpoint), args.resume)?;
-    write_atomic(&beside(&args.out, ".warm-up.emo"), &out.warm_up_model)?;
-    write_atomic(&args.out, &out.model)?;
-    let report = serde_json::to_string_pretty(&out.report).unwrap_or_default();
-    write_atomic(&beside(&args.out, ".report.json"), report.as_bytes())?;
-    checkpoint.remove();
+    let out = train_and_write(&ds, &cfg, &args.out, args.resume, &mut console)?;
     drop(console);
     let r = &out.report;
     println!("parameters: {}", r.parameter_count);

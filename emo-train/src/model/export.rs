@@ -71,7 +71,7 @@ fn tensor_bytes(t: &candle_core::Tensor) -> candle_core::Result<Vec<u8>> {
 }
 
 /// The owned bytes of one dense layer.
-struct LayerBytes {
+pub(crate) struct LayerBytes {
     fan_in: u32,
     fan_out: u32,
     w: Vec<u8>,
@@ -79,12 +79,12 @@ struct LayerBytes {
 }
 
 impl LayerBytes {
-    fn of(l: &Dense) -> candle_core::Result<Self> {
+    pub(crate) fn of(l: &Dense) -> candle_core::Result<Self> {
         let (fan_in, fan_out) = l.w.as_tensor().dims2()?;
         Ok(LayerBytes { fan_in: fan_in as u32, fan_out: fan_out as u32, w: tensor_bytes(l.w.as_tensor())?, b: tensor_bytes(l.b.as_tensor())? })
     }
 
-    fn layer(&self) -> Layer<'_> {
+    pub(crate) fn layer(&self) -> Layer<'_> {
         Layer { fan_in: self.fan_in, fan_out: self.fan_out, weight: F32s::from_le_bytes(&self.w), bias: F32s::from_le_bytes(&self.b) }
     }
 }

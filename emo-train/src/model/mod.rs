@@ -14,6 +14,7 @@ pub mod adam;
 pub mod checkpoint;
 pub mod data;
 pub mod diagnostics;
+pub mod ensemble;
 pub mod export;
 pub mod loss;
 pub mod network;

@@ -120,6 +120,29 @@ impl GaussianNet {
         })
     }
 
+    /// The network of a `.emo` file's dynamics (for batched rollouts in candle, and for
+    /// algorithm 4, which goes on training a warm-up model). `learn_log_var_min` is off: a
+    /// loaded model's bounds stay as the file has them unless a caller turns it on.
+    pub fn from_file(d: &emo_core::format::Dynamics<'_>, dev: &Device) -> candle_core::Result<Self> {
+        if d.activation != emo_core::format::Activation::Swish {
+            return Err(candle_core::Error::Msg(format!("dynamics activation {:?}: the trainer's network is swish", d.activation)));
+        }
+        let v = |x: &emo_core::format::F32s<'_>| x.iter().collect::<Vec<f32>>();
+        let layer = |l: &emo_core::format::Layer<'_>| Dense::from_values(&v(&l.weight), &v(&l.bias), l.fan_in as usize, l.fan_out as usize, dev);
+        let n_in = d.input_norm.mean.len();
+        let n_out = d.log_var_max.len();
+        Ok(GaussianNet {
+            trunk: d.trunk.iter().map(layer).collect::<candle_core::Result<_>>()?,
+            mean_head: layer(&d.mean_head)?,
+            log_var_head: layer(&d.log_var_head)?,
+            log_var_min: Var::from_tensor(&Tensor::from_vec(v(&d.log_var_min), (1, n_out), dev)?)?,
+            log_var_max: Tensor::from_vec(v(&d.log_var_max), (1, n_out), dev)?,
+            input_mean: Tensor::from_vec(v(&d.input_norm.mean), (1, n_in), dev)?,
+            input_std: Tensor::from_vec(v(&d.input_norm.std), (1, n_in), dev)?,
+            learn_log_var_min: false,
+        })
+    }
+
     /// The last hidden activation for raw inputs `x`, `[B, in]`.
     pub fn hidden(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let mut h = x.broadcast_sub(&self.input_mean)?.broadcast_div(&self.input_std)?;

@@ -20,7 +20,7 @@ use super::data::{sample_rows, TrainingData};
 use super::export::rules;
 use super::loss;
 use super::network::GaussianNet;
-use super::rollouts::{rollouts, sample_pool, RolloutPool, UniformPolicy};
+use super::rollouts::{rollouts, sample_pool, ExplorationPolicy, RolloutPool, UniformPolicy};
 use super::train::Observer;
 use super::warm_up::{data_loss, holdout_metrics, mean_u, predict_rows, HoldoutMetrics};
 use super::TrainError;
@@ -58,6 +58,86 @@ pub fn rollout_entropy(net: &GaussianNet, x: &Tensor, gradient: EntropyGradient)
     loss::entropy(&net.log_var(&h)?)
 }
 
+/// The state of phase 2 between steps: the optimiser, the current rollout pool, the report.
+/// [`regularise`] runs all K2 steps with the uniform `pi_e`; algorithm 4 (`emo-informed`)
+/// calls [`Regulariser::step`] in blocks of K3 with the current policy as `pi_e`.
+#[derive(Debug)]
+pub struct Regulariser {
+    adam: Adam,
+    pool: RolloutPool,
+    /// What has been done so far.
+    pub report: RegulariseReport,
+}
+
+impl Regulariser {
+    /// A fresh optimiser over `net`'s variables.
+    pub fn new(net: &GaussianNet, cfg: &ModelConfig) -> Result<Regulariser, TrainError> {
+        Ok(Regulariser {
+            adam: Adam::new(net.vars(), cfg.regularise.lr)?,
+            pool: RolloutPool::default(),
+            report: RegulariseReport { iterations: 0, refreshes: 0, last_l1: 0.0, last_l2: 0.0, holdout_mse: 0.0 },
+        })
+    }
+
+    /// The optimiser (for a checkpoint).
+    pub fn adam(&self) -> &Adam {
+        &self.adam
+    }
+
+    /// The optimiser (to restore a checkpoint).
+    pub fn adam_mut(&mut self) -> &mut Adam {
+        &mut self.adam
+    }
+
+    /// Step `it` of phase 2: regenerates the pool with `policy` when `it` is a refresh point,
+    /// then one gradient step of `L1 + alpha L2`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        it: usize,
+        net: &GaussianNet,
+        data: &TrainingData,
+        cfg: &ModelConfig,
+        policy: &mut dyn ExplorationPolicy,
+        rng: &mut SplitMix64,
+        observer: &mut dyn Observer,
+    ) -> Result<(), TrainError> {
+        let r = &cfg.regularise;
+        let rules = rules(cfg);
+        let in_dim = data.in_dim();
+        let dev = net.input_mean.device().clone();
+        if it % r.refresh_every == 0 || self.pool.rows == 0 {
+            self.pool = rollouts(net, data, r.rollout_starts, r.horizon, policy, rules.termination, rng)?;
+            self.report.refreshes += 1;
+            if self.pool.rows == 0 {
+                return Err(TrainError::Diverged(format!("step {it}: every rollout terminated at once")));
+            }
+        }
+        let rows = sample_rows(&data.train, r.batch_size, rng);
+        let (data_total, l1) = data_loss(net, data, &rows, cfg)?;
+        let xp = Tensor::from_slice(&sample_pool(&self.pool, in_dim, r.rollout_batch_size, rng), (r.rollout_batch_size, in_dim), &dev)?;
+        let l2 = rollout_entropy(net, &xp, r.entropy_gradient)?;
+        let total = (data_total + (&l2 * f64::from(r.alpha))?)?;
+        self.adam.backward_step(&total)?;
+        self.report.iterations += 1;
+        if (it + 1) % r.log_every == 0 || it + 1 == r.iterations {
+            let (l1, l2) = (l1.to_scalar::<f32>()?, l2.to_scalar::<f32>()?);
+            if !(l1.is_finite() && l2.is_finite()) {
+                return Err(TrainError::Diverged(format!("regularise step {}: L1 {l1}, L2 {l2}", it + 1)));
+            }
+            let HoldoutMetrics { mse, nll, mean_u: u_data } = holdout_metrics(net, data, rules.penalty.kind)?;
+            let u_pool = mean_uncertainty(net, &sample_pool(&self.pool, in_dim, 1000, rng), in_dim, rules.penalty.kind)?;
+            (self.report.last_l1, self.report.last_l2, self.report.holdout_mse) = (l1, l2, mse);
+            observer.record(&serde_json::json!({
+                "phase": "regularise", "step": it + 1, "l1": l1, "l2": l2, "holdout_mse": mse, "holdout_nll": nll,
+                "mean_u_data": u_data, "mean_u_rollouts": u_pool, "pool_rows": self.pool.rows,
+            }));
+        }
+        observer.advance(1);
+        Ok(())
+    }
+}
+
 /// Runs phase 2 on `net`.
 pub fn regularise(
     net: &GaussianNet,
@@ -69,20 +149,15 @@ pub fn regularise(
     resume: Option<&Restored>,
 ) -> Result<RegulariseReport, TrainError> {
     let r = &cfg.regularise;
-    let rules = rules(cfg);
     let mut policy = UniformPolicy::unit_box(data.act_dim);
-    let mut adam = Adam::new(net.vars(), r.lr)?;
-    let mut pool = RolloutPool::default();
-    let mut report = RegulariseReport { iterations: 0, refreshes: 0, last_l1: 0.0, last_l2: 0.0, holdout_mse: 0.0 };
+    let mut reg = Regulariser::new(net, cfg)?;
     let mut checkpoint = checkpoint;
-    let dev = net.input_mean.device().clone();
-    let in_dim = data.in_dim();
     observer.phase("regularise (steps)", r.iterations as u64);
     let mut first = 0;
     if let Some(restored) = resume {
         if let Saved::Regularise { step, refreshes, rng: state, adam_t, .. } = &restored.saved {
-            restored.apply(net, &mut adam, *adam_t)?;
-            (first, report.refreshes, report.iterations) = (*step, *refreshes, *step);
+            restored.apply(net, &mut reg.adam, *adam_t)?;
+            (first, reg.report.refreshes, reg.report.iterations) = (*step, *refreshes, *step);
             *rng = SplitMix64::new(*state);
             observer.advance(first as u64);
             observer.message(&format!("resumed the regularisation at step {first}"));
@@ -97,40 +172,15 @@ pub fn regularise(
                         warm_up: (*warm_up).clone(),
                         warm_up_diagnostics: (*warm_up_diagnostics).clone(),
                         step: it,
-                        refreshes: report.refreshes,
+                        refreshes: reg.report.refreshes,
                         rng: rng.state(),
-                        adam_t: adam.t,
+                        adam_t: reg.adam.t,
                     };
-                    c.save(net, &adam, &[], saved)?;
+                    c.save(net, &reg.adam, &[], saved)?;
                 }
             }
-            pool = rollouts(net, data, r.rollout_starts, r.horizon, &mut policy, rules.termination, rng)?;
-            report.refreshes += 1;
-            if pool.rows == 0 {
-                return Err(TrainError::Diverged(format!("step {it}: every rollout terminated at once")));
-            }
         }
-        let rows = sample_rows(&data.train, r.batch_size, rng);
-        let (data_total, l1) = data_loss(net, data, &rows, cfg)?;
-        let xp = Tensor::from_slice(&sample_pool(&pool, in_dim, r.rollout_batch_size, rng), (r.rollout_batch_size, in_dim), &dev)?;
-        let l2 = rollout_entropy(net, &xp, r.entropy_gradient)?;
-        let total = (data_total + (&l2 * f64::from(r.alpha))?)?;
-        adam.backward_step(&total)?;
-        report.iterations = it + 1;
-        if (it + 1) % r.log_every == 0 || it + 1 == r.iterations {
-            let (l1, l2) = (l1.to_scalar::<f32>()?, l2.to_scalar::<f32>()?);
-            if !(l1.is_finite() && l2.is_finite()) {
-                return Err(TrainError::Diverged(format!("regularise step {}: L1 {l1}, L2 {l2}", it + 1)));
-            }
-            let HoldoutMetrics { mse, nll, mean_u: u_data } = holdout_metrics(net, data, rules.penalty.kind)?;
-            let u_pool = mean_uncertainty(net, &sample_pool(&pool, in_dim, 1000, rng), in_dim, rules.penalty.kind)?;
-            (report.last_l1, report.last_l2, report.holdout_mse) = (l1, l2, mse);
-            observer.record(&serde_json::json!({
-                "phase": "regularise", "step": it + 1, "l1": l1, "l2": l2, "holdout_mse": mse, "holdout_nll": nll,
-                "mean_u_data": u_data, "mean_u_rollouts": u_pool, "pool_rows": pool.rows,
-            }));
-        }
-        observer.advance(1);
+        reg.step(it, net, data, cfg, &mut policy, rng, observer)?;
     }
-    Ok(report)
+    Ok(reg.report)
 }

@@ -17,7 +17,7 @@ use super::network::GaussianNet;
 /// `pi_e`: actions for a batch of states.
 pub trait ExplorationPolicy {
     /// Writes one action per state (`states` row-major, `obs_dim` wide) into `actions`.
-    fn actions(&mut self, states: &[f32], obs_dim: usize, actions: &mut [f32], rng: &mut SplitMix64);
+    fn actions(&mut self, states: &[f32], obs_dim: usize, actions: &mut [f32], rng: &mut SplitMix64) -> candle_core::Result<()>;
 }
 
 /// The paper's default `pi_e`: uniform in the action box.
@@ -37,12 +37,22 @@ impl UniformPolicy {
 }
 
 impl ExplorationPolicy for UniformPolicy {
-    fn actions(&mut self, _states: &[f32], _obs_dim: usize, actions: &mut [f32], rng: &mut SplitMix64) {
+    fn actions(&mut self, _states: &[f32], _obs_dim: usize, actions: &mut [f32], rng: &mut SplitMix64) -> candle_core::Result<()> {
         let a = self.low.len();
         for (k, x) in actions.iter_mut().enumerate() {
             let (lo, hi) = (self.low[k % a], self.high[k % a]);
             *x = lo + (hi - lo) * uniform_open0(rng);
         }
+        Ok(())
+    }
+}
+
+/// Algorithm 4's `pi_e`: the current SAC policy's stochastic actions.
+impl ExplorationPolicy for crate::sac::actor::Actor {
+    fn actions(&mut self, states: &[f32], obs_dim: usize, actions: &mut [f32], rng: &mut SplitMix64) -> candle_core::Result<()> {
+        let n = states.len() / obs_dim.max(1);
+        actions.copy_from_slice(&self.act(states, n, true, rng)?);
+        Ok(())
     }
 }
 
@@ -77,7 +87,7 @@ pub fn rollouts(
             break;
         }
         let mut actions = vec![0.0f32; n * a];
-        policy.actions(&states, d, &mut actions, rng);
+        policy.actions(&states, d, &mut actions, rng)?;
         let mut x = Vec::with_capacity(n * (d + a));
         for i in 0..n {
             x.extend_from_slice(&states[i * d..(i + 1) * d]);

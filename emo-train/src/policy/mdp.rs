@@ -1,0 +1,205 @@
+//! The pessimistic MDP of algorithm 3, batched, for policy learning.
+//!
+//! The networks run in candle on whole batches (b = 50,000 start states); what a predicted
+//! step *means* — `u(s, a)`, the reward, `r - lambda u`, termination — is computed per row by
+//! `emo_core::pessimistic_mdp`, the one definition the deployed model uses too (tested equal to
+//! `emo_core::Model::predict` in `tests/policy.rs`).
+//!
+//! Two models: [`EmoMdp`], the paper's single Gaussian network, and [`EnsembleMdp`], the MOPO
+//! baseline (a random elite's mean as the next state, `u = max_k u_k` over the elites).
+
+use candle_core::{Device, Tensor};
+use emo_core::format::Rules;
+use emo_core::pessimistic_mdp::{penalised_reward, reward, terminated, uncertainty, Step};
+use emo_core::rng::{standard_normal, Rng};
+use emo_core::SplitMix64;
+
+use crate::model::network::GaussianNet;
+
+/// Rows per forward pass: bounds the activations' memory (about 200 floats a row per layer).
+const CHUNK: usize = 10_000;
+
+/// One batch of steps.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct Transitions {
+    /// `s'`, row-major.
+    pub next_obs: Vec<f32>,
+    /// `r(s, a) - lambda u(s, a)`: what SAC learns from.
+    pub penalised_reward: Vec<f32>,
+    /// `r(s, a)`.
+    pub reward: Vec<f32>,
+    /// `u(s, a)`.
+    pub uncertainty: Vec<f32>,
+    /// The termination rule on `s'`.
+    pub done: Vec<bool>,
+    /// Every value of the row is finite (rows that are not are dropped by the rollouts).
+    pub finite: Vec<bool>,
+}
+
+impl Transitions {
+    fn push(&mut self, next: &[f32], step: Step) {
+        let finite = next.iter().all(|v| v.is_finite()) && step.penalised_reward.is_finite();
+        self.next_obs.extend_from_slice(next);
+        self.penalised_reward.push(step.penalised_reward);
+        self.reward.push(step.reward);
+        self.uncertainty.push(step.uncertainty);
+        self.done.push(step.done || !finite);
+        self.finite.push(finite);
+    }
+}
+
+/// A learned MDP that steps batches.
+pub trait LearnedMdp {
+    /// State dimension.
+    fn obs_dim(&self) -> usize;
+    /// Action dimension.
+    fn act_dim(&self) -> usize;
+    /// One step for each row of `obs`/`act` (row-major).
+    fn step(&self, obs: &[f32], act: &[f32], rng: &mut SplitMix64) -> candle_core::Result<Transitions>;
+    /// Weights and biases of the model(s).
+    fn parameter_count(&self) -> usize;
+    /// The rules of the MDP.
+    fn rules(&self) -> &Rules;
+}
+
+/// Mean and log-variance rows of `net` for `[s, a]`, in chunks.
+fn gaussian_rows(net: &GaussianNet, obs: &[f32], act: &[f32], d: usize, a: usize, dev: &Device) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
+    let n = obs.len() / d;
+    let (mut means, mut log_vars) = (Vec::with_capacity(n * (d + 1)), Vec::with_capacity(n * (d + 1)));
+    for start in (0..n).step_by(CHUNK) {
+        let end = (start + CHUNK).min(n);
+        let mut x = Vec::with_capacity((end - start) * (d + a));
+        for i in start..end {
+            x.extend_from_slice(&obs[i * d..(i + 1) * d]);
+            x.extend_from_slice(&act[i * a..(i + 1) * a]);
+        }
+        let (mean, lv) = net.forward(&Tensor::from_vec(x, (end - start, d + a), dev)?)?;
+        means.extend(mean.flatten_all()?.to_vec1::<f32>()?);
+        log_vars.extend(lv.flatten_all()?.to_vec1::<f32>()?);
+    }
+    Ok((means, log_vars))
+}
+
+/// The EMO model: one Gaussian network and the file's rules.
+#[derive(Debug, Clone)]
+pub struct EmoMdp {
+    /// The network (a clone shares its variables: algorithm 4 trains it in place).
+    pub net: GaussianNet,
+    /// The rules, lambda included.
+    pub rules: Rules,
+    /// Sample the next state from the Gaussian instead of taking the mean.
+    pub stochastic: bool,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+impl EmoMdp {
+    /// The MDP of a network with `rules`.
+    pub fn new(net: GaussianNet, rules: Rules, obs_dim: usize, act_dim: usize, stochastic: bool) -> EmoMdp {
+        EmoMdp { net, rules, stochastic, obs_dim, act_dim }
+    }
+
+    /// The MDP of a `.emo` file's dynamics and rules.
+    pub fn from_file(file: &emo_core::format::EmoFile<'_>, stochastic: bool) -> candle_core::Result<EmoMdp> {
+        let d = &file.dynamics;
+        Ok(EmoMdp::new(GaussianNet::from_file(d, &Device::Cpu)?, file.rules, usize::from(d.obs_dim), usize::from(d.act_dim), stochastic))
+    }
+}
+
+impl LearnedMdp for EmoMdp {
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+    fn parameter_count(&self) -> usize {
+        self.net.parameter_count()
+    }
+    fn rules(&self) -> &Rules {
+        &self.rules
+    }
+
+    fn step(&self, obs: &[f32], act: &[f32], rng: &mut SplitMix64) -> candle_core::Result<Transitions> {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        let (mut means, log_vars) = gaussian_rows(&self.net, obs, act, d, a, self.net.input_mean.device())?;
+        let mut out = Transitions::default();
+        let mut next = vec![0.0f32; d];
+        for i in 0..obs.len() / d {
+            let (mean, lv) = (&mut means[i * (d + 1)..(i + 1) * (d + 1)], &log_vars[i * (d + 1)..(i + 1) * (d + 1)]);
+            if self.stochastic {
+                // As emo_core::Model::sample: every output, the reward's included, is drawn.
+                for (m, &l) in mean.iter_mut().zip(lv) {
+                    *m += (0.5 * l).exp() * standard_normal(rng);
+                }
+            }
+            for k in 0..d {
+                next[k] = obs[i * d + k] + mean[k];
+            }
+            out.push(&next, Step::from_prediction(&self.rules, mean[d], lv, &act[i * a..(i + 1) * a], &next));
+        }
+        Ok(out)
+    }
+}
+
+
+/// The MOPO baseline: elites of an ensemble, each a Gaussian network.
+#[derive(Debug, Clone)]
+pub struct EnsembleMdp {
+    /// The elites.
+    pub members: Vec<GaussianNet>,
+    /// Rules: the reward and termination rules, and lambda of `max_k u_k`.
+    pub rules: Rules,
+    /// Parameters of every trained member (elites and the rest), for the comparison.
+    pub trained_parameters: usize,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+impl EnsembleMdp {
+    /// The MDP of `members` (the elites) with `rules`.
+    pub fn new(members: Vec<GaussianNet>, rules: Rules, obs_dim: usize, act_dim: usize, trained_parameters: usize) -> EnsembleMdp {
+        EnsembleMdp { members, rules, trained_parameters, obs_dim, act_dim }
+    }
+}
+
+impl LearnedMdp for EnsembleMdp {
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+    fn parameter_count(&self) -> usize {
+        self.trained_parameters
+    }
+    fn rules(&self) -> &Rules {
+        &self.rules
+    }
+
+    fn step(&self, obs: &[f32], act: &[f32], rng: &mut SplitMix64) -> candle_core::Result<Transitions> {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        let outputs = self
+            .members
+            .iter()
+            .map(|m| gaussian_rows(m, obs, act, d, a, m.input_mean.device()))
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        let mut out = Transitions::default();
+        let mut next = vec![0.0f32; d];
+        let w = d + 1;
+        for i in 0..obs.len() / d {
+            let pick = (rng.next_u64() % outputs.len() as u64) as usize;
+            let mean = &outputs[pick].0[i * w..(i + 1) * w];
+            for k in 0..d {
+                next[k] = obs[i * d + k] + mean[k];
+            }
+            let act_i = &act[i * a..(i + 1) * a];
+            // MOPO's penalty: the largest member uncertainty, each u_k by emo-core's rule.
+            let u = outputs.iter().map(|(_, lv)| uncertainty(self.rules.penalty.kind, &lv[i * w..(i + 1) * w])).fold(f32::NEG_INFINITY, f32::max);
+            let r = reward(self.rules.reward, mean[d], act_i);
+            let step = Step { reward: r, uncertainty: u, penalised_reward: penalised_reward(r, self.rules.penalty.lambda, u), done: terminated(self.rules.termination, &next) };
+            out.push(&next, step);
+        }
+        Ok(out)
+    }
+}
