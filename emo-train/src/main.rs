@@ -186,6 +186,10 @@ enum Command {
         /// Medium = the first evaluation reaching this share of the expert reference return.
         #[arg(long, default_value_t = 1.0 / 3.0)]
         medium_fraction: f64,
+        /// Medium = the first evaluation reaching this return (instead of the share; for tasks
+        /// without D4RL reference returns, e.g. Pendulum-v1).
+        #[arg(long, allow_negative_numbers = true)]
+        medium_return: Option<f64>,
         /// A TOML file with a [sac] table changing the SAC settings.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -248,8 +252,8 @@ fn main() -> ExitCode {
         Command::DatasetInfo { file, drop_nonfinite } => {
             emo_train::dataset_info::run(&file, drop_nonfinite).map_err(|e| e.to_string())
         }
-        Command::Collect { env, kind, size, out, seed, train_steps, medium_fraction, config, resume, quiet } => {
-            let args = emo_train::collect::CollectArgs { env, kind, size, out, seed, train_steps, medium_fraction, config, resume, quiet };
+        Command::Collect { env, kind, size, out, seed, train_steps, medium_fraction, medium_return, config, resume, quiet } => {
+            let args = emo_train::collect::CollectArgs { env, kind, size, out, seed, train_steps, medium_fraction, medium_return, config, resume, quiet };
             emo_train::collect::run(&args).map(|_| ()).map_err(|e| e.to_string())
         }
         Command::Inspect { file } => inspect::run(&file).map_err(|e| e.to_string()),

@@ -74,6 +74,8 @@ pub struct CollectArgs {
     pub train_steps: usize,
     /// Medium = this share of the expert reference return.
     pub medium_fraction: f64,
+    /// Medium = this return instead (for tasks without D4RL reference returns, e.g. Pendulum).
+    pub medium_return: Option<f64>,
     /// A TOML file whose `[sac]` table changes the SAC settings.
     pub config: Option<PathBuf>,
     /// Continue a killed run.
@@ -251,10 +253,13 @@ fn collect_with_sac(
 ) -> Result<D4rlRows, CollectError> {
     let dev = Device::Cpu;
     let task = task_of(env.name(), env.obs_dim(), env.act_dim());
-    let threshold = match (task, args.kind.needs_medium()) {
-        (Some(t), true) => Some(args.medium_fraction * reference_returns(t).1),
-        (None, true) => return Err(CollectError::Invalid(format!("{}: medium data needs a D4RL task's expert return", env.name()))),
-        _ => None,
+    let threshold = match (args.medium_return, task, args.kind.needs_medium()) {
+        (_, _, false) => None,
+        (Some(r), _, true) => Some(r),
+        (None, Some(t), true) => Some(args.medium_fraction * reference_returns(t).1),
+        (None, None, true) => {
+            return Err(CollectError::Invalid(format!("{}: no D4RL expert return to take a share of; give --medium-return", env.name())))
+        }
     };
     let online_cfg = OnlineConfig::for_env(env.name(), args.train_steps);
     let mut eval_env = emo_env::make(&args.env)?;
@@ -265,7 +270,17 @@ fn collect_with_sac(
     let mut replay_rows = (args.kind == Kind::MediumReplay).then(|| empty.clone());
     let mut medium_rows: Option<D4rlRows> = None;
     let mut progress = Progress { online: OnlineState { rng: args.seed, ..OnlineState::default() }, sac_steps: [0; 3], sac_updates: 0, buffer_head: 0, medium_done: false, medium_return: None };
-    let identity = format!("collect {} {:?} size {} seed {} steps {} fraction {}\n{}", args.env, args.kind, args.size, args.seed, args.train_steps, args.medium_fraction, toml::to_string(&cfg.sac).unwrap_or_default());
+    let identity = format!(
+        "collect {} {:?} size {} seed {} steps {} fraction {} return {:?}\n{}",
+        args.env,
+        args.kind,
+        args.size,
+        args.seed,
+        args.train_steps,
+        args.medium_fraction,
+        args.medium_return,
+        toml::to_string(&cfg.sac).unwrap_or_default()
+    );
     let mut checkpoint = Checkpointer::new(&args.out, &identity, "");
     if args.resume {
         if let Some((saved, tensors)) = checkpoint.load_tensors::<Progress>(&dev)? {

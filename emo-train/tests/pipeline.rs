@@ -1,0 +1,244 @@
+//! The commands of the SAC issue end to end, on Pendulum-v1 (pure Rust, so these run without
+//! MuJoCo): `collect` writes D4RL files that our reader and h5py read alike and whose
+//! simulator states replay to the recorded steps; `pipeline` runs every method and writes its
+//! outputs; `policy` and `collect` killed with SIGKILL resume to what an uninterrupted run
+//! writes.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use emo_train::dataset::{Dataset, LoadOptions};
+
+fn dir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pipeline-tests").join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn emo_train() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_emo-train"));
+    c.env("RAYON_NUM_THREADS", "1");
+    c
+}
+
+fn run(c: &mut Command) -> String {
+    let out = c.output().unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{c:?} failed:\n{text}");
+    text
+}
+
+/// Small SAC settings that learn Pendulum in seconds.
+const SAC: &str = "[sac]\nhidden = [64, 64]\nbatch_size = 128\nactor_lr = 1e-3\ncritic_lr = 1e-3\nalpha_lr = 1e-3\n";
+
+/// A whole pipeline in seconds.
+fn tiny_config(d: &Path) -> PathBuf {
+    let cfg = d.join("tiny.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "{SAC}[warm_up]\nmax_epochs = 5\n[regularise]\niterations = 60\nrollout_starts = 200\nrefresh_every = 30\nlog_every = 30\n\
+             [policy]\nepochs = 4\nsteps_per_epoch = 150\nrollout_every = 150\nrollout_starts = 300\neval_episodes = 2\nscore_last = 2\ncheckpoint_every = 1\n\
+             [informed]\nrounds = 2\nmodel_steps = 30\npolicy_epochs = 1\n[ensemble]\nmembers = 3\nelites = 2\nlambda = 0.7\n[diagnostics]\nsamples = 200\n"
+        ),
+    )
+    .unwrap();
+    cfg
+}
+
+/// 3,000 random Pendulum rows, made once for the tests that need a dataset.
+fn pendulum_random() -> &'static Path {
+    static FILE: OnceLock<PathBuf> = OnceLock::new();
+    FILE.get_or_init(|| {
+        let d = dir("data");
+        let file = d.join("pendulum-random.hdf5");
+        run(emo_train().args(["collect", "--quiet", "--env", "Pendulum-v1", "--kind", "random", "--size", "3000", "--seed", "4", "--out"]).arg(&file));
+        file
+    })
+}
+
+#[test]
+fn collected_files_read_back_with_h5py_and_replay_in_the_simulator() {
+    let file = pendulum_random();
+    let ds = Dataset::load(file, &LoadOptions::default()).unwrap();
+    assert_eq!((ds.len(), ds.obs_dim, ds.act_dim), (3000, 3, 1));
+    // Pendulum's time limit is 200 steps: 15 whole episodes, each ended by a timeout.
+    let ends: Vec<usize> = ds.timeouts.iter().enumerate().filter(|(_, &t)| t).map(|(i, _)| i).collect();
+    assert_eq!(ends, (1..=15).map(|k| 200 * k - 1).collect::<Vec<_>>());
+    assert!(ds.terminals.iter().all(|&t| !t));
+    assert!(ds.actions.iter().all(|&a| (-2.0..=2.0).contains(&a)));
+    // infos/qpos and infos/qvel are the state before each step: replaying them gives the
+    // recorded next observation and reward.
+    let (qpos, qvel) = (ds.qpos.clone().unwrap(), ds.qvel.clone().unwrap());
+    let mut env = emo_env::make("Pendulum-v1").unwrap();
+    for i in (0..ds.len()).step_by(37) {
+        let obs = env.set_state(&qpos.1[i..i + 1], &qvel.1[i..i + 1]).unwrap();
+        for (a, b) in obs.iter().zip(ds.obs(i)) {
+            assert!((*a as f32 - b).abs() < 1e-6, "row {i}: obs");
+        }
+        let step = env.step(&[f64::from(ds.act(i)[0])]).unwrap();
+        assert!((step.reward as f32 - ds.rewards[i]).abs() < 1e-5, "row {i}: reward");
+        for (a, b) in step.obs.iter().zip(ds.next_obs(i)) {
+            assert!((*a as f32 - b).abs() < 1e-6, "row {i}: next obs");
+        }
+    }
+    // h5py (Python's HDF5 bindings, on libhdf5) reads the same arrays.
+    let script = r#"
+import sys, h5py, numpy as np
+f = h5py.File(sys.argv[1], "r")
+for k in ["observations", "next_observations", "actions", "rewards", "terminals", "timeouts", "infos/qpos", "infos/qvel"]:
+    a = np.asarray(f[k])
+    print(k, a.dtype, "x".join(map(str, a.shape)), repr(float(np.asarray(a, dtype=np.float64).sum())))
+"#;
+    let out = Command::new("python3").arg("-c").arg(script).arg(file).output().expect("python3 is needed (with h5py: .ci/run installs it)");
+    assert!(out.status.success(), "h5py could not read {}: {}", file.display(), String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let sum32 = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>();
+    let count = |v: &[bool]| v.iter().filter(|&&x| x).count() as f64;
+    let want = [
+        ("observations", "float32", "3000x3", sum32(&ds.observations)),
+        ("next_observations", "float32", "3000x3", sum32(&ds.next_observations)),
+        ("actions", "float32", "3000x1", sum32(&ds.actions)),
+        ("rewards", "float32", "3000", sum32(&ds.rewards)),
+        ("terminals", "bool", "3000", count(&ds.terminals)),
+        ("timeouts", "bool", "3000", count(&ds.timeouts)),
+        ("infos/qpos", "float64", "3000x1", qpos.1.iter().sum()),
+        ("infos/qvel", "float64", "3000x1", qvel.1.iter().sum()),
+    ];
+    for (line, (key, dtype, shape, sum)) in text.lines().zip(want) {
+        let parts: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(&parts[..3], &[key, dtype, shape], "{line}");
+        let got: f64 = parts[3].parse().unwrap();
+        assert!((got - sum).abs() <= 1e-6 * (1.0 + sum.abs()), "{key}: h5py sum {got}, ours {sum}");
+    }
+    assert_eq!(text.lines().count(), 8, "{text}");
+}
+
+#[test]
+fn the_pipeline_runs_every_method_and_writes_its_report() {
+    let d = dir("methods");
+    let cfg = tiny_config(&d);
+    let data = pendulum_random();
+    let mut params = Vec::new();
+    for method in ["emo", "nll", "nll-penalty", "emo-informed", "mopo"] {
+        let out = d.join(method);
+        let text = run(emo_train().args(["pipeline", "--quiet", "--env", "Pendulum-v1", "--method", method, "--config"]).arg(&cfg).arg("--dataset").arg(data).arg("--out").arg(&out));
+        assert!(text.contains(&format!("{method}: score")), "{text}");
+        for f in ["agent.emo", "agent.curve.csv", "agent.curve.png", "agent.policy.json", "agent.eval.json", "report.json", "report.md", "config.toml", "metrics.jsonl"] {
+            assert!(out.join(f).is_file(), "{method}: {f} missing");
+        }
+        let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        assert_eq!(report["method"], method);
+        let lambda = report["lambda"].as_f64().unwrap();
+        let want = match method {
+            "nll" => 0.0,
+            "mopo" => 0.7,
+            _ => 1.0,
+        };
+        assert!((lambda - want).abs() < 1e-6, "{method}: lambda {lambda}");
+        assert_eq!(report["curve"].as_array().unwrap().len(), 4, "{method}: one evaluation per epoch");
+        let csv = std::fs::read_to_string(out.join("agent.curve.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 5, "{method}: header + 4 rows");
+        // The agent file holds the policy and the lambda it was trained under.
+        let bytes = std::fs::read(out.join("agent.emo")).unwrap();
+        let agent = emo_core::Model::load(&bytes).unwrap();
+        assert!(agent.has_policy());
+        assert!((f64::from(agent.file().rules.penalty.lambda) - want).abs() < 1e-6);
+        // The final evaluation is emo-core's deterministic policy in the environment: its
+        // return is a Pendulum return (between -16.3 * 200 and 0).
+        let ret = report["final_eval"]["return_mean"].as_f64().unwrap();
+        assert!((-3300.0..=0.0).contains(&ret), "{method}: {ret}");
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert!(md.contains("score (mean of the last 2 evaluations)") && md.contains("## Config"), "{md}");
+        params.push((method, report["model_parameters"].as_u64().unwrap()));
+    }
+    // MOPO's ensemble counts every member: three networks of EMO's size.
+    assert_eq!(params[4].1, 3 * params[0].1, "{params:?}");
+    // nll and emo-informed start from the same warm-up network as emo (same seed, same split;
+    // the files' provenance differs: their configs skip the regularisation).
+    let read = |p: PathBuf| std::fs::read(p).unwrap();
+    let warm = |m: &str| read(d.join(m).join("model.warm-up.emo"));
+    let (emo, nll, informed) = (warm("emo"), warm("nll"), warm("emo-informed"));
+    let dynamics = |b: &[u8]| format!("{:?}", emo_core::Model::load(b).unwrap().file().dynamics.mean_head.weight.as_bytes());
+    assert_eq!(dynamics(&emo), dynamics(&nll));
+    assert_eq!(dynamics(&emo), dynamics(&informed));
+    let trained = read(d.join("emo-informed/model.informed.emo"));
+    assert_ne!(dynamics(&trained), dynamics(&informed), "algorithm 4 trained the model");
+}
+
+/// Starts `cmd`, kills it (SIGKILL) once `checkpoint` holds `marker`, and checks it was killed
+/// before it finished.
+fn kill_after_checkpoint(mut cmd: Command, checkpoint: &Path, marker: &str, result: &Path) {
+    let mut child = cmd.stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(300);
+    loop {
+        if std::fs::read_to_string(checkpoint).is_ok_and(|t| t.contains(marker)) {
+            break;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
+        assert!(Instant::now() < deadline, "no checkpoint seen");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!result.exists(), "killed before the output was written");
+}
+
+#[test]
+fn a_killed_policy_run_resumes_to_the_same_agent() {
+    let d = dir("policy-resume");
+    let cfg = tiny_config(&d);
+    let data = pendulum_random();
+    let model = d.join("model.emo");
+    run(emo_train().args(["model", "--quiet", "--config"]).arg(&cfg).arg("--dataset").arg(data).arg("--out").arg(&model));
+    let policy = |out: &Path, resume: bool| {
+        let mut c = emo_train();
+        c.args(["policy", "--quiet", "--env", "Pendulum-v1", "--config"]).arg(&cfg).arg("--dataset").arg(data).arg("--model").arg(&model).arg("--out").arg(out);
+        if resume {
+            c.arg("--resume");
+        }
+        c
+    };
+    let reference = d.join("ref.emo");
+    run(&mut policy(&reference, false));
+    assert!(!d.join("ref.checkpoint.json").exists(), "a finished run removes its checkpoint");
+    let out = d.join("killed.emo");
+    kill_after_checkpoint(policy(&out, false), &d.join("killed.checkpoint.json"), "\"epoch\":2", &out);
+    run(&mut policy(&out, true));
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&reference).unwrap(), "the resumed run's agent differs");
+    let curve = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
+    assert_eq!(curve("killed.curve.csv"), curve("ref.curve.csv"));
+}
+
+#[test]
+fn a_killed_collect_run_resumes_to_the_same_dataset() {
+    let d = dir("collect-resume");
+    let cfg = d.join("sac.toml");
+    std::fs::write(&cfg, SAC).unwrap();
+    // medium-replay: SAC until the deterministic policy returns -900, all its transitions.
+    let collect = |out: &Path, resume: bool| {
+        let mut c = emo_train();
+        c.args(["collect", "--quiet", "--env", "Pendulum-v1", "--kind", "medium-replay", "--size", "100000", "--medium-return", "-900", "--train-steps", "8000", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(out);
+        if resume {
+            c.arg("--resume");
+        }
+        c
+    };
+    let reference = d.join("ref.hdf5");
+    let text = run(&mut collect(&reference, false));
+    assert!(text.contains("medium policy at step"), "{text}");
+    let out = d.join("killed.hdf5");
+    // The first checkpoint comes after 10 episodes (2,000 steps): before the -900 is reached.
+    kill_after_checkpoint(collect(&out, false), &d.join("killed.checkpoint.json"), "\"episode\":10", &out);
+    run(&mut collect(&out, true));
+    let (a, b) = (Dataset::load(&reference, &LoadOptions::default()).unwrap(), Dataset::load(&out, &LoadOptions::default()).unwrap());
+    assert!(a.len() > 2000, "{} rows", a.len());
+    assert_eq!((a.observations, a.actions, a.rewards, a.timeouts, a.qpos), (b.observations, b.actions, b.rewards, b.timeouts, b.qpos));
+}

@@ -1,0 +1,157 @@
+//! Algorithm 5's parts against emo-core: the batched pessimistic MDP gives, row by row, what
+//! `emo_core::Model::predict` gives for the same file and inputs (the one definition of `u`,
+//! the reward, `r - lambda u` and termination); the MOPO ensemble's penalty is the largest
+//! member `u`; the exported policy acts as the trained actor does.
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+
+use emo_core::format::{EmoFile, Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
+use emo_core::random::RandomSpec;
+use emo_core::rng::standard_normal;
+use emo_core::{Model, SplitMix64, Task};
+use emo_train::config::ModelConfig;
+use emo_train::model::network::GaussianNet;
+use emo_train::policy::export::with_policy;
+use emo_train::policy::mdp::{EmoMdp, EnsembleMdp, LearnedMdp};
+use emo_train::sac::Sac;
+
+fn encoded(spec: &RandomSpec<'_>, seed: u64) -> Vec<u8> {
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(seed, &mut scratch).unwrap();
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    bytes
+}
+
+/// Inputs at 1 and at 10 std: in and far out of the range the weights were drawn for.
+fn inputs(n: usize, d: usize, a: usize, rng: &mut SplitMix64) -> (Vec<f32>, Vec<f32>) {
+    let scale = |i: usize| if i < n / 2 { 1.0 } else { 10.0 };
+    let obs = (0..n * d).map(|k| scale(k / d) * standard_normal(rng)).collect();
+    let act = (0..n * a).map(|_| standard_normal(rng).tanh()).collect();
+    (obs, act)
+}
+
+fn close(a: f32, b: f32, what: &str) {
+    assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{what}: {a} vs {b}");
+}
+
+#[test]
+fn the_batched_mdp_is_emo_core_row_by_row() {
+    std::env::set_var("RAYON_NUM_THREADS", "1");
+    let rule_sets = [
+        Rules {
+            penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
+            reward: RewardRule::Velocity(Task::HalfCheetah),
+            termination: TerminationRule::Task(Task::HalfCheetah),
+        },
+        Rules {
+            penalty: Penalty { kind: PenaltyKind::Det, lambda: 0.3 },
+            reward: RewardRule::Learned,
+            termination: TerminationRule::Generic { max_abs: 5.0 },
+        },
+        Rules { penalty: Penalty { kind: PenaltyKind::Trace, lambda: 2.5 }, reward: RewardRule::Velocity(Task::Hopper), termination: TerminationRule::Task(Task::Hopper) },
+    ];
+    for (k, rules) in rule_sets.into_iter().enumerate() {
+        let (d, a) = match rules.termination {
+            TerminationRule::Task(t) => (t.obs_dim() as u16, t.act_dim() as u16),
+            TerminationRule::Generic { .. } => (17, 6),
+        };
+        let spec = RandomSpec { obs_dim: d, act_dim: a, rules, ..RandomSpec::halfcheetah() };
+        let bytes = encoded(&spec, 11 + k as u64);
+        let model = Model::load(&bytes).unwrap();
+        let mdp = EmoMdp::from_file(model.file(), false).unwrap();
+        let (d, a) = (usize::from(d), usize::from(a));
+        let n = 400;
+        let (obs, act) = inputs(n, d, a, &mut SplitMix64::new(k as u64));
+        let t = mdp.step(&obs, &act, &mut SplitMix64::new(0)).unwrap();
+        let (mut next, mut var) = (vec![0.0f32; d], vec![0.0f32; d + 1]);
+        let mut dones = 0;
+        for i in 0..n {
+            let step = model.predict(&obs[i * d..(i + 1) * d], &act[i * a..(i + 1) * a], &mut next, &mut var).unwrap();
+            for j in 0..d {
+                close(t.next_obs[i * d + j], next[j], &format!("rules {k} row {i} next_obs[{j}]"));
+            }
+            close(t.reward[i], step.reward, &format!("rules {k} row {i} reward"));
+            close(t.uncertainty[i], step.uncertainty, &format!("rules {k} row {i} u"));
+            close(t.penalised_reward[i], step.penalised_reward, &format!("rules {k} row {i} penalised"));
+            assert_eq!(t.done[i], step.done, "rules {k} row {i} done");
+            assert!(t.finite[i]);
+            dones += usize::from(step.done);
+        }
+        // The generic and hopper rules end some of the far-out rows, so both flags were seen.
+        if k > 0 {
+            assert!(dones > 0 && dones < n, "rules {k}: {dones} of {n} done");
+        }
+    }
+}
+
+#[test]
+fn the_ensemble_penalty_is_the_largest_member_uncertainty() {
+    std::env::set_var("RAYON_NUM_THREADS", "1");
+    let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
+    let files: Vec<Vec<u8>> = (0..3).map(|s| encoded(&spec, 40 + s)).collect();
+    let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
+    let nets: Vec<GaussianNet> = models.iter().map(|m| GaussianNet::from_file(&m.file().dynamics, &candle_core::Device::Cpu).unwrap()).collect();
+    let rules = models[0].file().rules;
+    let mdp = EnsembleMdp::new(nets, rules, 17, 6, 0);
+    let n = 200;
+    let (obs, act) = inputs(n, 17, 6, &mut SplitMix64::new(5));
+    let t = mdp.step(&obs, &act, &mut SplitMix64::new(1)).unwrap();
+    let (mut next, mut var) = (vec![0.0f32; 17], vec![0.0f32; 18]);
+    let mut picked = [0usize; 3];
+    for i in 0..n {
+        let steps: Vec<_> = models
+            .iter()
+            .map(|m| {
+                let s = m.predict(&obs[i * 17..(i + 1) * 17], &act[i * 6..(i + 1) * 6], &mut next, &mut var).unwrap();
+                (s, next.clone())
+            })
+            .collect();
+        let u_max = steps.iter().map(|(s, _)| s.uncertainty).fold(f32::MIN, f32::max);
+        close(t.uncertainty[i], u_max, &format!("row {i} u"));
+        // The next state and reward are one member's.
+        let k = steps
+            .iter()
+            .position(|(s, nx)| (s.reward - t.reward[i]).abs() <= 1e-4 * (1.0 + s.reward.abs()) && nx.iter().zip(&t.next_obs[i * 17..(i + 1) * 17]).all(|(x, y)| (x - y).abs() <= 1e-4 * (1.0 + x.abs())))
+            .unwrap_or_else(|| panic!("row {i}: the step is no member's"));
+        picked[k] += 1;
+        close(t.penalised_reward[i], t.reward[i] - rules.penalty.lambda * u_max, &format!("row {i} penalised"));
+    }
+    assert!(picked.iter().all(|&c| c > 30), "members are drawn uniformly: {picked:?}");
+}
+
+#[test]
+fn the_exported_policy_acts_as_the_actor() {
+    std::env::set_var("RAYON_NUM_THREADS", "1");
+    let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
+    let bytes = encoded(&spec, 3);
+    let model = Model::load(&bytes).unwrap();
+    let cfg = ModelConfig::default_preset();
+    let low = [-1.0, -0.5, -2.0, -1.0, 0.0, -1.0];
+    let high = [1.0, 0.5, 1.0, 3.0, 1.0, 1.0];
+    let sac = Sac::new(17, &low, &high, &cfg.sac, &mut SplitMix64::new(9)).unwrap();
+    let mut rules = model.file().rules;
+    rules.penalty.lambda = 0.25;
+    let agent = with_policy(model.file(), rules, Some(&sac.actor), "seed = 1\n").unwrap();
+    let loaded = Model::load(&agent).unwrap();
+    let file: &EmoFile<'_> = loaded.file();
+    assert!(loaded.has_policy());
+    assert_eq!(file.rules.penalty.lambda, 0.25);
+    assert_eq!(file.provenance.config, "seed = 1\n");
+    assert_eq!(file.dynamics, model.file().dynamics, "the dynamics are the model's");
+    let n = 100;
+    let (obs, _) = inputs(n, 17, 6, &mut SplitMix64::new(2));
+    let want = sac.actor.act(&obs, n, false, &mut SplitMix64::new(0)).unwrap();
+    let mut got = [0.0f32; 6];
+    for i in 0..n {
+        loaded.act(&obs[i * 17..(i + 1) * 17], &mut got).unwrap();
+        for j in 0..6 {
+            close(got[j], want[i * 6 + j], &format!("row {i} action {j}"));
+            assert!(got[j] >= low[j] && got[j] <= high[j]);
+        }
+    }
+    // The same model and predictions: the policy was added, nothing else changed.
+    let (mut n1, mut v1, mut n2, mut v2) = ([0.0f32; 17], [0.0f32; 18], [0.0f32; 17], [0.0f32; 18]);
+    let s1 = model.predict(&obs[..17], &got, &mut n1, &mut v1).unwrap();
+    let s2 = loaded.predict(&obs[..17], &got, &mut n2, &mut v2).unwrap();
+    assert_eq!((n1, v1, s1.uncertainty), (n2, v2, s2.uncertainty));
+}
