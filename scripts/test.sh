@@ -14,6 +14,9 @@ echo "== emo-env on MuJoCo: Gymnasium v4 parity, the tasks' tests"
 cargo test -p emo-env --features mujoco
 cargo test -p emo-train --features mujoco --test eval --test calibrate
 
+echo "== C ABI: C11/C++17 tests against include/emo.h, ASan + UBSan, valgrind, MuJoCo plugins"
+./tests/c/run.sh
+
 echo "== no_std consumer: emo-core linked with no std and no alloc"
 cargo build --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary
 
