@@ -43,6 +43,10 @@ pub extern "C" fn emo_abi_version() -> u32 {
     EMO_ABI_VERSION
 }
 
+#[cfg(test)]
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 const VERSION_Z: &str = concat!(env!("CARGO_PKG_VERSION"), "\0");
 
 #[cfg(test)]

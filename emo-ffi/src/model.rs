@@ -218,16 +218,8 @@ pub(crate) unsafe fn handle<'a>(model: *const emo_model) -> Result<&'a Model<'a>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::common::halfcheetah_bytes;
     use core::ptr::null_mut;
-
-    pub(crate) fn halfcheetah_bytes(seed: u64) -> Vec<u8> {
-        let spec = emo_core::random::RandomSpec::halfcheetah();
-        let mut scratch = vec![0u8; spec.scratch_len()];
-        let file = spec.build(seed, &mut scratch).expect("random file");
-        let mut bytes = vec![0u8; file.encoded_len().expect("length")];
-        file.encode(&mut bytes).expect("encode");
-        bytes
-    }
 
     #[test]
     fn loads_reports_shapes_and_frees() {
