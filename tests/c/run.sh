@@ -64,6 +64,12 @@ if [[ -e "$MUJOCO/lib/libmujoco.so" ]]; then
     "$CXX" -std=c++17 "${WARN[@]}" tests/c/plugin.cpp -o "$OUT/plugin" "$LIB" "${MJ[@]}" "${SYSLIBS[@]}"
     "$CXX" -std=c++17 "${WARN[@]}" "${SAN[@]}" tests/c/plugin.cpp -o "$OUT/plugin_san" "$LIB" "${MJ[@]}" \
         "${SYSLIBS[@]}"
+    # The README's C++ control loop, exactly as printed there.
+    awk '/^## Using the C ABI/ {on = 1} on && /^```cpp/ {code = 1; next} code && /^```/ {exit} code' README.md \
+        > "$OUT/readme_control.cpp"
+    "$CXX" -std=c++17 "${WARN[@]}" "$OUT/readme_control.cpp" -o "$OUT/readme_control" "$LIB" "${MJ[@]}" "${SYSLIBS[@]}"
+    echo "-- the README's C++ control loop"
+    "$OUT/readme_control" "$FIXTURE/model.emo" "$MUJOCO/assets/half_cheetah.xml"
     echo "-- MuJoCo plugins: half_cheetah.xml, 1000 steps"
     "$OUT/plugin" "$PLUGIN" "$MUJOCO/assets/half_cheetah.xml" "$FIXTURE"
     echo "-- MuJoCo plugins under ASan + UBSan"
