@@ -50,8 +50,15 @@ fn run(dir: &Path) -> Result<(), String> {
     let spec = RandomSpec::halfcheetah();
     let bytes = encode(&spec, 11).map_err(|e| fail("model.emo", e))?;
     write(dir, "model.emo", &bytes)?;
-    let no_policy = RandomSpec { policy_hidden: None, ..spec };
-    write(dir, "nopolicy.emo", &encode(&no_policy, 12).map_err(|e| fail("nopolicy.emo", e))?)?;
+    let no_policy = RandomSpec {
+        policy_hidden: None,
+        ..spec
+    };
+    write(
+        dir,
+        "nopolicy.emo",
+        &encode(&no_policy, 12).map_err(|e| fail("nopolicy.emo", e))?,
+    )?;
     let mut rules = spec.rules;
     rules.penalty.lambda = -1.0;
     let invalid = encode(&RandomSpec { rules, ..spec }, 13).map_err(|e| fail("invalid.emo", e))?;
@@ -60,8 +67,15 @@ fn run(dir: &Path) -> Result<(), String> {
         Err(Error::InvalidValue { .. }) => write(dir, "invalid.emo", &invalid)?,
         other => return Err(format!("invalid.emo loads as {other:?}, not InvalidValue")),
     }
-    let too_large = encode(&RandomSpec { hidden: &[600], policy_hidden: None, ..spec }, 14)
-        .map_err(|e| fail("toolarge.emo", e))?;
+    let too_large = encode(
+        &RandomSpec {
+            hidden: &[600],
+            policy_hidden: None,
+            ..spec
+        },
+        14,
+    )
+    .map_err(|e| fail("toolarge.emo", e))?;
     match Model::load(&too_large) {
         Err(Error::TooLarge { .. }) => write(dir, "toolarge.emo", &too_large)?,
         other => return Err(format!("toolarge.emo loads as {other:?}, not TooLarge")),
@@ -75,9 +89,17 @@ fn run(dir: &Path) -> Result<(), String> {
     for _ in 0..CASES {
         let obs: Vec<f32> = (0..d).map(|_| uniform(&mut rng, 2.0)).collect();
         let act: Vec<f32> = (0..a).map(|_| uniform(&mut rng, 1.0)).collect();
-        let step = model.predict(&obs, &act, &mut next_obs, &mut variance).map_err(|e| fail("predict", e))?;
+        let step = model
+            .predict(&obs, &act, &mut next_obs, &mut variance)
+            .map_err(|e| fail("predict", e))?;
         model.act(&obs, &mut action).map_err(|e| fail("act", e))?;
-        for xs in [&obs[..], &act, &next_obs, &variance, &[step.reward, step.uncertainty, step.penalised_reward]] {
+        for xs in [
+            &obs[..],
+            &act,
+            &next_obs,
+            &variance,
+            &[step.reward, step.uncertainty, step.penalised_reward],
+        ] {
             hex_line(&mut text, xs);
         }
         let _ = writeln!(text, "{}", u8::from(step.done));

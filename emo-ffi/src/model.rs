@@ -143,7 +143,10 @@ pub unsafe extern "C" fn emo_model_load_file(
         // SAFETY: non-NULL, and the caller promises a NUL-terminated string.
         let path = unsafe { core::ffi::CStr::from_ptr(path) };
         let path = os_path(path)?;
-        let bytes = std::fs::read(path).map_err(|error| Failure::Io { path: path.into(), error })?;
+        let bytes = std::fs::read(path).map_err(|error| Failure::Io {
+            path: path.into(),
+            error,
+        })?;
         publish(emo_model::new(bytes.into_boxed_slice())?, out);
         Ok(())
     })
