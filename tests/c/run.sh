@@ -9,6 +9,7 @@
 # Usage: tests/c/run.sh   (from anywhere; CC, CXX override the compilers)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+ROOT="$PWD"
 
 CC="${CC:-cc}"
 CXX="${CXX:-c++}"
@@ -69,7 +70,8 @@ if [[ -e "$MUJOCO/lib/libmujoco.so" ]]; then
         > "$OUT/readme_control.cpp"
     "$CXX" -std=c++17 "${WARN[@]}" "$OUT/readme_control.cpp" -o "$OUT/readme_control" "$LIB" "${MJ[@]}" "${SYSLIBS[@]}"
     echo "-- the README's C++ control loop"
-    "$OUT/readme_control" "$FIXTURE/model.emo" "$MUJOCO/assets/half_cheetah.xml"
+    # From $OUT: MuJoCo logs the task file's deprecation warning to MUJOCO_LOG.TXT in the cwd.
+    (cd "$OUT" && ./readme_control fixture/model.emo "$ROOT/$MUJOCO/assets/half_cheetah.xml")
     echo "-- MuJoCo plugins: half_cheetah.xml, 1000 steps"
     "$OUT/plugin" "$PLUGIN" "$MUJOCO/assets/half_cheetah.xml" "$FIXTURE"
     echo "-- MuJoCo plugins under ASan + UBSan"
