@@ -1,18 +1,22 @@
 #!/usr/bin/env bash
-# The README's main job, end to end on a fresh machine: fetch MuJoCo (the same setup step the
-# tests and CI use), train an EMO dynamics model on the halfcheetah fixture with the quickstart
-# preset, and measure in the real simulator whether its uncertainty tracks its true error.
-# Becomes the full pipeline (SAC policy, evaluation, agent.emo) with the pipeline issue.
+# The README's main job, end to end on a fresh machine (about 15 minutes here, half of it the
+# first build): fetch MuJoCo (the same setup step the tests and CI use), collect a small random
+# halfcheetah dataset in MuJoCo, run the pipeline with the quickstart preset (EMO model: NLL
+# warm-up then entropy regularisation; SAC in the pessimistic MDP; evaluation in MuJoCo;
+# agent.emo with model and policy), check the model's uncertainty against its true error in the
+# simulator, and show the file.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-data=../shared/data/halfcheetah-random-4k-f64.hdf5
-out=runs/quickstart/model.emo
+out=runs/quickstart
+data=$out/halfcheetah-random-50k.hdf5
 
 ./scripts/setup-mujoco.sh
 cargo build --release -p emo-train --features mujoco
 bin=target/release/emo-train
+mkdir -p "$out"
+[ -f "$data" ] || "$bin" collect --env HalfCheetah-v4 --kind random --size 50000 --out "$data"
 "$bin" dataset-info "$data"
-"$bin" model --dataset "$data" --preset quickstart --out "$out"
-"$bin" calibrate --model "$out" --env HalfCheetah-v4 --dataset "$data" --samples 500
-"$bin" inspect "$out"
-echo "done: the model is $out; its report, metrics and calibration plot are beside it"
+"$bin" pipeline --dataset "$data" --env HalfCheetah-v4 --preset quickstart --out "$out"
+"$bin" calibrate --model "$out/model.emo" --env HalfCheetah-v4 --dataset "$data" --samples 500
+"$bin" inspect "$out/agent.emo"
+echo "done: the agent (EMO model + SAC policy) is $out/agent.emo; the report is $out/report.md"
