@@ -72,7 +72,7 @@ pub fn plot(curves: &[(String, Vec<EvalPoint>)], y_label: &str, path: &Path) -> 
     let all = || curves.iter().flat_map(|(_, p)| p.iter());
     let x_max = all().map(|p| p.step).max().unwrap_or(1).max(1) as f64;
     let (lo, hi) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.value()), b.max(p.value())));
-    let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.min(0.0).max(-1.0), lo.max(0.0) + 1.0) };
+    let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.clamp(-1.0, 0.0), lo.max(0.0) + 1.0) };
     let pad = 0.05 * (hi - lo);
     let tmp = path.with_extension("tmp.png");
     {

@@ -69,13 +69,16 @@ pub fn evaluate(model: &emo_core::Model<'_>, env: &mut dyn Env, episodes: usize,
     run_episodes(env, episodes, seed, &mut |s, a| model.act(s, a).map_err(EvalError::Query))
 }
 
+/// A deterministic policy: an observation in, the action written into the second slice.
+pub type DeterministicPolicy<'p> = dyn FnMut(&[f32], &mut [f32]) -> Result<(), EvalError> + 'p;
+
 /// Runs `episodes` episodes of any deterministic `policy` (observation in, action out) in
 /// `env`: episode `k` resets with seed `seed + k`.
 pub fn run_episodes(
     env: &mut dyn Env,
     episodes: usize,
     seed: u64,
-    policy: &mut dyn FnMut(&[f32], &mut [f32]) -> Result<(), EvalError>,
+    policy: &mut DeterministicPolicy<'_>,
 ) -> Result<EvalReport, EvalError> {
     let (mut returns, mut lengths) = (Vec::new(), Vec::new());
     let mut action = vec![0.0f32; env.act_dim()];

@@ -67,8 +67,8 @@ fn the_batched_mdp_is_emo_core_row_by_row() {
         let mut dones = 0;
         for i in 0..n {
             let step = model.predict(&obs[i * d..(i + 1) * d], &act[i * a..(i + 1) * a], &mut next, &mut var).unwrap();
-            for j in 0..d {
-                close(t.next_obs[i * d + j], next[j], &format!("rules {k} row {i} next_obs[{j}]"));
+            for (j, &want) in next.iter().enumerate() {
+                close(t.next_obs[i * d + j], want, &format!("rules {k} row {i} next_obs[{j}]"));
             }
             close(t.reward[i], step.reward, &format!("rules {k} row {i} reward"));
             close(t.uncertainty[i], step.uncertainty, &format!("rules {k} row {i} u"));

@@ -113,12 +113,15 @@ impl From<candle_core::Error> for CollectError {
     }
 }
 
+/// A behaviour policy: an observation and the run's stream in, an action out.
+pub type BehaviourPolicy<'p> = dyn FnMut(&[f32], &mut SplitMix64) -> Result<Vec<f32>, CollectError> + 'p;
+
 /// `size` rows of `policy` in `env`, episodes reset with `seed + k`.
 pub fn generate(
     env: &mut dyn Env,
     size: usize,
     seed: u64,
-    policy: &mut dyn FnMut(&[f32], &mut SplitMix64) -> Result<Vec<f32>, CollectError>,
+    policy: &mut BehaviourPolicy<'_>,
     rng: &mut SplitMix64,
     observer: &mut dyn Observer,
 ) -> Result<D4rlRows, CollectError> {

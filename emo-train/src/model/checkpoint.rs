@@ -68,6 +68,9 @@ struct Meta {
     saved: serde_json::Value,
 }
 
+/// Named tensors, as a checkpoint holds them.
+pub type Tensors = HashMap<String, Tensor>;
+
 /// Saves and finds the checkpoints of one run.
 #[derive(Debug)]
 pub struct Checkpointer {
@@ -170,7 +173,7 @@ impl Checkpointer {
     }
 
     /// The counters and tensors [`Checkpointer::save_tensors`] wrote, if a checkpoint exists.
-    pub fn load_tensors<S: serde::de::DeserializeOwned>(&mut self, dev: &Device) -> Result<Option<(S, HashMap<String, Tensor>)>, TrainError> {
+    pub fn load_tensors<S: serde::de::DeserializeOwned>(&mut self, dev: &Device) -> Result<Option<(S, Tensors)>, TrainError> {
         let path = self.meta_path();
         let text = match std::fs::read(&path) {
             Ok(t) => t,

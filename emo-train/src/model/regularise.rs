@@ -106,7 +106,7 @@ impl Regulariser {
         let rules = rules(cfg);
         let in_dim = data.in_dim();
         let dev = net.input_mean.device().clone();
-        if it % r.refresh_every == 0 || self.pool.rows == 0 {
+        if it.is_multiple_of(r.refresh_every) || self.pool.rows == 0 {
             self.pool = rollouts(net, data, r.rollout_starts, r.horizon, policy, rules.termination, rng)?;
             self.report.refreshes += 1;
             if self.pool.rows == 0 {
@@ -120,7 +120,7 @@ impl Regulariser {
         let total = (data_total + (&l2 * f64::from(r.alpha))?)?;
         self.adam.backward_step(&total)?;
         self.report.iterations += 1;
-        if (it + 1) % r.log_every == 0 || it + 1 == r.iterations {
+        if (it + 1).is_multiple_of(r.log_every) || it + 1 == r.iterations {
             let (l1, l2) = (l1.to_scalar::<f32>()?, l2.to_scalar::<f32>()?);
             if !(l1.is_finite() && l2.is_finite()) {
                 return Err(TrainError::Diverged(format!("regularise step {}: L1 {l1}, L2 {l2}", it + 1)));

@@ -170,7 +170,7 @@ impl Learner {
         while self.state.epoch < until.min(self.cfg.epochs) {
             let mut last = UpdateMetrics::default();
             for _ in 0..self.cfg.steps_per_epoch {
-                if self.sac.updates % self.cfg.rollout_every == 0 || self.model_buffer.is_empty() {
+                if self.sac.updates.is_multiple_of(self.cfg.rollout_every) || self.model_buffer.is_empty() {
                     self.rollout_round(mdp, &mut rng)?;
                 }
                 last = self.update(&mut rng)?;
@@ -178,7 +178,7 @@ impl Learner {
             }
             self.state.epoch += 1;
             let mut record = serde_json::json!({"phase": "policy", "epoch": self.state.epoch, "updates": self.sac.updates, "sac": last, "round": self.state.last_round});
-            if self.state.epoch % self.cfg.eval_every == 0 || self.state.epoch == self.cfg.epochs {
+            if self.state.epoch.is_multiple_of(self.cfg.eval_every) || self.state.epoch == self.cfg.epochs {
                 let point = evaluate(&self.sac, env, self.cfg.eval_episodes, self.sac.updates)?;
                 record["eval"] = serde_json::to_value(point).unwrap_or_default();
                 observer.message(&format!(

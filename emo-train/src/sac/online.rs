@@ -130,13 +130,13 @@ pub fn train_online(
             for _ in 0..cfg.updates_per_step {
                 let batch = buffer.sample(sac.batch_size(), &mut rng, &dev)?;
                 let m = sac.update(&batch, &mut rng)?;
-                if sac.updates % 1000 == 0 {
+                if sac.updates.is_multiple_of(1000) {
                     observer.record(&serde_json::json!({"phase": "online", "step": state.step, "update": sac.updates, "metrics": m}));
                 }
             }
         }
         let mut stop = false;
-        if state.step % cfg.eval_every == 0 {
+        if state.step.is_multiple_of(cfg.eval_every) {
             let point = evaluate(sac, eval_env, cfg.eval_episodes, state.step)?;
             observer.record(&serde_json::json!({"phase": "online-eval", "point": point}));
             observer.message(&format!("step {}: return {:.1} +- {:.1}", state.step, point.return_mean, point.return_std));
