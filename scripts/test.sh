@@ -12,7 +12,7 @@ echo "== MuJoCo 3.17.0 and the Gymnasium task files into third_party/mujoco (fas
 
 echo "== emo-env on MuJoCo: Gymnasium v4 parity, the tasks' tests"
 cargo test -p emo-env --features mujoco
-cargo test -p emo-train --features mujoco --test eval --test calibrate
+cargo test -p emo-train --features mujoco --test eval --test calibrate --test pipeline_mujoco
 
 echo "== C ABI: C11/C++17 tests against include/emo.h, ASan + UBSan, valgrind, MuJoCo plugins"
 ./tests/c/run.sh
