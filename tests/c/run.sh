@@ -18,6 +18,8 @@ FIXTURE="$OUT/fixture"
 MUJOCO=third_party/mujoco
 mkdir -p "$OUT"
 
+# The library target itself: building only the example makes the rlib, not libemo_ffi.a.
+cargo build -q -p emo-ffi
 cargo build -q -p emo-ffi --example fixture
 cargo run -q -p emo-ffi --example fixture -- "$FIXTURE"
 LIB=target/debug/libemo_ffi.a
