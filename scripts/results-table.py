@@ -1,0 +1,34 @@
+#!/usr/bin/env python3
+"""Prints the Markdown table of docs/results.md from pipeline runs' report.json files.
+
+Usage: scripts/results-table.py runs/real/*/report.json
+"""
+import json
+import sys
+
+
+def fmt(x, digits=1):
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+rows = []
+for path in sys.argv[1:]:
+    with open(path) as f:
+        r = json.load(f)
+    dataset = r["dataset"].split(":")[0].rsplit("/", 1)[-1].replace(".hdf5", "")
+    diag = (r.get("model_report") or {}).get("diagnostics") or {}
+    rows.append((
+        dataset,
+        r["method"],
+        r["lambda"],
+        r["score"],
+        r["final_eval"]["score_mean"],
+        r["final_eval"]["score_std"],
+        max((p["score"] for p in r["curve"] if p["score"] is not None), default=None),
+        r["model_parameters"],
+        r["seconds_total"] / 60,
+    ))
+print("| dataset | method | lambda | score (last 10 evals) | agent.emo, 10 episodes | best eval | model parameters | wall clock |")
+print("|---|---|---|---|---|---|---|---|")
+for d, m, lam, s, fe, fs, best, params, minutes in sorted(rows):
+    print(f"| {d} | {m} | {lam:g} | {fmt(s)} | {fmt(fe)} ± {fmt(fs)} | {fmt(best)} | {params:,} | {minutes:.1f} min |")
