@@ -128,17 +128,21 @@ impl Sac {
         })
     }
 
-    /// Every variable of the agent, named, for a checkpoint (optimiser moments included).
-    pub fn named_tensors(&self) -> Vec<(String, Tensor)> {
-        let mut out = Vec::new();
-        let groups: [(&str, Vec<Var>); 5] = [
+    /// The networks' variables by name, in the order checkpoints store them.
+    fn groups(&self) -> [(&'static str, Vec<Var>); 5] {
+        [
             ("actor", self.actor.vars()),
             ("critic0", self.critics[0].vars()),
             ("critic1", self.critics[1].vars()),
             ("target0", self.targets[0].vars()),
             ("target1", self.targets[1].vars()),
-        ];
-        for (name, vars) in groups {
+        ]
+    }
+
+    /// Every variable of the agent, named, for a checkpoint (optimiser moments included).
+    pub fn named_tensors(&self) -> Vec<(String, Tensor)> {
+        let mut out = Vec::new();
+        for (name, vars) in self.groups() {
             out.extend(vars.iter().enumerate().map(|(i, v)| (format!("{name}.{i}"), v.as_tensor().clone())));
         }
         out.push(("log_alpha".into(), self.log_alpha.as_tensor().clone()));
@@ -158,14 +162,7 @@ impl Sac {
     /// Restores what [`Sac::named_tensors`] and [`Sac::optimiser_steps`] saved.
     pub fn restore(&mut self, tensors: &std::collections::HashMap<String, Tensor>, steps: [usize; 3], updates: usize) -> candle_core::Result<()> {
         let get = |name: String| tensors.get(&name).cloned().ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {name}")));
-        let groups: [(&str, Vec<Var>); 5] = [
-            ("actor", self.actor.vars()),
-            ("critic0", self.critics[0].vars()),
-            ("critic1", self.critics[1].vars()),
-            ("target0", self.targets[0].vars()),
-            ("target1", self.targets[1].vars()),
-        ];
-        for (name, vars) in groups {
+        for (name, vars) in self.groups() {
             for (i, v) in vars.iter().enumerate() {
                 v.set(&get(format!("{name}.{i}"))?)?;
             }
