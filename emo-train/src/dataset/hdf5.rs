@@ -3,7 +3,7 @@
 //! newest (`libver="latest"`) file formats. Arrays are taken as raw bytes and decoded here, so
 //! float32/float64, integer flags and h5py's bool (an HDF5 enum on int8) all go one way.
 //!
-//! Writing (a later issue needs D4RL-layout output): use `hdf5-writer` 0.12, the sibling crate
+//! Writing (`collect`'s D4RL-layout output, `crate::collect::writer`): `hdf5-writer` 0.12, the sibling crate
 //! of this reader (same `hdf5-core` types). It writes chunked + deflate datasets, groups by
 //! path (`infos/qpos`) and enum types (h5py's bool), and its output is checked against libhdf5
 //! by its authors; the tests here use it to build bad files. `hdf5-pure` 0.47 also writes, but
