@@ -242,3 +242,31 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
     assert!(a.len() > 2000, "{} rows", a.len());
     assert_eq!((a.observations, a.actions, a.rewards, a.timeouts, a.qpos), (b.observations, b.actions, b.rewards, b.timeouts, b.qpos));
 }
+
+#[test]
+fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
+    let d = dir("mopo-resume");
+    let cfg = tiny_config(&d);
+    let data = pendulum_random();
+    let out = d.join("run");
+    let pipeline = |extra: &[&str]| {
+        let mut c = emo_train();
+        c.args(["pipeline", "--env", "Pendulum-v1", "--method", "mopo", "--config"]).arg(&cfg).arg("--dataset").arg(data).arg("--out").arg(&out).args(extra);
+        c
+    };
+    run(&mut pipeline(&["--quiet"]));
+    let member = |k: usize| std::fs::read(out.join(format!("ensemble/member-{k}.emo"))).unwrap();
+    let (m1, m2) = (member(1), member(2));
+    // As if killed while training member 2 (its files not yet written).
+    for f in ["ensemble/member-2.emo", "ensemble/member-2.json", "agent.emo", "agent.policy.json"] {
+        std::fs::remove_file(out.join(f)).unwrap();
+    }
+    let text = run(&mut pipeline(&["--resume"]));
+    assert!(text.contains("member 0: kept") && text.contains("member 1: kept") && !text.contains("member 2: kept"), "{text}");
+    assert_eq!((member(1), member(2)), (m1, m2.clone()), "member 2 is trained again to the same bytes");
+    // Another seed is another recipe: nothing is kept.
+    std::fs::remove_file(out.join("agent.emo")).unwrap();
+    let text = run(&mut pipeline(&["--resume", "--seed", "5"]));
+    assert!(!text.contains("kept from the earlier run (holdout"), "{text}");
+    assert_ne!(member(2), m2);
+}

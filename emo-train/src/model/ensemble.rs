@@ -4,7 +4,8 @@
 //! uncertainty is the disagreement-free `max_k ||sigma_k||` of the elites.
 //!
 //! Each finished member is written as `member-K.emo` in the ensemble's folder (with its
-//! holdout MSE in `member-K.json`), so a killed run resumes at the member it was training.
+//! holdout MSE and recipe in `member-K.json`), so a killed run resumes at the member it was
+//! training; a member of another recipe (dataset, seed, network, warm-up) is trained again.
 
 use std::path::Path;
 
@@ -30,6 +31,14 @@ pub struct MemberReport {
     pub holdout_mse: f32,
     /// Warm-up epochs.
     pub epochs: usize,
+    /// What the member depends on (dataset hash, seed, network and warm-up settings): a member
+    /// of another recipe is retrained, not reused, by a resumed run.
+    pub recipe: String,
+}
+
+/// The recipe string of the members of `cfg` on `ds`.
+fn recipe(ds: &Dataset, cfg: &ModelConfig) -> String {
+    format!("{} seed {} {:?} {:?} {:?} {}", ds.sha256, cfg.seed, cfg.network, cfg.warm_up, cfg.mdp.reward, cfg.mdp.task)
 }
 
 /// The trained ensemble.
@@ -66,7 +75,7 @@ pub fn train_ensemble(ds: &Dataset, cfg: &ModelConfig, dir: &Path, resume: bool,
         let (file, report_path) = (dir.join(format!("member-{k}.emo")), dir.join(format!("member-{k}.json")));
         if resume {
             if let (Ok(bytes), Ok(json)) = (std::fs::read(&file), std::fs::read(&report_path)) {
-                if let Ok(report) = serde_json::from_slice::<MemberReport>(&json) {
+                if let Some(report) = serde_json::from_slice::<MemberReport>(&json).ok().filter(|r| r.recipe == recipe(ds, cfg)) {
                     parameter_count += GaussianNet::from_file(&emo_core::Model::load(&bytes)?.file().dynamics, &dev)?.parameter_count();
                     observer.message(&format!("member {k}: kept from the earlier run (holdout MSE {:.5})", report.holdout_mse));
                     members.push(report);
@@ -80,7 +89,7 @@ pub fn train_ensemble(ds: &Dataset, cfg: &ModelConfig, dir: &Path, resume: bool,
         parameter_count += net.parameter_count();
         let warm = warm_up(&net, &data, cfg, &mut stream(seed, purpose::WARM_UP), observer, None, None)?;
         let bytes = export(&net, &member_cfg, &provenance)?;
-        let report = MemberReport { index: k, holdout_mse: warm.best_holdout_mse, epochs: warm.epochs };
+        let report = MemberReport { index: k, holdout_mse: warm.best_holdout_mse, epochs: warm.epochs, recipe: recipe(ds, cfg) };
         observer.message(&format!("member {k}: holdout MSE {:.5} after {} epochs", report.holdout_mse, report.epochs));
         write_atomic(&file, &bytes).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
         write_atomic(&report_path, &serde_json::to_vec(&report).unwrap_or_default()).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
