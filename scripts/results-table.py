@@ -26,9 +26,11 @@ for path in sys.argv[1:]:
         r["final_eval"]["score_std"],
         max((p["score"] for p in r["curve"] if p["score"] is not None), default=None),
         r["model_parameters"],
-        r["seconds_total"] / 60,
+        r["seconds_model"] / 60,
+        r["seconds_policy"] / 60,
     ))
-print("| dataset | method | lambda | score (last 10 evals) | agent.emo, 10 episodes | best eval | model parameters | wall clock |")
-print("|---|---|---|---|---|---|---|---|")
-for d, m, lam, s, fe, fs, best, params, minutes in sorted(rows):
-    print(f"| {d} | {m} | {lam:g} | {fmt(s)} | {fmt(fe)} ± {fmt(fs)} | {fmt(best)} | {params:,} | {minutes:.1f} min |")
+print("| dataset | method | lambda | score (mean of last 10 evals) | agent.emo, 10 episodes | best eval | model parameters | model min | policy min |")
+print("|---|---|---|---|---|---|---|---|---|")
+for d, m, lam, s, fe, fs, best, params, tm, tp in sorted(rows):
+    model = "reused" if tm < 0.05 else f"{tm:.1f}"
+    print(f"| {d} | {m} | {lam:g} | {fmt(s)} | {fmt(fe)} ± {fmt(fs)} | {fmt(best)} | {params:,} | {model} | {tp:.1f} |")

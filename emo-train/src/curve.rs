@@ -107,3 +107,19 @@ pub fn plot(curves: &[(String, Vec<EvalPoint>)], y_label: &str, path: &Path) -> 
     }
     std::fs::rename(&tmp, path).map_err(|e| err(&e))
 }
+
+/// `emo-train curves`: the learning curves of pipeline runs (their `report.json` files), one
+/// line each, named by the report's folder, into one PNG.
+pub fn compare(reports: &[std::path::PathBuf], out: &Path) -> Result<(), CurveError> {
+    let mut curves = Vec::new();
+    for path in reports {
+        let bad = |reason: String| CurveError::Plot { path: path.display().to_string(), reason };
+        let text = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+        let value: serde_json::Value = serde_json::from_slice(&text).map_err(|e| bad(e.to_string()))?;
+        let points: Vec<EvalPoint> = serde_json::from_value(value.get("curve").cloned().unwrap_or_default()).map_err(|e| bad(format!("no learning curve: {e}")))?;
+        let name = path.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
+        curves.push((name, points));
+    }
+    let label = if curves.iter().flat_map(|(_, p)| p).any(|p| p.score.is_some()) { "D4RL normalised score" } else { "return" };
+    plot(&curves, label, out)
+}

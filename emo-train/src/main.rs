@@ -200,6 +200,15 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Plot the learning curves of pipeline runs side by side (one line per report.json).
+    Curves {
+        /// The runs' report.json files.
+        #[arg(required = true)]
+        reports: Vec<PathBuf>,
+        /// The PNG to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Print a dataset's size, episodes, returns and their D4RL normalised scores.
     DatasetInfo {
         /// The dataset: D4RL HDF5, Minari HDF5, or NPZ.
@@ -256,6 +265,7 @@ fn main() -> ExitCode {
             let args = emo_train::collect::CollectArgs { env, kind, size, out, seed, train_steps, medium_fraction, medium_return, config, resume, quiet };
             emo_train::collect::run(&args).map(|_| ()).map_err(|e| e.to_string())
         }
+        Command::Curves { reports, out } => emo_train::curve::compare(&reports, &out).map(|()| println!("wrote {}", out.display())).map_err(|e| e.to_string()),
         Command::Inspect { file } => inspect::run(&file).map_err(|e| e.to_string()),
         Command::RandomModel { out, seed, no_policy } => {
             inspect::random_model(&out, seed, no_policy).map_err(|e| e.to_string())

@@ -156,6 +156,13 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
         assert!(md.contains("score (mean of the last 2 evaluations)") && md.contains("## Config"), "{md}");
         params.push((method, report["model_parameters"].as_u64().unwrap()));
     }
+    // The curves side by side, and a file without a curve refused by name.
+    let png = d.join("curves.png");
+    let reports: Vec<PathBuf> = ["emo", "nll", "mopo"].iter().map(|m| d.join(m).join("report.json")).collect();
+    run(emo_train().arg("curves").args(&reports).arg("--out").arg(&png));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    let out = emo_train().arg("curves").arg(d.join("emo/config.toml")).arg("--out").arg(&png).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("config.toml"));
     // MOPO's ensemble counts every member: three networks of EMO's size.
     assert_eq!(params[4].1, 3 * params[0].1, "{params:?}");
     // nll and emo-informed start from the same warm-up network as emo (same seed, same split;
