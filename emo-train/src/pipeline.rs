@@ -183,6 +183,15 @@ pub fn run(args: &PipelineArgs) -> Result<PipelineReport, PipelineError> {
     }
     std::fs::create_dir_all(&args.out).map_err(|source| WriteError { path: args.out.clone(), source })?;
     let ds = Dataset::load(&args.dataset, &LoadOptions::default())?;
+    // Refuse a dataset of another environment before any training, not after the model stage.
+    let probe = emo_env::make(&args.env).map_err(EvalError::from)?;
+    if (probe.obs_dim(), probe.act_dim()) != (ds.obs_dim, ds.act_dim) {
+        return Err(PipelineError::Output {
+            path: args.dataset.clone(),
+            reason: format!("obs {} act {}, but {} has obs {} act {}", ds.obs_dim, ds.act_dim, probe.name(), probe.obs_dim(), probe.act_dim()),
+        });
+    }
+    drop(probe);
     let metrics = args.out.join("metrics.jsonl");
     let mut console = Console::new(&metrics, args.quiet, args.resume).map_err(|source| WriteError { path: metrics.clone(), source })?;
     console.message(&format!("pipeline {} on {}", args.method.name(), ds.summary()));

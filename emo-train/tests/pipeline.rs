@@ -163,6 +163,13 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
     let out = emo_train().arg("curves").arg(d.join("emo/config.toml")).arg("--out").arg(&png).output().unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("config.toml"));
+    // A dataset of another environment is refused before any training.
+    let wrong = d.join("wrong-env");
+    let out = emo_train().args(["pipeline", "--quiet", "--env", "Pendulum-v1", "--dataset"]).arg(format!("{}/../../shared/data/hopper-random-5k.hdf5", env!("CARGO_MANIFEST_DIR"))).arg("--out").arg(&wrong).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("hopper-random-5k.hdf5") && err.contains("Pendulum-v1 has obs 3 act 1"), "{err}");
+    assert!(!wrong.join("model.emo").exists());
     // MOPO's ensemble counts every member: three networks of EMO's size.
     assert_eq!(params[4].1, 3 * params[0].1, "{params:?}");
     // nll and emo-informed start from the same warm-up network as emo (same seed, same split;
