@@ -53,8 +53,8 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     let text = run(Command::new(env!("CARGO_BIN_EXE_emo-train")).args(["pipeline", "--quiet", "--env", "HalfCheetah-v4", "--config"]).arg(&cfg).arg("--dataset").arg(&data).arg("--out").arg(&out));
     assert!(text.contains("emo: score"), "{text}");
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
-    // The preset came from the file name: halfcheetah-random, known reward, lambda 2.5.
-    assert!((report["lambda"].as_f64().unwrap() - 2.5).abs() < 1e-6, "{}", report["lambda"]);
+    // The preset came from the file name: halfcheetah-random, known reward, lambda 0.5.
+    assert!((report["lambda"].as_f64().unwrap() - 0.5).abs() < 1e-6, "{}", report["lambda"]);
     assert!(report["config"].as_str().unwrap().contains("task = \"halfcheetah\""));
     // A 1000-step HalfCheetah episode in MuJoCo, scored on D4RL's scale.
     assert_eq!(report["final_eval"]["lengths"][0], 1000);
