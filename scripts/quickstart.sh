@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The README's main job, end to end on a fresh machine (about 15 minutes here, half of it the
-# first build): fetch MuJoCo (the same setup step the tests and CI use), collect a small random
+# The README's main job, end to end on a fresh machine (about 12 minutes here, more than half
+# of it the first build): fetch MuJoCo (the same setup step the tests and CI use), collect a small random
 # halfcheetah dataset in MuJoCo, run the pipeline with the quickstart preset (EMO model: NLL
 # warm-up then entropy regularisation; SAC in the pessimistic MDP; evaluation in MuJoCo;
 # agent.emo with model and policy), check the model's uncertainty against its true error in the
