@@ -223,9 +223,8 @@ pub fn run(args: &PipelineArgs) -> Result<PipelineReport, PipelineError> {
     let t_policy = Instant::now();
     let policy_report: PolicyReport = if args.resume && agent_path.exists() && args.out.join("agent.policy.json").exists() {
         console.message("policy stage: kept from the earlier run");
-        let text = read(&args.out.join("agent.policy.json"))?;
-        let value: serde_json::Value = serde_json::from_slice(&text).map_err(|e| PipelineError::Output { path: args.out.join("agent.policy.json"), reason: e.to_string() })?;
-        policy_report_from_json(&value)
+        let path = args.out.join("agent.policy.json");
+        serde_json::from_slice(&read(&path)?).map_err(|e| PipelineError::Output { path, reason: e.to_string() })?
     } else {
         match args.method {
             Method::EmoInformed => {
@@ -297,27 +296,6 @@ pub fn run(args: &PipelineArgs) -> Result<PipelineReport, PipelineError> {
     );
     println!("wrote {} (report: {})", agent_path.display(), args.out.join("report.md").display());
     Ok(report)
-}
-
-/// The parts of a saved `agent.policy.json` the report needs.
-fn policy_report_from_json(v: &serde_json::Value) -> PolicyReport {
-    let f = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
-    let u = |k: &str| v.get(k).and_then(serde_json::Value::as_u64).unwrap_or(0) as usize;
-    PolicyReport {
-        env: v.get("env").and_then(|x| x.as_str()).unwrap_or_default().into(),
-        method: v.get("method").and_then(|x| x.as_str()).unwrap_or_default().into(),
-        lambda: f("lambda").unwrap_or(0.0) as f32,
-        updates: u("updates"),
-        epochs: u("epochs"),
-        rounds: u("rounds"),
-        score: f("score"),
-        score_last: u("score_last"),
-        curve: v.get("curve").and_then(|c| serde_json::from_value(c.clone()).ok()).unwrap_or_default(),
-        last_round: v.get("last_round").and_then(|c| serde_json::from_value(c.clone()).ok()),
-        model_parameters: u("model_parameters"),
-        actor_parameters: u("actor_parameters"),
-        wall_seconds: f("wall_seconds").unwrap_or(0.0),
-    }
 }
 
 fn markdown(r: &PipelineReport, p: &PolicyReport) -> String {

@@ -283,4 +283,10 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
     let text = run(&mut pipeline(&["--resume", "--seed", "5"]));
     assert!(!text.contains("kept from the earlier run (holdout"), "{text}");
     assert_ne!(member(2), m2);
+    // A finished run resumed keeps both stages and writes the same report's scores again.
+    let before: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let text = run(&mut pipeline(&["--resume", "--seed", "5"]));
+    assert!(text.contains("policy stage: kept from the earlier run"), "{text}");
+    let after: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!((&before["score"], &before["curve"], &before["final_eval"]), (&after["score"], &after["curve"], &after["final_eval"]));
 }

@@ -67,7 +67,7 @@ impl From<candle_core::Error> for PolicyError {
 }
 
 /// What a policy run reports (saved as `NAME.policy.json`).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct PolicyReport {
     /// The environment evaluated in.
     pub env: String,
