@@ -25,7 +25,6 @@ use crate::curve::EvalPoint;
 use crate::dataset::{Dataset, DatasetError, LoadOptions};
 use crate::eval::{evaluate, EvalError, EvalReport};
 use crate::model::ensemble::train_ensemble;
-use crate::model::network::GaussianNet;
 use crate::model::train::Observer;
 use crate::model::TrainError;
 use crate::model_command::{resolve_config, train_and_write, ModelArgs, ModelCommandError};
@@ -247,9 +246,8 @@ pub fn run(args: &PipelineArgs) -> Result<PipelineReport, PipelineError> {
                 let model = load_file(&bytes, source)?;
                 let mut rules = model.file().rules;
                 rules.penalty.lambda = if args.method == Method::Nll { 0.0 } else { cfg.mdp.lambda };
-                let mut net = GaussianNet::from_file(&model.file().dynamics, &candle_core::Device::Cpu).map_err(PolicyError::from)?;
-                net.learn_log_var_min = false;
-                let mdp = EmoMdp::new(net, rules, ds.obs_dim, ds.act_dim, cfg.policy.stochastic_model);
+                let mut mdp = EmoMdp::from_file(model.file(), cfg.policy.stochastic_model).map_err(PolicyError::from)?;
+                mdp.rules = rules;
                 learn(&mdp, model.file(), rules, &ds, &args.env, &cfg, args.method.name(), &agent_path, args.resume, &mut console)?.report
             }
         }
