@@ -411,6 +411,15 @@ impl ModelConfig {
         Ok(())
     }
 
+    /// Sets `RAYON_NUM_THREADS` to `threads` unless the user set it. candle reads it once, at
+    /// its first parallel op, and without it re-parses /proc/cpuinfo on every CPU matmul
+    /// (toolchain notes): every command calls this before any tensor exists.
+    pub fn apply_threads(&self) {
+        if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+            std::env::set_var("RAYON_NUM_THREADS", self.threads.to_string());
+        }
+    }
+
     /// The task, if any.
     pub fn task(&self) -> Option<emo_core::Task> {
         emo_core::Task::from_name(&self.mdp.task)

@@ -104,11 +104,7 @@ pub fn train_and_write(ds: &Dataset, cfg: &ModelConfig, out: &Path, resume: bool
 /// Runs the command.
 pub fn run(args: &ModelArgs) -> Result<(), ModelCommandError> {
     let cfg = resolve_config(args)?;
-    // candle reads RAYON_NUM_THREADS once, at its first parallel op, and without it re-parses
-    // /proc/cpuinfo on every CPU matmul (toolchain notes): set it before any tensor exists.
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", cfg.threads.to_string());
-    }
+    cfg.apply_threads();
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| WriteError { path: dir.to_path_buf(), source })?;
     }

@@ -177,9 +177,7 @@ pub fn run(args: &PipelineArgs) -> Result<PipelineReport, PipelineError> {
         // Only the warm-up model is used (algorithm 4 regularises during policy learning).
         cfg.regularise.iterations = 0;
     }
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", cfg.threads.to_string());
-    }
+    cfg.apply_threads();
     std::fs::create_dir_all(&args.out).map_err(|source| WriteError { path: args.out.clone(), source })?;
     let ds = Dataset::load(&args.dataset, &LoadOptions::default())?;
     // Refuse a dataset of another environment before any training, not after the model stage.

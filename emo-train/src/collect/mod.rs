@@ -216,9 +216,7 @@ pub fn run(args: &CollectArgs) -> Result<usize, CollectError> {
     if let Some(path) = &args.config {
         cfg = cfg.with_file(path)?;
     }
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", cfg.threads.to_string());
-    }
+    cfg.apply_threads();
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| WriteD4rlError::Write(crate::output::WriteError { path: dir.into(), source }))?;
     }
@@ -288,10 +286,7 @@ fn collect_with_sac(
     if args.resume {
         if let Some((saved, tensors)) = checkpoint.load_tensors::<Progress>(&dev)? {
             sac.restore(&tensors, saved.sac_steps, saved.sac_updates)?;
-            let get = |k: &str| tensors.get(k).ok_or_else(|| TrainError::Checkpoint(format!("checkpoint lacks {k}"))).and_then(|t| Ok(t.to_vec1::<f32>()?));
-            let arrays = [get("buffer.obs")?, get("buffer.act")?, get("buffer.reward")?, get("buffer.next_obs")?, get("buffer.done")?];
-            buffer = ReplayBuffer::from_arrays(env.obs_dim(), env.act_dim(), online_cfg.buffer_size, saved.buffer_head, arrays)
-                .ok_or_else(|| TrainError::Checkpoint("the checkpoint's replay buffer has the wrong size".into()))?;
+            buffer.restore_tensors("buffer", &tensors, saved.buffer_head).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
             if replay_rows.is_some() {
                 replay_rows = Some(rows_from_tensors(&tensors, "replay", &empty)?);
             }
@@ -339,10 +334,7 @@ fn collect_with_sac(
                             for (k, t) in sac.named_tensors() {
                                 tensors.insert(k, t);
                             }
-                            let (head, arrays) = buf.arrays();
-                            for (name, a) in ["obs", "act", "reward", "next_obs", "done"].iter().zip(arrays) {
-                                tensors.insert(format!("buffer.{name}"), Tensor::from_slice(a, a.len(), &dev)?);
-                            }
+                            let head = buf.to_tensors("buffer", &mut tensors, &dev)?;
                             if let Some(r) = recorded {
                                 rows_to_tensors(r, "replay", &dev, &mut tensors)?;
                             }

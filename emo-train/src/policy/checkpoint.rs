@@ -12,7 +12,6 @@ use serde::{Deserialize, Serialize};
 use super::learner::{Learner, LearnerState};
 use crate::model::checkpoint::Checkpointer;
 use crate::model::TrainError;
-use crate::sac::ReplayBuffer;
 
 #[derive(Debug, Serialize, Deserialize)]
 struct Saved {
@@ -22,16 +21,11 @@ struct Saved {
     buffer_head: usize,
 }
 
-const BUFFER: [&str; 5] = ["obs", "act", "reward", "next_obs", "done"];
-
 /// Saves `learner`.
 pub fn save(c: &mut Checkpointer, learner: &Learner, extra: &[(String, Tensor)]) -> Result<(), TrainError> {
     let dev = Device::Cpu;
     let mut tensors: HashMap<String, Tensor> = learner.sac.named_tensors().into_iter().collect();
-    let (head, arrays) = learner.model_buffer.arrays();
-    for (name, a) in BUFFER.iter().zip(arrays) {
-        tensors.insert(format!("model_buffer.{name}"), Tensor::from_slice(a, a.len(), &dev)?);
-    }
+    let head = learner.model_buffer.to_tensors("model_buffer", &mut tensors, &dev)?;
     tensors.extend(extra.iter().cloned());
     let saved = Saved { state: learner.state.clone(), sac_steps: learner.sac.optimiser_steps(), sac_updates: learner.sac.updates, buffer_head: head };
     c.save_tensors(&tensors, &saved)
@@ -42,14 +36,7 @@ pub fn save(c: &mut Checkpointer, learner: &Learner, extra: &[(String, Tensor)])
 pub fn restore(c: &mut Checkpointer, learner: &mut Learner) -> Result<Option<HashMap<String, Tensor>>, TrainError> {
     let Some((saved, tensors)) = c.load_tensors::<Saved>(&Device::Cpu)? else { return Ok(None) };
     learner.sac.restore(&tensors, saved.sac_steps, saved.sac_updates)?;
-    let mut arrays: [Vec<f32>; 5] = Default::default();
-    for (slot, name) in arrays.iter_mut().zip(BUFFER) {
-        let t = tensors.get(&format!("model_buffer.{name}")).ok_or_else(|| TrainError::Checkpoint(format!("checkpoint lacks model_buffer.{name}")))?;
-        *slot = t.to_vec1::<f32>()?;
-    }
-    let (d, a) = learner.model_buffer.dims();
-    learner.model_buffer = ReplayBuffer::from_arrays(d, a, learner.model_buffer.capacity(), saved.buffer_head, arrays)
-        .ok_or_else(|| TrainError::Checkpoint("the checkpoint's model buffer does not fit this config".into()))?;
+    learner.model_buffer.restore_tensors("model_buffer", &tensors, saved.buffer_head).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
     learner.state = saved.state;
     Ok(Some(tensors))
 }

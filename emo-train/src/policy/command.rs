@@ -51,9 +51,7 @@ pub fn run(args: &PolicyArgs) -> Result<PolicyOutcome, PolicyError> {
         resume: args.resume,
     };
     let cfg = resolve_config(&margs)?;
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", cfg.threads.to_string());
-    }
+    cfg.apply_threads();
     if let Some(l) = args.lambda {
         if !(l.is_finite() && l >= 0.0) {
             return Err(PolicyError::Shapes(format!("--lambda {l}: must be finite and >= 0")));

@@ -9,6 +9,9 @@ use candle_core::{Device, Tensor};
 use emo_core::rng::Rng;
 use emo_core::SplitMix64;
 
+/// The names of the arrays in a checkpoint, in [`ReplayBuffer::arrays`] order.
+const ARRAYS: [&str; 5] = ["obs", "act", "reward", "next_obs", "done"];
+
 /// A batch as tensors.
 #[derive(Debug)]
 pub struct Batch {
@@ -153,6 +156,29 @@ impl ReplayBuffer {
         let start = if self.len < self.capacity { 0 } else { self.head };
         let j = (start + i) % self.len.max(1);
         (&self.obs[j * d..(j + 1) * d], &self.act[j * a..(j + 1) * a], self.reward[j], &self.next_obs[j * d..(j + 1) * d], self.done[j] != 0.0)
+    }
+
+    /// Puts the arrays into `tensors` as `PREFIX.obs`, `PREFIX.act`, ... for a checkpoint;
+    /// returns the write position, which the checkpoint keeps beside them.
+    pub fn to_tensors(&self, prefix: &str, tensors: &mut std::collections::HashMap<String, Tensor>, dev: &Device) -> candle_core::Result<usize> {
+        let (head, arrays) = self.arrays();
+        for (name, a) in ARRAYS.iter().zip(arrays) {
+            tensors.insert(format!("{prefix}.{name}"), Tensor::from_slice(a, a.len(), dev)?);
+        }
+        Ok(head)
+    }
+
+    /// Replaces the rows with those [`ReplayBuffer::to_tensors`] saved (same sizes and
+    /// capacity); an error names what is missing or does not fit.
+    pub fn restore_tensors(&mut self, prefix: &str, tensors: &std::collections::HashMap<String, Tensor>, head: usize) -> candle_core::Result<()> {
+        let mut arrays: [Vec<f32>; 5] = Default::default();
+        for (slot, name) in arrays.iter_mut().zip(ARRAYS) {
+            let t = tensors.get(&format!("{prefix}.{name}")).ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {prefix}.{name}")))?;
+            *slot = t.to_vec1::<f32>()?;
+        }
+        *self = ReplayBuffer::from_arrays(self.obs_dim, self.act_dim, self.capacity, head, arrays)
+            .ok_or_else(|| candle_core::Error::Msg(format!("the checkpoint's {prefix} does not fit a buffer of {} rows", self.capacity)))?;
+        Ok(())
     }
 
     /// The arrays, for a checkpoint: `(head, [obs, act, reward, next_obs, done])`.
