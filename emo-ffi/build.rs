@@ -15,11 +15,7 @@ fn main() {
         Ok(config) => config,
         Err(e) => fail(&format!("cannot read cbindgen.toml: {e}")),
     };
-    match cbindgen::Builder::new()
-        .with_crate(&crate_dir)
-        .with_config(config)
-        .generate()
-    {
+    match cbindgen::Builder::new().with_crate(&crate_dir).with_config(config).generate() {
         Ok(bindings) => {
             bindings.write_to_file(&out);
         }

@@ -3,6 +3,26 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# What the tests need besides Rust, checked before anything builds: Python's h5py (a written
+# HDF5 file is read back with it), pip and unzip (scripts/setup-mujoco.sh fetches MuJoCo as a
+# wheel), gcc, g++ and valgrind (the C ABI's tests). h5py is installed with pip when missing;
+# the rest are system packages, named in one line (.ci/run installs them with apt-get).
+if ! python3 -c "import h5py" >/dev/null 2>&1; then
+    echo "== h5py missing: pip install --user h5py"
+    python3 -m pip install -q --user h5py 2>/dev/null \
+        || python3 -m pip install -q --user --break-system-packages h5py 2>/dev/null || true
+fi
+missing=()
+python3 -c "import h5py" >/dev/null 2>&1 || missing+=("h5py (pip install --user h5py)")
+python3 -m pip --version >/dev/null 2>&1 || missing+=("pip (apt-get install python3-pip)")
+for tool in unzip gcc g++ valgrind; do
+    command -v "$tool" >/dev/null 2>&1 || missing+=("$tool (apt-get install $tool)")
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+    printf 'scripts/test.sh needs: %s\n' "$(IFS=,; echo "${missing[*]}")" | sed 's/,/, /g' >&2
+    exit 2
+fi
+
 echo "== unit, integration and doc tests (all crates, all targets)"
 cargo test --workspace --all-targets
 cargo test --workspace --doc
@@ -29,6 +49,7 @@ else
 fi
 
 echo "== lints"
+cargo fmt --all --check
 cargo clippy --workspace --all-targets -- -D warnings
 cargo clippy -p emo-env -p emo-train --all-targets --features emo-env/mujoco,emo-train/mujoco -- -D warnings
 cargo clippy --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary -- -D warnings

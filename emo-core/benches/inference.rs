@@ -27,7 +27,9 @@ fn inference(c: &mut Criterion) {
             b.iter(|| model.act(black_box(&obs), &mut action))
         });
     }
-    c.bench_function("load/halfcheetah", |b| b.iter(|| Model::load(black_box(&bytes)).map(|m| m.obs_dim())));
+    c.bench_function("load/halfcheetah", |b| {
+        b.iter(|| Model::load(black_box(&bytes)).map(|m| m.obs_dim()))
+    });
 }
 
 criterion_group!(benches, inference);

@@ -51,7 +51,12 @@ fn main() -> Result<(), emo_core::Error> {
     let n = 20_000;
     let t = Instant::now();
     for _ in 0..n {
-        std::hint::black_box(model.predict(std::hint::black_box(&obs), &action, &mut next_obs, &mut variance)?);
+        std::hint::black_box(model.predict(
+            std::hint::black_box(&obs),
+            &action,
+            &mut next_obs,
+            &mut variance,
+        )?);
     }
     let predict_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
     let t = Instant::now();

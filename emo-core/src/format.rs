@@ -190,7 +190,11 @@ impl Dynamics<'_> {
 }
 
 /// How `u(s, a)` is computed from the predicted diagonal covariance.
+///
+/// The serde names (`trace`, `det`) are what the trainer's TOML configs say; the `.emo` body
+/// (postcard) stores the variant's index, so they do not touch the format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum PenaltyKind {
     /// `sqrt(tr Sigma)`: section 3.3 and algorithm 1; the default.
     Trace,
@@ -265,7 +269,8 @@ pub struct Policy<'a> {
 impl Policy<'_> {
     /// Weights and biases of the actor.
     pub fn parameter_count(&self) -> usize {
-        self.trunk.iter().map(Layer::parameter_count).sum::<usize>() + self.mean_head.parameter_count()
+        self.trunk.iter().map(Layer::parameter_count).sum::<usize>()
+            + self.mean_head.parameter_count()
     }
 }
 

@@ -93,7 +93,13 @@ impl<'a> Model<'a> {
     /// `s + delta s` (the mean, the paper's `T_mu`) into `next_obs` (length `d`) and the
     /// per-output variance `Sigma_i` into `variance` (length `d + 1`, the last for `y`), and
     /// returns reward, `u(s, a)`, penalised reward and done.
-    pub fn predict(&self, obs: &[f32], act: &[f32], next_obs: &mut [f32], variance: &mut [f32]) -> Result<Step, Error> {
+    pub fn predict(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        next_obs: &mut [f32],
+        variance: &mut [f32],
+    ) -> Result<Step, Error> {
         self.step(obs, act, next_obs, variance, None::<&mut NoRng>)
     }
 
@@ -113,7 +119,13 @@ impl<'a> Model<'a> {
 
     /// The raw Gaussian of `[delta s, y]`: `mean` and the bounded `log_var`, each `d + 1`.
     /// For tests and for tools that compare networks; queries want [`Model::predict`].
-    pub fn gaussian(&self, obs: &[f32], act: &[f32], mean: &mut [f32], log_var: &mut [f32]) -> Result<(), Error> {
+    pub fn gaussian(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        mean: &mut [f32],
+        log_var: &mut [f32],
+    ) -> Result<(), Error> {
         self.check_inputs(obs, act)?;
         len(Arg::Mean, mean, self.out_dim())?;
         len(Arg::LogVar, log_var, self.out_dim())?;

@@ -32,7 +32,13 @@ fn normalise(norm: &Normalisation<'_>, offset: usize, x: &[f32], out: &mut [f32]
 }
 
 /// Runs `layers` on the first `width` values of `bufs.a`; returns the last hidden activation.
-fn trunk<'b>(kernel: Kernel, layers: &[Layer<'_>], activation: Activation, width: usize, bufs: &'b mut Buffers) -> &'b [f32] {
+fn trunk<'b>(
+    kernel: Kernel,
+    layers: &[Layer<'_>],
+    activation: Activation,
+    width: usize,
+    bufs: &'b mut Buffers,
+) -> &'b [f32] {
     let (mut cur, mut next) = (&mut bufs.a, &mut bufs.b);
     let mut width = width;
     for layer in layers {
@@ -59,7 +65,14 @@ pub fn softplus(x: f32) -> f32 {
 
 /// The raw Gaussian: `mean` of `[delta s, y]` and the bounded `log_var`, each `d + 1` long.
 /// The caller checked every length.
-pub(crate) fn dynamics(kernel: Kernel, d: &Dynamics<'_>, obs: &[f32], act: &[f32], mean: &mut [f32], log_var: &mut [f32]) {
+pub(crate) fn dynamics(
+    kernel: Kernel,
+    d: &Dynamics<'_>,
+    obs: &[f32],
+    act: &[f32],
+    mean: &mut [f32],
+    log_var: &mut [f32],
+) {
     let mut bufs = Buffers::new();
     let n_obs = obs.len();
     normalise(&d.input_norm, 0, obs, &mut bufs.a[..n_obs]);

@@ -57,7 +57,13 @@ pub struct Step {
 impl Step {
     /// Applies `rules` to a predicted step: `y` is the last mean output, `log_var` the bounded
     /// log-variance of every output, `next_obs` the next observation.
-    pub fn from_prediction(rules: &Rules, y: f32, log_var: &[f32], act: &[f32], next_obs: &[f32]) -> Step {
+    pub fn from_prediction(
+        rules: &Rules,
+        y: f32,
+        log_var: &[f32],
+        act: &[f32],
+        next_obs: &[f32],
+    ) -> Step {
         let reward = reward(rules.reward, y, act);
         let uncertainty = uncertainty(rules.penalty.kind, log_var);
         Step {

@@ -20,8 +20,8 @@
 
 use crate::error::Error;
 use crate::format::{
-    Activation, Dynamics, EmoFile, F32s, Layer, Normalisation, Penalty, PenaltyKind, Policy, Provenance, RewardRule,
-    Rules, TerminationRule,
+    Activation, Dynamics, EmoFile, F32s, Layer, Normalisation, Penalty, PenaltyKind, Policy,
+    Provenance, RewardRule, Rules, TerminationRule,
 };
 use crate::limits::MAX_LAYERS;
 use crate::rng::{standard_normal, uniform_open0, SplitMix64};
@@ -79,7 +79,10 @@ impl<'a> RandomSpec<'a> {
         floats += 2 * layer((hidden_out, obs + 1)) + 2 * (obs + 1);
         if let Some(ph) = self.policy_hidden {
             let policy_out = ph.last().map_or(obs, |&w| w as usize);
-            floats += 2 * obs + self.policy_layers().map(layer).sum::<usize>() + layer((policy_out, act)) + 2 * act;
+            floats += 2 * obs
+                + self.policy_layers().map(layer).sum::<usize>()
+                + layer((policy_out, act))
+                + 2 * act;
         }
         4 * floats
     }
@@ -91,8 +94,15 @@ impl<'a> RandomSpec<'a> {
         if scratch.len() < needed {
             return Err(Error::BufferTooSmall { needed, found: scratch.len() });
         }
-        if self.hidden.len() > MAX_LAYERS || self.policy_hidden.is_some_and(|p| p.len() > MAX_LAYERS) {
-            return Err(Error::TooLarge { part: crate::Part::Trunk(0), what: "layer count", max: MAX_LAYERS, found: self.hidden.len() });
+        if self.hidden.len() > MAX_LAYERS
+            || self.policy_hidden.is_some_and(|p| p.len() > MAX_LAYERS)
+        {
+            return Err(Error::TooLarge {
+                part: crate::Part::Trunk(0),
+                what: "layer count",
+                max: MAX_LAYERS,
+                found: self.hidden.len(),
+            });
         }
         let mut arena = Arena { rest: scratch, rng: SplitMix64::new(seed) };
         let (obs, act) = (usize::from(self.obs_dim), usize::from(self.act_dim));
@@ -136,7 +146,13 @@ impl<'a> RandomSpec<'a> {
             dynamics,
             rules: self.rules,
             policy,
-            provenance: Provenance { trainer: "emo-core random", dataset: "", dataset_sha256: "", seed, config: "" },
+            provenance: Provenance {
+                trainer: "emo-core random",
+                dataset: "",
+                dataset_sha256: "",
+                seed,
+                config: "",
+            },
         })
     }
 }

@@ -1,7 +1,7 @@
 //! The three MuJoCo tasks of D4RL: their reward and termination rules, defined once.
 //!
 //! These are Gymnasium's v4 definitions, which D4RL's data was made with
-//! (`../shared/docs/reference-facts.md`, sections 3 and 4). The trainer computes its velocity
+//! (docs/reference.md, sections 3 and 4). The trainer computes its velocity
 //! targets with [`Task::velocity`] and the learned MDP turns predictions back into rewards with
 //! [`Task::reward`]: one formula, two directions, no second copy anywhere.
 
@@ -103,7 +103,11 @@ impl Task {
                     && angle.abs() < 0.2
             }
             Task::Walker2d => {
-                all_below(next_obs, 100.0) && height > 0.8 && height < 2.0 && angle > -1.0 && angle < 1.0
+                all_below(next_obs, 100.0)
+                    && height > 0.8
+                    && height < 2.0
+                    && angle > -1.0
+                    && angle < 1.0
             }
         };
         !healthy

@@ -61,18 +61,38 @@ impl<'a> Model<'a> {
 
 impl<const D: usize, const A: usize> Typed<'_, '_, D, A> {
     /// [`Model::predict`].
-    pub fn predict(&self, obs: &SVector<f32, D>, act: &SVector<f32, A>) -> Result<Prediction<D>, Error> {
+    pub fn predict(
+        &self,
+        obs: &SVector<f32, D>,
+        act: &SVector<f32, A>,
+    ) -> Result<Prediction<D>, Error> {
         let mut next_obs = SVector::<f32, D>::zeros();
         let mut variance = [0.0f32; MAX_OUT];
-        let step = self.model.predict(obs.as_slice(), act.as_slice(), next_obs.as_mut_slice(), &mut variance[..=D])?;
+        let step = self.model.predict(
+            obs.as_slice(),
+            act.as_slice(),
+            next_obs.as_mut_slice(),
+            &mut variance[..=D],
+        )?;
         Ok(Self::prediction(next_obs, &variance, step))
     }
 
     /// [`Model::sample`].
-    pub fn sample<R: Rng>(&self, obs: &SVector<f32, D>, act: &SVector<f32, A>, rng: &mut R) -> Result<Prediction<D>, Error> {
+    pub fn sample<R: Rng>(
+        &self,
+        obs: &SVector<f32, D>,
+        act: &SVector<f32, A>,
+        rng: &mut R,
+    ) -> Result<Prediction<D>, Error> {
         let mut next_obs = SVector::<f32, D>::zeros();
         let mut variance = [0.0f32; MAX_OUT];
-        let step = self.model.sample(obs.as_slice(), act.as_slice(), rng, next_obs.as_mut_slice(), &mut variance[..=D])?;
+        let step = self.model.sample(
+            obs.as_slice(),
+            act.as_slice(),
+            rng,
+            next_obs.as_mut_slice(),
+            &mut variance[..=D],
+        )?;
         Ok(Self::prediction(next_obs, &variance, step))
     }
 
@@ -83,7 +103,11 @@ impl<const D: usize, const A: usize> Typed<'_, '_, D, A> {
         Ok(action)
     }
 
-    fn prediction(next_obs: SVector<f32, D>, variance: &[f32; MAX_OUT], step: Step) -> Prediction<D> {
+    fn prediction(
+        next_obs: SVector<f32, D>,
+        variance: &[f32; MAX_OUT],
+        step: Step,
+    ) -> Prediction<D> {
         Prediction {
             next_obs,
             state_variance: SVector::from_fn(|i, _| variance[i]),

@@ -5,7 +5,9 @@
 //! forward pass needs no checks of its own beyond the caller's argument lengths.
 
 use crate::error::{Error, Part};
-use crate::format::{Dynamics, EmoFile, F32s, Layer, Normalisation, Policy, RewardRule, Rules, TerminationRule};
+use crate::format::{
+    Dynamics, EmoFile, F32s, Layer, Normalisation, Policy, RewardRule, Rules, TerminationRule,
+};
 use crate::limits::{MAX_ACT, MAX_OBS, MAX_WIDTH};
 
 /// Checks every shape, bound and value of `file`.
@@ -30,7 +32,10 @@ fn dynamics(d: &Dynamics<'_>) -> Result<(), Error> {
     array(Part::LogVarBounds, "log_var_min", &d.log_var_min, obs + 1)?;
     array(Part::LogVarBounds, "log_var_max", &d.log_var_max, obs + 1)?;
     if d.log_var_min.iter().zip(d.log_var_max.iter()).any(|(lo, hi)| lo >= hi) {
-        return Err(Error::InvalidValue { part: Part::LogVarBounds, reason: "log_var_min must be below log_var_max" });
+        return Err(Error::InvalidValue {
+            part: Part::LogVarBounds,
+            reason: "log_var_min must be below log_var_max",
+        });
     }
     Ok(())
 }
@@ -38,7 +43,10 @@ fn dynamics(d: &Dynamics<'_>) -> Result<(), Error> {
 fn rules(r: &Rules, d: &Dynamics<'_>) -> Result<(), Error> {
     let lambda = r.penalty.lambda;
     if !lambda.is_finite() || lambda < 0.0 {
-        return Err(Error::InvalidValue { part: Part::Penalty, reason: "lambda must be finite and >= 0" });
+        return Err(Error::InvalidValue {
+            part: Part::Penalty,
+            reason: "lambda must be finite and >= 0",
+        });
     }
     let task = match (r.reward, r.termination) {
         (RewardRule::Velocity(t), _) | (_, TerminationRule::Task(t)) => Some(t),
@@ -46,21 +54,37 @@ fn rules(r: &Rules, d: &Dynamics<'_>) -> Result<(), Error> {
     };
     if let TerminationRule::Generic { max_abs } = r.termination {
         if !(max_abs.is_finite() && max_abs > 0.0) {
-            return Err(Error::InvalidValue { part: Part::Rules, reason: "generic termination max_abs must be finite and > 0" });
+            return Err(Error::InvalidValue {
+                part: Part::Rules,
+                reason: "generic termination max_abs must be finite and > 0",
+            });
         }
     }
     if let (RewardRule::Velocity(a), TerminationRule::Task(b)) = (r.reward, r.termination) {
         if a != b {
-            return Err(Error::InvalidValue { part: Part::Rules, reason: "reward rule and termination rule name different tasks" });
+            return Err(Error::InvalidValue {
+                part: Part::Rules,
+                reason: "reward rule and termination rule name different tasks",
+            });
         }
     }
     if let Some(t) = task {
         let (obs, act) = (usize::from(d.obs_dim), usize::from(d.act_dim));
         if obs != t.obs_dim() {
-            return Err(Error::Shape { part: Part::Rules, what: "obs_dim of the task", expected: t.obs_dim(), found: obs });
+            return Err(Error::Shape {
+                part: Part::Rules,
+                what: "obs_dim of the task",
+                expected: t.obs_dim(),
+                found: obs,
+            });
         }
         if act != t.act_dim() {
-            return Err(Error::Shape { part: Part::Rules, what: "act_dim of the task", expected: t.act_dim(), found: act });
+            return Err(Error::Shape {
+                part: Part::Rules,
+                what: "act_dim of the task",
+                expected: t.act_dim(),
+                found: act,
+            });
         }
     }
     Ok(())
@@ -77,7 +101,10 @@ fn policy(p: &Policy<'_>, d: &Dynamics<'_>) -> Result<(), Error> {
     array(Part::ActionBounds, "action_low", &p.action_low, act)?;
     array(Part::ActionBounds, "action_high", &p.action_high, act)?;
     if p.action_low.iter().zip(p.action_high.iter()).any(|(lo, hi)| lo >= hi) {
-        return Err(Error::InvalidValue { part: Part::ActionBounds, reason: "action_low must be below action_high" });
+        return Err(Error::InvalidValue {
+            part: Part::ActionBounds,
+            reason: "action_low must be below action_high",
+        });
     }
     Ok(())
 }

@@ -10,13 +10,22 @@ use emo_core::{Error, Model, Part};
 
 /// A small model with every optional part present, so an exhaustive sweep stays fast.
 fn small() -> RandomSpec<'static> {
-    RandomSpec { obs_dim: 3, act_dim: 2, hidden: &[4, 3], policy_hidden: Some(&[2]), ..common_small_rules() }
+    RandomSpec {
+        obs_dim: 3,
+        act_dim: 2,
+        hidden: &[4, 3],
+        policy_hidden: Some(&[2]),
+        ..common_small_rules()
+    }
 }
 
 fn common_small_rules() -> RandomSpec<'static> {
     RandomSpec {
         rules: emo_core::format::Rules {
-            penalty: emo_core::format::Penalty { kind: emo_core::format::PenaltyKind::Det, lambda: 0.7 },
+            penalty: emo_core::format::Penalty {
+                kind: emo_core::format::PenaltyKind::Det,
+                lambda: 0.7,
+            },
             reward: emo_core::format::RewardRule::Learned,
             termination: emo_core::format::TerminationRule::Generic { max_abs: 100.0 },
         },
@@ -47,7 +56,11 @@ fn encode_decode_round_trip_is_exact() {
         let original = spec.build(42, &mut scratch).unwrap();
         assert_eq!(file, original, "decoded file equals the one encoded");
         let mut again = vec![0u8; file.encoded_len().unwrap()];
-        assert_eq!(file.encode(&mut again).unwrap(), &bytes[..], "re-encoding gives the same bytes");
+        assert_eq!(
+            file.encode(&mut again).unwrap(),
+            &bytes[..],
+            "re-encoding gives the same bytes"
+        );
         // Weights are borrowed from the input, not copied.
         let w = file.dynamics.trunk[0].weight.as_bytes();
         let range = bytes.as_ptr_range();
@@ -102,12 +115,19 @@ fn every_single_bit_flip_is_refused_or_still_validates() {
                 Ok(m) => {
                     resealed_valid += 1;
                     let (mut next, mut var) = (vec![0.0; m.obs_dim()], vec![0.0; m.out_dim()]);
-                    let _ = m.predict(&vec![0.1; m.obs_dim()], &vec![0.1; m.act_dim()], &mut next, &mut var);
+                    let _ = m.predict(
+                        &vec![0.1; m.obs_dim()],
+                        &vec![0.1; m.act_dim()],
+                        &mut next,
+                        &mut var,
+                    );
                 }
             }
         }
     }
-    eprintln!("{refused} flips refused; resealed: {resealed_refused} refused, {resealed_valid} validated");
+    eprintln!(
+        "{refused} flips refused; resealed: {resealed_refused} refused, {resealed_valid} validated"
+    );
     assert!(resealed_refused > 0 && resealed_valid > 0, "the sweep exercised both outcomes");
 }
 
@@ -131,7 +151,10 @@ fn other_versions_are_refused() {
     let mut bytes = model_bytes(&small(), 5);
     bytes[8..10].copy_from_slice(&2u16.to_le_bytes());
     reseal(&mut bytes);
-    assert_eq!(Model::load(&bytes).unwrap_err(), Error::UnsupportedVersion { found: 2, supported: 1 });
+    assert_eq!(
+        Model::load(&bytes).unwrap_err(),
+        Error::UnsupportedVersion { found: 2, supported: 1 }
+    );
 }
 
 #[test]
@@ -196,13 +219,19 @@ fn inconsistent_shapes_and_values_are_refused_with_the_part_named() {
         f.rules.reward = emo_core::format::RewardRule::Velocity(emo_core::Task::Hopper);
     })
     .unwrap_err();
-    assert_eq!(err, Error::Shape { part: Part::Rules, what: "obs_dim of the task", expected: 11, found: 3 });
+    assert_eq!(
+        err,
+        Error::Shape { part: Part::Rules, what: "obs_dim of the task", expected: 11, found: 3 }
+    );
     let err = load_edited(|f| {
         let std = vec![0u8; f.dynamics.input_norm.std.as_bytes().len()];
         f.dynamics.input_norm.std = leak(std);
     })
     .unwrap_err();
-    assert!(matches!(err, Error::InvalidValue { part: Part::InputNorm, reason: "std must be > 0" }), "{err}");
+    assert!(
+        matches!(err, Error::InvalidValue { part: Part::InputNorm, reason: "std must be > 0" }),
+        "{err}"
+    );
     let err = load_edited(|f| {
         let max = f.dynamics.log_var_min;
         f.dynamics.log_var_max = max;
@@ -220,7 +249,10 @@ fn encoding_into_a_short_buffer_is_an_error() {
     let file = spec.build(1, &mut scratch).unwrap();
     let n = file.encoded_len().unwrap();
     let mut buf = vec![0u8; n - 1];
-    assert_eq!(file.encode(&mut buf).unwrap_err(), Error::BufferTooSmall { needed: n, found: n - 1 });
+    assert_eq!(
+        file.encode(&mut buf).unwrap_err(),
+        Error::BufferTooSmall { needed: n, found: n - 1 }
+    );
     let mut short = vec![0u8; spec.scratch_len() - 1];
     assert!(matches!(spec.build(1, &mut short), Err(Error::BufferTooSmall { .. })));
 }
@@ -230,5 +262,8 @@ fn errors_say_what_is_wrong() {
     let e = Error::Shape { part: Part::Trunk(2), what: "fan_in", expected: 200, found: 201 };
     assert_eq!(e.to_string(), "dynamics trunk layer 2: fan_in has size 201, expected 200");
     let e = Error::UnsupportedVersion { found: 9, supported: 1 };
-    assert_eq!(e.to_string(), ".emo format version 9 is not supported (this library reads version 1)");
+    assert_eq!(
+        e.to_string(),
+        ".emo format version 9 is not supported (this library reads version 1)"
+    );
 }

@@ -61,12 +61,20 @@ fn load_predict_sample_and_act_allocate_nothing() {
                 continue;
             }
             for _ in 0..100 {
-                sum += model.predict(&obs, &act, &mut next, &mut var).expect("predict").penalised_reward;
-                sum += model.sample(&obs, &act, &mut rng, &mut next, &mut var).expect("sample").reward;
+                sum += model
+                    .predict(&obs, &act, &mut next, &mut var)
+                    .expect("predict")
+                    .penalised_reward;
+                sum +=
+                    model.sample(&obs, &act, &mut rng, &mut next, &mut var).expect("sample").reward;
                 model.act(&obs, &mut action).expect("act");
                 sum += action[0];
                 let typed = model.typed::<17, 6>().expect("typed");
-                sum += typed.predict(&obs.into(), &act.into()).expect("typed predict").step.uncertainty;
+                sum += typed
+                    .predict(&obs.into(), &act.into())
+                    .expect("typed predict")
+                    .step
+                    .uncertainty;
             }
             // Errors allocate nothing either.
             assert!(model.predict(&obs[..3], &act, &mut next, &mut var).is_err());

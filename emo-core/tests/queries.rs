@@ -40,7 +40,10 @@ fn non_finite_inputs_are_errors_naming_the_index() {
     act[5] = f32::NEG_INFINITY;
     let e = m.predict(&[0.0; 17], &act, &mut next, &mut var).unwrap_err();
     assert_eq!(e, Error::NonFiniteInput { arg: Arg::Act, index: 5 });
-    assert_eq!(m.act(&obs, &mut [0.0; 6]).unwrap_err(), Error::NonFiniteInput { arg: Arg::Obs, index: 4 });
+    assert_eq!(
+        m.act(&obs, &mut [0.0; 6]).unwrap_err(),
+        Error::NonFiniteInput { arg: Arg::Obs, index: 4 }
+    );
 }
 
 #[test]
@@ -88,7 +91,8 @@ fn a_model_is_shared_by_threads() {
         let handles: Vec<_> = (0..4)
             .map(|t| {
                 let m = &m;
-                scope.spawn(move || (t * 16..(t + 1) * 16).map(|i| answer(m, i)).collect::<Vec<_>>())
+                scope
+                    .spawn(move || (t * 16..(t + 1) * 16).map(|i| answer(m, i)).collect::<Vec<_>>())
             })
             .collect();
         handles.into_iter().flat_map(|h| h.join().unwrap()).collect()

@@ -59,7 +59,13 @@ fn specs() -> Vec<RandomSpec<'static>> {
         },
     };
     let linear = RandomSpec { hidden: &[], policy_hidden: Some(&[]), ..odd };
-    let wide = RandomSpec { obs_dim: 100, act_dim: 40, hidden: &[512, 257], policy_hidden: Some(&[511]), ..odd };
+    let wide = RandomSpec {
+        obs_dim: 100,
+        act_dim: 40,
+        hidden: &[512, 257],
+        policy_hidden: Some(&[511]),
+        ..odd
+    };
     vec![RandomSpec::halfcheetah(), hopper, walker, odd, linear, wide]
 }
 
@@ -104,10 +110,22 @@ fn predict_matches_the_f64_reference_in_and_out_of_distribution() {
                     let reward_scale = r.reward_scale.max(mean_scale);
                     let lambda = f64::from(file.rules.penalty.lambda);
                     let errs = [
-                        mean.iter().zip(&r.mean).map(|(&x, &y)| rel(x.into(), y, mean_scale)).fold(0.0, f64::max),
-                        next.iter().zip(&r.next_obs).map(|(&x, &y)| rel(x.into(), y, next_scale)).fold(0.0, f64::max),
-                        var.iter().zip(&r.variance).map(|(&x, &y)| rel(x.into(), y, y * lv_scale)).fold(0.0, f64::max),
-                        lv.iter().zip(&r.log_var).map(|(&x, &y)| rel(x.into(), y, lv_scale)).fold(0.0, f64::max),
+                        mean.iter()
+                            .zip(&r.mean)
+                            .map(|(&x, &y)| rel(x.into(), y, mean_scale))
+                            .fold(0.0, f64::max),
+                        next.iter()
+                            .zip(&r.next_obs)
+                            .map(|(&x, &y)| rel(x.into(), y, next_scale))
+                            .fold(0.0, f64::max),
+                        var.iter()
+                            .zip(&r.variance)
+                            .map(|(&x, &y)| rel(x.into(), y, y * lv_scale))
+                            .fold(0.0, f64::max),
+                        lv.iter()
+                            .zip(&r.log_var)
+                            .map(|(&x, &y)| rel(x.into(), y, lv_scale))
+                            .fold(0.0, f64::max),
                         rel(step.uncertainty.into(), r.uncertainty, r.uncertainty * u_scale),
                         rel(step.reward.into(), r.reward, reward_scale),
                         rel(
@@ -123,7 +141,11 @@ fn predict_matches_the_f64_reference_in_and_out_of_distribution() {
                     );
                     worst = worst.max(e);
                     let ref_next: Vec<f64> = next.iter().map(|&v| v.into()).collect();
-                    assert_eq!(step.done, reference_done(file.rules.termination, &ref_next), "spec {si} done flag");
+                    assert_eq!(
+                        step.done,
+                        reference_done(file.rules.termination, &ref_next),
+                        "spec {si} done flag"
+                    );
                 }
             }
             eprintln!("spec {si} ({d}/{a}) {kernel:?}: worst relative error {worst:.2e}");
@@ -149,7 +171,10 @@ fn act_matches_the_f64_reference() {
                     model.act(&obs, &mut got).unwrap();
                     for (g, w) in got.iter().zip(&want) {
                         // Actions lie in [-1, 1]: relative to the bound's size.
-                        assert!(rel((*g).into(), *w, mu_scale.max(1.0)) <= TOL, "spec {si} {kernel:?} spread {spread}: action {g} vs {w}");
+                        assert!(
+                            rel((*g).into(), *w, mu_scale.max(1.0)) <= TOL,
+                            "spec {si} {kernel:?} spread {spread}: action {g} vs {w}"
+                        );
                     }
                 }
             }
@@ -178,7 +203,12 @@ fn sampled_step_is_the_mean_plus_scaled_normals_from_the_callers_rng() {
         if k == 0 {
             first = next.clone();
         }
-        zs.extend(next.iter().zip(&mean_next).zip(&var).map(|((n, m), v)| f64::from(n - m) / f64::from(*v).sqrt()));
+        zs.extend(
+            next.iter()
+                .zip(&mean_next)
+                .zip(&var)
+                .map(|((n, m), v)| f64::from(n - m) / f64::from(*v).sqrt()),
+        );
     }
     let mean = zs.iter().sum::<f64>() / zs.len() as f64;
     let var_z = zs.iter().map(|z| (z - mean).powi(2)).sum::<f64>() / zs.len() as f64;

@@ -58,7 +58,11 @@ pub trait Env: std::fmt::Debug + Send {
 }
 
 /// Checks an action's length and finiteness; shared by every environment.
-pub(crate) fn check_action(env: &'static str, expected: usize, action: &[f64]) -> Result<(), EnvError> {
+pub(crate) fn check_action(
+    env: &'static str,
+    expected: usize,
+    action: &[f64],
+) -> Result<(), EnvError> {
     if action.len() != expected {
         return Err(EnvError::ActionLength { env, expected, got: action.len() });
     }

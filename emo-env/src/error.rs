@@ -8,34 +8,16 @@ use thiserror::Error;
 pub enum EnvError {
     /// The action slice has the wrong length.
     #[error("{env}: action has {got} values, the action space has {expected}")]
-    ActionLength {
-        env: &'static str,
-        expected: usize,
-        got: usize,
-    },
+    ActionLength { env: &'static str, expected: usize, got: usize },
     /// An action value is NaN or infinite (MuJoCo would silently reset the simulation on it).
     #[error("{env}: action value {index} is not finite ({value})")]
-    NonFiniteAction {
-        env: &'static str,
-        index: usize,
-        value: f64,
-    },
+    NonFiniteAction { env: &'static str, index: usize, value: f64 },
     /// `qpos` or `qvel` handed to `set_state` has the wrong length.
     #[error("{env}: {what} has {got} values, the model has {expected}")]
-    StateLength {
-        env: &'static str,
-        what: &'static str,
-        expected: usize,
-        got: usize,
-    },
+    StateLength { env: &'static str, what: &'static str, expected: usize, got: usize },
     /// A state value handed to `set_state` is NaN or infinite.
     #[error("{env}: {what}[{index}] is not finite ({value})")]
-    NonFiniteState {
-        env: &'static str,
-        what: &'static str,
-        index: usize,
-        value: f64,
-    },
+    NonFiniteState { env: &'static str, what: &'static str, index: usize, value: f64 },
     /// `step` before the first `reset`, or after the episode ended (terminated or truncated).
     #[error("{env}: step needs a reset first (none yet, or the episode has ended)")]
     NeedsReset { env: &'static str },
@@ -53,10 +35,5 @@ pub enum EnvError {
     Version { expected: i32, found: i32 },
     /// The loaded model does not have the shape the task expects (a wrong or edited MJCF file).
     #[error("{env}: the model has {what} = {got}, the task needs {expected}")]
-    ModelShape {
-        env: &'static str,
-        what: &'static str,
-        expected: usize,
-        got: usize,
-    },
+    ModelShape { env: &'static str, what: &'static str, expected: usize, got: usize },
 }

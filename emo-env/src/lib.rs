@@ -56,7 +56,8 @@ pub fn make(name: &str) -> Result<Box<dyn Env>, EnvError> {
 
 #[cfg(feature = "mujoco")]
 fn make_mujoco(name: &str) -> Result<Box<dyn Env>, EnvError> {
-    let task = mujoco::Task::from_name(name).ok_or_else(|| EnvError::UnknownEnv(name.to_string()))?;
+    let task =
+        mujoco::Task::from_name(name).ok_or_else(|| EnvError::UnknownEnv(name.to_string()))?;
     Ok(Box::new(mujoco::MujocoEnv::new(task)?))
 }
 
@@ -69,5 +70,8 @@ fn make_mujoco(name: &str) -> Result<Box<dyn Env>, EnvError> {
             let known = known.to_ascii_lowercase();
             lower == known || lower == known.trim_end_matches("-v4")
         })
-        .map_or_else(|| Err(EnvError::UnknownEnv(name.to_string())), |known| Err(EnvError::NeedsMujoco(known)))
+        .map_or_else(
+            || Err(EnvError::UnknownEnv(name.to_string())),
+            |known| Err(EnvError::NeedsMujoco(known)),
+        )
 }

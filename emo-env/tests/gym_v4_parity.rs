@@ -69,8 +69,14 @@ fn replay(task: Task, file: &str) {
             assert!(d_obs <= TOL, "{file} episode {e} step {t}: obs differs by {d_obs:e}");
             assert!(d_rew <= TOL, "{file} episode {e} step {t}: reward differs by {d_rew:e}");
             assert!(d_vel <= TOL, "{file} episode {e} step {t}: x_velocity differs by {d_vel:e}");
-            assert_eq!(step.terminated, ep.terminated[t], "{file} episode {e} step {t}: terminated");
-            assert!(!step.truncated, "{file} episode {e} step {t}: recorded episodes are < 1000 steps");
+            assert_eq!(
+                step.terminated, ep.terminated[t],
+                "{file} episode {e} step {t}: terminated"
+            );
+            assert!(
+                !step.truncated,
+                "{file} episode {e} step {t}: recorded episodes are < 1000 steps"
+            );
             worst = [worst[0].max(d_obs), worst[1].max(d_rew), worst[2].max(d_vel)];
         }
         // A recording stops at the end of its episode or at its length: if it terminated, the
@@ -78,7 +84,10 @@ fn replay(task: Task, file: &str) {
         let ends = ep.terminated.iter().filter(|&&t| t).count();
         assert!(ends == 0 || (ends == 1 && ep.terminated[ep.terminated.len() - 1]));
     }
-    eprintln!("{file}: worst |diff| obs {:e}, reward {:e}, x_velocity {:e}", worst[0], worst[1], worst[2]);
+    eprintln!(
+        "{file}: worst |diff| obs {:e}, reward {:e}, x_velocity {:e}",
+        worst[0], worst[1], worst[2]
+    );
 }
 
 #[test]

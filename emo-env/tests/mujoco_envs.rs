@@ -123,14 +123,20 @@ fn bad_actions_and_states_are_typed_errors() {
     let mut nan = [0.0; 6];
     nan[4] = f64::NAN;
     assert!(matches!(env.step(&nan), Err(EnvError::NonFiniteAction { index: 4, .. })));
-    assert!(matches!(env.step(&[f64::NEG_INFINITY; 6]), Err(EnvError::NonFiniteAction { index: 0, .. })));
+    assert!(matches!(
+        env.step(&[f64::NEG_INFINITY; 6]),
+        Err(EnvError::NonFiniteAction { index: 0, .. })
+    ));
     assert_eq!(env.qpos(), &before[..], "a refused action changes nothing");
     assert!(env.step(&[0.0; 6]).is_ok(), "and the episode goes on");
     assert!(matches!(
         env.set_state(&[0.0; 8], &[0.0; 9]),
         Err(EnvError::StateLength { what: "qpos", expected: 9, got: 8, .. })
     ));
-    assert!(matches!(env.set_state(&[0.0; 9], &[f64::NAN; 9]), Err(EnvError::NonFiniteState { .. })));
+    assert!(matches!(
+        env.set_state(&[0.0; 9], &[f64::NAN; 9]),
+        Err(EnvError::NonFiniteState { .. })
+    ));
 }
 
 #[test]

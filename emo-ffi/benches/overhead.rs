@@ -40,17 +40,10 @@ fn overhead(c: &mut Criterion) {
     // SAFETY: a valid buffer and out-pointer.
     let status = unsafe { emo_model_load(bytes.as_ptr(), bytes.len(), &mut handle) };
     assert_eq!(status, emo_status::Ok);
-    let obs: Vec<f32> = (0..17 * ROWS)
-        .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
-        .collect();
-    let act: Vec<f32> = (0..6 * ROWS)
-        .map(|i| ((i * 53 % 97) as f32 / 48.0) - 1.0)
-        .collect();
-    let (mut next, mut var, mut action) = (
-        vec![0.0f32; 17 * ROWS],
-        vec![0.0f32; 18 * ROWS],
-        [0.0f32; 6],
-    );
+    let obs: Vec<f32> = (0..17 * ROWS).map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0).collect();
+    let act: Vec<f32> = (0..6 * ROWS).map(|i| ((i * 53 % 97) as f32 / 48.0) - 1.0).collect();
+    let (mut next, mut var, mut action) =
+        (vec![0.0f32; 17 * ROWS], vec![0.0f32; 18 * ROWS], [0.0f32; 6]);
     let mut steps = vec![emo_step::default(); ROWS];
     let predict: Predict = black_box(emo_model_predict);
     let act_c: Act = black_box(emo_model_act);
@@ -88,9 +81,7 @@ fn overhead(c: &mut Criterion) {
     group.finish();
 
     let mut group = c.benchmark_group("act/halfcheetah");
-    group.bench_function("emo-core", |b| {
-        b.iter(|| model.act(black_box(&obs[..17]), &mut action))
-    });
+    group.bench_function("emo-core", |b| b.iter(|| model.act(black_box(&obs[..17]), &mut action)));
     group.bench_function("C ABI", |b| {
         // SAFETY: a live handle and buffers of the lengths passed.
         b.iter(|| unsafe { act_c(handle, black_box(obs.as_ptr()), 17, action.as_mut_ptr(), 6) })

@@ -50,15 +50,8 @@ fn run(dir: &Path) -> Result<(), String> {
     let spec = RandomSpec::halfcheetah();
     let bytes = encode(&spec, 11).map_err(|e| fail("model.emo", e))?;
     write(dir, "model.emo", &bytes)?;
-    let no_policy = RandomSpec {
-        policy_hidden: None,
-        ..spec
-    };
-    write(
-        dir,
-        "nopolicy.emo",
-        &encode(&no_policy, 12).map_err(|e| fail("nopolicy.emo", e))?,
-    )?;
+    let no_policy = RandomSpec { policy_hidden: None, ..spec };
+    write(dir, "nopolicy.emo", &encode(&no_policy, 12).map_err(|e| fail("nopolicy.emo", e))?)?;
     let mut rules = spec.rules;
     rules.penalty.lambda = -1.0;
     let invalid = encode(&RandomSpec { rules, ..spec }, 13).map_err(|e| fail("invalid.emo", e))?;
@@ -67,15 +60,8 @@ fn run(dir: &Path) -> Result<(), String> {
         Err(Error::InvalidValue { .. }) => write(dir, "invalid.emo", &invalid)?,
         other => return Err(format!("invalid.emo loads as {other:?}, not InvalidValue")),
     }
-    let too_large = encode(
-        &RandomSpec {
-            hidden: &[600],
-            policy_hidden: None,
-            ..spec
-        },
-        14,
-    )
-    .map_err(|e| fail("toolarge.emo", e))?;
+    let too_large = encode(&RandomSpec { hidden: &[600], policy_hidden: None, ..spec }, 14)
+        .map_err(|e| fail("toolarge.emo", e))?;
     match Model::load(&too_large) {
         Err(Error::TooLarge { .. }) => write(dir, "toolarge.emo", &too_large)?,
         other => return Err(format!("toolarge.emo loads as {other:?}, not TooLarge")),

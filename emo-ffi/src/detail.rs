@@ -58,13 +58,11 @@ pub(crate) fn record(what: &dyn fmt::Display) {
 pub extern "C" fn emo_last_error() -> *const c_char {
     // Only the buffer's address is taken here (no borrow outlives this call); the buffer lives
     // as long as the thread. During thread teardown there is none: an empty static string.
-    DETAIL
-        .try_with(|d| d.as_ptr().cast_const())
-        .map_or(c"".as_ptr(), |d: *const Detail| {
-            // SAFETY: `d` points to this thread's live `Detail`; taking a field's address reads
-            // nothing.
-            unsafe { core::ptr::addr_of!((*d).buf) }.cast()
-        })
+    DETAIL.try_with(|d| d.as_ptr().cast_const()).map_or(c"".as_ptr(), |d: *const Detail| {
+        // SAFETY: `d` points to this thread's live `Detail`; taking a field's address reads
+        // nothing.
+        unsafe { core::ptr::addr_of!((*d).buf) }.cast()
+    })
 }
 
 #[cfg(test)]
@@ -73,9 +71,7 @@ mod tests {
 
     fn last() -> String {
         // SAFETY: emo_last_error returns a NUL-terminated string valid until the next failure.
-        unsafe { core::ffi::CStr::from_ptr(emo_last_error()) }
-            .to_string_lossy()
-            .into_owned()
+        unsafe { core::ffi::CStr::from_ptr(emo_last_error()) }.to_string_lossy().into_owned()
     }
 
     #[test]

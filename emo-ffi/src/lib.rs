@@ -61,11 +61,7 @@ mod tests {
         // SAFETY: emo_version returns a pointer to a static NUL-terminated string.
         let v = unsafe { core::ffi::CStr::from_ptr(emo_version()) };
         assert_eq!(v.to_str().unwrap(), env!("CARGO_PKG_VERSION"));
-        assert_eq!(
-            v.to_str().unwrap(),
-            emo_core::VERSION,
-            "emo-ffi and emo-core ship together"
-        );
+        assert_eq!(v.to_str().unwrap(), emo_core::VERSION, "emo-ffi and emo-core ship together");
         assert_eq!(emo_abi_version(), EMO_ABI_VERSION);
     }
 }

@@ -40,10 +40,7 @@ impl emo_model {
         // only in `Drop` (or just below), after every borrow of it made here is gone.
         let view: &'static [u8] = unsafe { bytes.as_ref() };
         match Model::load(view) {
-            Ok(model) => Ok(Box::new(emo_model {
-                model: ManuallyDrop::new(model),
-                bytes,
-            })),
+            Ok(model) => Ok(Box::new(emo_model { model: ManuallyDrop::new(model), bytes })),
             Err(e) => {
                 // SAFETY: `Model::load` failed, so nothing borrows `view` any more; this is the
                 // Box leaked above, freed once.
@@ -72,9 +69,7 @@ impl Drop for emo_model {
 
 impl core::fmt::Debug for emo_model {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("emo_model")
-            .field("model", &*self.model)
-            .finish_non_exhaustive()
+        f.debug_struct("emo_model").field("model", &*self.model).finish_non_exhaustive()
     }
 }
 
@@ -143,10 +138,8 @@ pub unsafe extern "C" fn emo_model_load_file(
         // SAFETY: non-NULL, and the caller promises a NUL-terminated string.
         let path = unsafe { core::ffi::CStr::from_ptr(path) };
         let path = os_path(path)?;
-        let bytes = std::fs::read(path).map_err(|error| Failure::Io {
-            path: path.into(),
-            error,
-        })?;
+        let bytes =
+            std::fs::read(path).map_err(|error| Failure::Io { path: path.into(), error })?;
         publish(emo_model::new(bytes.into_boxed_slice())?, out);
         Ok(())
     })
@@ -155,16 +148,12 @@ pub unsafe extern "C" fn emo_model_load_file(
 #[cfg(unix)]
 fn os_path(path: &core::ffi::CStr) -> Result<&std::path::Path, Failure> {
     use std::os::unix::ffi::OsStrExt;
-    Ok(std::path::Path::new(std::ffi::OsStr::from_bytes(
-        path.to_bytes(),
-    )))
+    Ok(std::path::Path::new(std::ffi::OsStr::from_bytes(path.to_bytes())))
 }
 
 #[cfg(not(unix))]
 fn os_path(path: &core::ffi::CStr) -> Result<&std::path::Path, Failure> {
-    path.to_str()
-        .map(std::path::Path::new)
-        .map_err(|_| Failure::Path)
+    path.to_str().map(std::path::Path::new).map_err(|_| Failure::Path)
 }
 
 /// Frees a handle from `emo_model_load*`. NULL is allowed and does nothing.
@@ -229,23 +218,12 @@ mod tests {
         let bytes = halfcheetah_bytes(3);
         let mut h = null_mut();
         // SAFETY: valid buffer and out-pointer.
-        assert_eq!(
-            unsafe { emo_model_load(bytes.as_ptr(), bytes.len(), &mut h) },
-            emo_status::Ok
-        );
+        assert_eq!(unsafe { emo_model_load(bytes.as_ptr(), bytes.len(), &mut h) }, emo_status::Ok);
         drop(bytes); // the handle holds its own copy
         let mut info = emo_model_info::default();
         // SAFETY: live handle, writable out.
         assert_eq!(unsafe { emo_model_get_info(h, &mut info) }, emo_status::Ok);
-        assert_eq!(
-            info,
-            emo_model_info {
-                obs_dim: 17,
-                act_dim: 6,
-                out_dim: 18,
-                has_policy: true
-            }
-        );
+        assert_eq!(info, emo_model_info { obs_dim: 17, act_dim: 6, out_dim: 18, has_policy: true });
         // SAFETY: freed once; NULL is allowed.
         unsafe {
             emo_model_free(h);

@@ -46,12 +46,7 @@ fn length(arg: Arg, found: usize, expected: usize) -> Result<(), Failure> {
     if found == expected {
         Ok(())
     } else {
-        Err(Error::ArgLength {
-            arg,
-            expected,
-            found,
-        }
-        .into())
+        Err(Error::ArgLength { arg, expected, found }.into())
     }
 }
 
@@ -81,9 +76,7 @@ fn predict_row(
     variance: &mut [f32; MAX_OUT],
 ) -> Result<emo_step, Error> {
     let (d, out) = (model.obs_dim(), model.out_dim());
-    model
-        .predict(obs, act, &mut next_obs[..d], &mut variance[..out])
-        .map(emo_step::from)
+    model.predict(obs, act, &mut next_obs[..d], &mut variance[..out]).map(emo_step::from)
 }
 
 /// Predicts one step from `(obs, act)`: the next observation `s + delta s` (the Gaussian's mean)

@@ -132,10 +132,7 @@ pub(crate) enum Failure {
     #[cfg_attr(unix, allow(dead_code))]
     Path,
     /// Reading the file at `path` failed.
-    Io {
-        path: std::path::PathBuf,
-        error: std::io::Error,
-    },
+    Io { path: std::path::PathBuf, error: std::io::Error },
     /// A panic was caught at the boundary.
     Panic,
 }

@@ -37,30 +37,15 @@ fn queries_allocate_nothing() {
     let bytes = common::halfcheetah_bytes(5);
     let mut h = std::ptr::null_mut();
     // SAFETY: a valid buffer and out-pointer.
-    assert_eq!(
-        unsafe { emo_model_load(bytes.as_ptr(), bytes.len(), &mut h) },
-        emo_status::Ok
-    );
+    assert_eq!(unsafe { emo_model_load(bytes.as_ptr(), bytes.len(), &mut h) }, emo_status::Ok);
     let mut obs = [0.1f32; 34];
     let act = [0.2f32; 12];
-    let (mut next, mut var, mut action, mut steps) = (
-        [0.0f32; 34],
-        [0.0f32; 36],
-        [0.0f32; 6],
-        [emo_step::default(); 2],
-    );
+    let (mut next, mut var, mut action, mut steps) =
+        ([0.0f32; 34], [0.0f32; 36], [0.0f32; 6], [emo_step::default(); 2]);
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     for i in 0..200 {
-        obs[0] = if i % 10 == 9 {
-            f32::NAN
-        } else {
-            i as f32 / 100.0
-        };
-        let want = if i % 10 == 9 {
-            emo_status::NonFiniteInput
-        } else {
-            emo_status::Ok
-        };
+        obs[0] = if i % 10 == 9 { f32::NAN } else { i as f32 / 100.0 };
+        let want = if i % 10 == 9 { emo_status::NonFiniteInput } else { emo_status::Ok };
         // SAFETY: a live handle and buffers of the lengths passed.
         unsafe {
             let p = next.as_mut_ptr();
@@ -96,10 +81,7 @@ fn queries_allocate_nothing() {
                 ),
                 want
             );
-            assert_eq!(
-                emo_model_act(h, obs.as_ptr(), 17, action.as_mut_ptr(), 6),
-                want
-            );
+            assert_eq!(emo_model_act(h, obs.as_ptr(), 17, action.as_mut_ptr(), 6), want);
             assert_eq!(
                 emo_model_act(h, obs.as_ptr(), 16, action.as_mut_ptr(), 6),
                 emo_status::ArgLength

@@ -5,6 +5,8 @@
 
 use candle_core::{Device, Tensor};
 use criterion::{criterion_group, criterion_main, Criterion};
+use emo_core::format::TerminationRule;
+use emo_core::rng::standard_normal;
 use emo_train::config::{EntropyGradient, ModelConfig};
 use emo_train::model::adam::Adam;
 use emo_train::model::data::{sample_rows, TrainingData};
@@ -13,8 +15,6 @@ use emo_train::model::regularise::rollout_entropy;
 use emo_train::model::rollouts::{rollouts, UniformPolicy};
 use emo_train::model::train::stream;
 use emo_train::model::warm_up::data_loss;
-use emo_core::format::TerminationRule;
-use emo_core::rng::standard_normal;
 
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -46,8 +46,16 @@ fn training(c: &mut Criterion) {
     let mut adam = Adam::new(net.vars(), 1e-3).expect("adam");
     let mut rng = stream(0, 3);
     let rows = sample_rows(&data.train, 256, &mut rng);
-    let pool = rollouts(&net, &data, 2000, 5, &mut UniformPolicy::unit_box(6), TerminationRule::Generic { max_abs: 1e6 }, &mut rng)
-        .expect("rollouts");
+    let pool = rollouts(
+        &net,
+        &data,
+        2000,
+        5,
+        &mut UniformPolicy::unit_box(6),
+        TerminationRule::Generic { max_abs: 1e6 },
+        &mut rng,
+    )
+    .expect("rollouts");
     let xp = Tensor::from_slice(&pool.inputs[..256 * 23], (256, 23), &dev).expect("pool batch");
 
     c.bench_function("warm_up_step/batch256", |b| {
@@ -63,14 +71,28 @@ fn training(c: &mut Criterion) {
             adam.backward_step(&(total + (l2 * 0.1).expect("scale")).expect("sum")).expect("step");
         })
     });
-    c.bench_function("parts/forward_loss", |b| b.iter(|| data_loss(&net, &data, &rows, &cfg).expect("loss")));
+    c.bench_function("parts/forward_loss", |b| {
+        b.iter(|| data_loss(&net, &data, &rows, &cfg).expect("loss"))
+    });
     c.bench_function("parts/forward_backward", |b| {
-        b.iter(|| data_loss(&net, &data, &rows, &cfg).expect("loss").0.backward().expect("backward"))
+        b.iter(|| {
+            data_loss(&net, &data, &rows, &cfg).expect("loss").0.backward().expect("backward")
+        })
     });
     let grads = data_loss(&net, &data, &rows, &cfg).expect("loss").0.backward().expect("backward");
     c.bench_function("parts/adam_step", |b| b.iter(|| adam.step(&grads).expect("step")));
     c.bench_function("parts/rollouts_b2000_h5", |b| {
-        b.iter(|| rollouts(&net, &data, 2000, 5, &mut UniformPolicy::unit_box(6), TerminationRule::Generic { max_abs: 1e6 }, &mut rng))
+        b.iter(|| {
+            rollouts(
+                &net,
+                &data,
+                2000,
+                5,
+                &mut UniformPolicy::unit_box(6),
+                TerminationRule::Generic { max_abs: 1e6 },
+                &mut rng,
+            )
+        })
     });
 }
 

@@ -16,17 +16,14 @@ use std::path::{Path, PathBuf};
 use emo_core::rng::{uniform_open0, Rng};
 use emo_core::{Model, SplitMix64};
 use emo_env::{Env, EnvError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::dataset::{Dataset, DatasetError, LoadOptions};
-use crate::output::{write_atomic, WriteError};
+use crate::dataset::{Dataset, DatasetError};
+use crate::output::WriteError;
 
 /// What calibration can fail on.
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrateError {
-    /// The model cannot be read or queried.
-    #[error("{path}: {reason}")]
-    Model { path: PathBuf, reason: String },
     /// A model query failed (a state the network overflows on).
     #[error("model query failed: {0}")]
     Query(emo_core::Error),
@@ -51,7 +48,7 @@ pub enum CalibrateError {
 }
 
 /// One measured pair.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct Pair {
     /// 0 for rows of D, `k` for the `k`-th step of a random rollout from D (`k - 1` steps away).
     pub group: usize,
@@ -62,7 +59,7 @@ pub struct Pair {
 }
 
 /// The figures of one group of pairs.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct GroupStats {
     /// 0: the data; k: rollout step k.
     pub group: usize,
@@ -77,7 +74,7 @@ pub struct GroupStats {
 }
 
 /// The report, as saved.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CalibrationReport {
     /// The environment.
     pub env: String,
@@ -125,19 +122,41 @@ fn f32s(x: &[f64]) -> Vec<f32> {
     x.iter().map(|&v| v as f32).collect()
 }
 
-/// Measures `model` in `env` from `samples` rows of `ds`, with rollouts of `horizon` steps.
+/// How much to measure (the `emo-train calibrate` flags of the same names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::Args)]
+pub struct CalibrationSettings {
+    /// Rows of the dataset to start from.
+    #[arg(long, default_value_t = 1000)]
+    pub samples: usize,
+    /// Random-policy rollout horizon.
+    #[arg(long, default_value_t = 5)]
+    pub horizon: usize,
+    /// Seed of the row choice and the random actions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+impl Default for CalibrationSettings {
+    fn default() -> Self {
+        CalibrationSettings { samples: 1000, horizon: 5, seed: 0 }
+    }
+}
+
+/// Measures `model` in `env` from `settings.samples` rows of `ds`, with random rollouts of
+/// `settings.horizon` steps.
 pub fn calibrate(
     model: &Model<'_>,
     env: &mut dyn Env,
     ds: &Dataset,
-    samples: usize,
-    horizon: usize,
-    seed: u64,
+    settings: &CalibrationSettings,
 ) -> Result<(CalibrationReport, Vec<Pair>), CalibrateError> {
+    let CalibrationSettings { samples, horizon, seed } = *settings;
     let (Some((nq, qpos)), Some((nv, qvel))) = (&ds.qpos, &ds.qvel) else {
         return Err(CalibrateError::NoStates { path: ds.path.clone() });
     };
-    if (*nq, *nv) != env.state_dims() || (model.obs_dim(), model.act_dim()) != (env.obs_dim(), env.act_dim()) {
+    if (*nq, *nv) != env.state_dims()
+        || (model.obs_dim(), model.act_dim()) != (env.obs_dim(), env.act_dim())
+    {
         return Err(CalibrateError::Shapes {
             what: format!(
                 "model obs {} act {}, dataset qpos {nq} qvel {nv}, {} obs {} act {} with qpos/qvel {:?}",
@@ -159,11 +178,20 @@ pub fn calibrate(
         let (l, h) = env.action_bounds();
         (l.to_vec(), h.to_vec())
     };
-    let mut measure = |obs: &[f64], act: &[f64], true_next: &[f64], group: usize| -> Result<Pair, CalibrateError> {
+    let mut measure = |obs: &[f64],
+                       act: &[f64],
+                       true_next: &[f64],
+                       group: usize|
+     -> Result<Pair, CalibrateError> {
         let step = model
             .predict(&f32s(obs), &f32s(act), &mut next, &mut var)
             .map_err(CalibrateError::Query)?;
-        let error = next.iter().zip(true_next).map(|(p, t)| (f64::from(*p) - t).powi(2)).sum::<f64>().sqrt();
+        let error = next
+            .iter()
+            .zip(true_next)
+            .map(|(p, t)| (f64::from(*p) - t).powi(2))
+            .sum::<f64>()
+            .sqrt();
         Ok(Pair { group, u: f64::from(step.uncertainty), error })
     };
     for _ in 0..samples {
@@ -178,7 +206,11 @@ pub fn calibrate(
         // Out of the data: random actions from the same real state.
         let mut s = env.set_state(&qpos[i * nq..(i + 1) * nq], &qvel[i * nv..(i + 1) * nv])?;
         for k in 1..=horizon {
-            let act: Vec<f64> = low.iter().zip(&high).map(|(lo, hi)| lo + (hi - lo) * f64::from(uniform_open0(&mut rng))).collect();
+            let act: Vec<f64> = low
+                .iter()
+                .zip(&high)
+                .map(|(lo, hi)| lo + (hi - lo) * f64::from(uniform_open0(&mut rng)))
+                .collect();
             let truth = env.step(&act)?;
             pairs.push(measure(&s, &act, &truth.obs, k)?);
             if truth.done() {
@@ -191,21 +223,41 @@ pub fn calibrate(
         let g: Vec<&Pair> = pairs.iter().filter(|p| p.group == group).collect();
         let n = g.len().max(1) as f64;
         let (u, e): (Vec<f64>, Vec<f64>) = g.iter().map(|p| (p.u, p.error)).unzip();
-        GroupStats { group, n: g.len(), mean_u: u.iter().sum::<f64>() / n, mean_error: e.iter().sum::<f64>() / n, spearman: spearman(&u, &e) }
+        GroupStats {
+            group,
+            n: g.len(),
+            mean_u: u.iter().sum::<f64>() / n,
+            mean_error: e.iter().sum::<f64>() / n,
+            spearman: spearman(&u, &e),
+        }
     };
     let groups = (0..=horizon).map(stats).collect();
     let (u, e): (Vec<f64>, Vec<f64>) = pairs.iter().map(|p| (p.u, p.error)).unzip();
-    Ok((CalibrationReport { env: env.name().into(), spearman: spearman(&u, &e), groups, replay_max_abs_diff }, pairs))
+    Ok((
+        CalibrationReport {
+            env: env.name().into(),
+            spearman: spearman(&u, &e),
+            groups,
+            replay_max_abs_diff,
+        },
+        pairs,
+    ))
 }
 
 /// The scatter plot of `u` against the true error, log-log, one colour per group.
-pub fn plot(pairs: &[Pair], horizon: usize, path: &Path) -> Result<(), CalibrateError> {
+pub fn plot_scatter(pairs: &[Pair], horizon: usize, path: &Path) -> Result<(), CalibrateError> {
     use plotters::prelude::*;
-    let err = |e: &dyn std::fmt::Display| CalibrateError::Plot { path: path.into(), reason: e.to_string() };
+    let err = |e: &dyn std::fmt::Display| CalibrateError::Plot {
+        path: path.into(),
+        reason: e.to_string(),
+    };
     let labelled = crate::curve::register_font();
     let tiny = 1e-6;
-    let (umin, umax) = pairs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.u.max(tiny)), b.max(p.u)));
-    let (emin, emax) = pairs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.error.max(tiny)), b.max(p.error)));
+    let (umin, umax) =
+        pairs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.u.max(tiny)), b.max(p.u)));
+    let (emin, emax) = pairs
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.error.max(tiny)), b.max(p.error)));
     let tmp = path.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&tmp, (900, 700)).into_drawing_area();
@@ -213,10 +265,16 @@ pub fn plot(pairs: &[Pair], horizon: usize, path: &Path) -> Result<(), Calibrate
         let mut builder = ChartBuilder::on(&root);
         builder.margin(20);
         if labelled {
-            builder.caption("u(s, a) against the true one-step error", ("sans-serif", 24)).x_label_area_size(50).y_label_area_size(70);
+            builder
+                .caption("u(s, a) against the true one-step error", ("sans-serif", 24))
+                .x_label_area_size(50)
+                .y_label_area_size(70);
         }
         let mut chart = builder
-            .build_cartesian_2d((umin * 0.9..umax * 1.1).log_scale(), (emin * 0.9..emax * 1.1).log_scale())
+            .build_cartesian_2d(
+                (umin * 0.9..umax * 1.1).log_scale(),
+                (emin * 0.9..emax * 1.1).log_scale(),
+            )
             .map_err(|e| err(&e))?;
         let mut mesh = chart.configure_mesh();
         if labelled {
@@ -230,45 +288,28 @@ pub fn plot(pairs: &[Pair], horizon: usize, path: &Path) -> Result<(), Calibrate
         mesh.draw().map_err(|e| err(&e))?;
         for g in 0..=horizon {
             let colour = Palette99::pick(g).to_rgba();
-            let series = chart
-                .draw_series(pairs.iter().filter(|p| p.group == g).map(|p| Circle::new((p.u.max(tiny), p.error.max(tiny)), 2, colour.filled())))
-                .map_err(|e| err(&e))?;
+            let series =
+                chart
+                    .draw_series(pairs.iter().filter(|p| p.group == g).map(|p| {
+                        Circle::new((p.u.max(tiny), p.error.max(tiny)), 2, colour.filled())
+                    }))
+                    .map_err(|e| err(&e))?;
             if labelled {
                 let name = if g == 0 { "data".to_string() } else { format!("rollout step {g}") };
                 series.label(name).legend(move |(x, y)| Circle::new((x, y), 4, colour.filled()));
             }
         }
         if labelled {
-            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(&e))?;
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| err(&e))?;
         }
         root.present().map_err(|e| err(&e))?;
     }
     std::fs::rename(&tmp, path).map_err(|e| err(&e))
-}
-
-/// `emo-train calibrate`: measures, prints, writes `PREFIX.calibration.json` and `.png`.
-pub fn run(model_path: &Path, env_name: &str, dataset: &Path, samples: usize, horizon: usize, seed: u64, out: Option<&Path>) -> Result<CalibrationReport, CalibrateError> {
-    let bytes = std::fs::read(model_path).map_err(|e| CalibrateError::Model { path: model_path.into(), reason: e.to_string() })?;
-    let model = Model::load(&bytes).map_err(|e| CalibrateError::Model { path: model_path.into(), reason: e.to_string() })?;
-    let ds = Dataset::load(dataset, &LoadOptions::default())?;
-    let mut env = emo_env::make(env_name)?;
-    let (report, pairs) = calibrate(&model, env.as_mut(), &ds, samples, horizon, seed)?;
-    println!("{}: Spearman(u, true error) over {} pairs: {:.3}", report.env, pairs.len(), report.spearman);
-    println!("group              pairs    mean u   mean error   Spearman");
-    for g in &report.groups {
-        let name = if g.group == 0 { "data".to_string() } else { format!("rollout step {}", g.group) };
-        println!("{name:16} {:7} {:9.4} {:12.4} {:10.3}", g.n, g.mean_u, g.mean_error, g.spearman);
-    }
-    if report.replay_max_abs_diff > 1e-5 {
-        println!("note: the simulator's next observations differ from the dataset's by up to {:.2e}", report.replay_max_abs_diff);
-    }
-    let base = out.map(Path::to_path_buf).unwrap_or_else(|| crate::model_command::beside(model_path, ""));
-    let json = base.with_file_name(format!("{}.calibration.json", base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()));
-    let png = json.with_extension("png");
-    write_atomic(&json, serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
-    plot(&pairs, horizon, &png)?;
-    println!("wrote {} and {}", json.display(), png.display());
-    Ok(report)
 }
 
 #[cfg(test)]

@@ -5,8 +5,10 @@
 //! resolved config beside its outputs (and into the `.emo` file's provenance), so a model can
 //! always be traced back to exactly what made it.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
+pub use emo_core::format::PenaltyKind;
+use emo_core::Task;
 use serde::{Deserialize, Serialize};
 
 /// What can go wrong reading a config or preset.
@@ -45,16 +47,6 @@ pub enum EntropyGradient {
     TrunkAndHead,
     /// The log-variance head only; the trunk learns from `L1` alone.
     HeadOnly,
-}
-
-/// `u(s, a)`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Penalty {
-    /// `sqrt(tr Sigma)`.
-    Trace,
-    /// `sqrt(det Sigma)`.
-    Det,
 }
 
 /// The network of the spec: z-scored `[s, a]`, swish trunk, two heads.
@@ -125,14 +117,15 @@ pub struct RegulariseConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MdpConfig {
-    /// `u(s, a)`.
-    pub penalty: Penalty,
+    /// `u(s, a)`: `trace` or `det`.
+    pub penalty: PenaltyKind,
     /// lambda.
     pub lambda: f32,
     /// What the last output means.
     pub reward: RewardMode,
-    /// `halfcheetah`, `hopper`, `walker2d`, or empty for a generic task.
-    pub task: String,
+    /// `halfcheetah`, `hopper`, `walker2d`, or `""` (written so in TOML) for a generic task.
+    #[serde(with = "task_name")]
+    pub task: Option<Task>,
     /// Generic tasks: a state component this large ends a rollout.
     pub generic_max_abs: f32,
 }
@@ -145,7 +138,7 @@ pub struct DiagnosticsConfig {
     pub samples: usize,
 }
 
-/// SAC (reference-facts.md section 6: the MOPO family's settings).
+/// SAC (docs/reference.md section 6: the MOPO family's settings).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SacConfig {
@@ -317,16 +310,23 @@ impl ModelConfig {
     /// The `default` preset: the MOPO-family recipe on the paper's network.
     pub fn default_preset() -> ModelConfig {
         // The shipped default preset is tested to parse (config::tests).
-        Self::preset("default").unwrap_or_else(|e| panic!("the built-in default preset is broken: {e}"))
+        Self::preset("default")
+            .unwrap_or_else(|e| panic!("the built-in default preset is broken: {e}"))
     }
 
     /// A shipped preset by name. A preset is a partial TOML layered over `default`.
     pub fn preset(name: &str) -> Result<ModelConfig, ConfigError> {
-        let text = PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).ok_or_else(|| ConfigError::UnknownPreset {
-            name: name.into(),
-            available: PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+        let text = PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).ok_or_else(|| {
+            ConfigError::UnknownPreset {
+                name: name.into(),
+                available: PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+            }
         })?;
-        let base = if name == "default" { toml::Table::new() } else { parse_table("preset default", PRESETS[0].1)? };
+        let base = if name == "default" {
+            toml::Table::new()
+        } else {
+            parse_table("preset default", PRESETS[0].1)?
+        };
         let mut merged = base;
         merge(&mut merged, parse_table(&format!("preset {name}"), text)?);
         from_table(&format!("preset {name}"), merged)
@@ -335,7 +335,8 @@ impl ModelConfig {
     /// `base` with the keys of a TOML file layered over it.
     pub fn with_file(self, path: &Path) -> Result<ModelConfig, ConfigError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: shown.clone(), source })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Read { path: shown.clone(), source })?;
         let mut merged = toml::Table::try_from(&self).map_err(|e| ConfigError::Invalid {
             key: "config",
             value: e.to_string(),
@@ -355,25 +356,59 @@ impl ModelConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let invalid = |key, value: String, reason| Err(ConfigError::Invalid { key, value, reason });
         let n = &self.network;
-        if n.hidden.is_empty() || n.hidden.iter().any(|&w| w == 0 || w > emo_core::limits::MAX_WIDTH) {
-            return invalid("network.hidden", format!("{:?}", n.hidden), "needs 1 to 8 layers of 1 to 512 units");
+        if n.hidden.is_empty()
+            || n.hidden.iter().any(|&w| w == 0 || w > emo_core::limits::MAX_WIDTH)
+        {
+            return invalid(
+                "network.hidden",
+                format!("{:?}", n.hidden),
+                "needs 1 to 8 layers of 1 to 512 units",
+            );
         }
         if n.hidden.len() > emo_core::limits::MAX_LAYERS {
-            return invalid("network.hidden", format!("{:?}", n.hidden), "needs 1 to 8 layers of 1 to 512 units");
+            return invalid(
+                "network.hidden",
+                format!("{:?}", n.hidden),
+                "needs 1 to 8 layers of 1 to 512 units",
+            );
         }
         if n.weight_decay.len() != n.hidden.len() + 1 {
-            return invalid("network.weight_decay", format!("{:?}", n.weight_decay), "needs one value per hidden layer plus one for the heads");
+            return invalid(
+                "network.weight_decay",
+                format!("{:?}", n.weight_decay),
+                "needs one value per hidden layer plus one for the heads",
+            );
         }
-        if !(n.log_var_min.is_finite() && n.log_var_max.is_finite()) || n.log_var_min >= n.log_var_max {
-            return invalid("network.log_var_min", n.log_var_min.to_string(), "must be finite and below network.log_var_max");
+        if !(n.log_var_min.is_finite() && n.log_var_max.is_finite())
+            || n.log_var_min >= n.log_var_max
+        {
+            return invalid(
+                "network.log_var_min",
+                n.log_var_min.to_string(),
+                "must be finite and below network.log_var_max",
+            );
         }
         let w = &self.warm_up;
         if w.batch_size == 0 || !(0.0..1.0).contains(&w.holdout_fraction) || w.max_epochs == 0 {
-            return invalid("warm_up", format!("{w:?}"), "batch_size and max_epochs must be > 0, holdout_fraction in [0, 1)");
+            return invalid(
+                "warm_up",
+                format!("{w:?}"),
+                "batch_size and max_epochs must be > 0, holdout_fraction in [0, 1)",
+            );
         }
         let r = &self.regularise;
-        if r.batch_size == 0 || r.rollout_batch_size == 0 || r.rollout_starts == 0 || r.horizon == 0 || r.refresh_every == 0 || r.log_every == 0 {
-            return invalid("regularise", format!("{r:?}"), "batch sizes, rollout_starts, horizon, refresh_every and log_every must be > 0");
+        if r.batch_size == 0
+            || r.rollout_batch_size == 0
+            || r.rollout_starts == 0
+            || r.horizon == 0
+            || r.refresh_every == 0
+            || r.log_every == 0
+        {
+            return invalid(
+                "regularise",
+                format!("{r:?}"),
+                "batch sizes, rollout_starts, horizon, refresh_every and log_every must be > 0",
+            );
         }
         if !r.alpha.is_finite() || r.alpha < 0.0 {
             return invalid("regularise.alpha", r.alpha.to_string(), "must be >= 0");
@@ -381,29 +416,57 @@ impl ModelConfig {
         if !self.mdp.lambda.is_finite() || self.mdp.lambda < 0.0 {
             return invalid("mdp.lambda", self.mdp.lambda.to_string(), "must be >= 0");
         }
-        if !self.mdp.task.is_empty() && emo_core::Task::from_name(&self.mdp.task).is_none() {
-            return invalid("mdp.task", self.mdp.task.clone(), "must be halfcheetah, hopper, walker2d or empty");
-        }
-        if self.mdp.reward == RewardMode::Known && self.mdp.task.is_empty() {
+        if self.mdp.reward == RewardMode::Known && self.mdp.task.is_none() {
             return invalid("mdp.reward", "known".into(), "needs mdp.task");
         }
         let s = &self.sac;
-        if s.hidden.is_empty() || s.hidden.iter().any(|&w| w == 0 || w > emo_core::limits::MAX_WIDTH) || s.hidden.len() > emo_core::limits::MAX_LAYERS {
-            return invalid("sac.hidden", format!("{:?}", s.hidden), "needs 1 to 8 layers of 1 to 512 units (the .emo policy's limits)");
+        if s.hidden.is_empty()
+            || s.hidden.iter().any(|&w| w == 0 || w > emo_core::limits::MAX_WIDTH)
+            || s.hidden.len() > emo_core::limits::MAX_LAYERS
+        {
+            return invalid(
+                "sac.hidden",
+                format!("{:?}", s.hidden),
+                "needs 1 to 8 layers of 1 to 512 units (the .emo policy's limits)",
+            );
         }
-        if s.batch_size == 0 || !(0.0..=1.0).contains(&s.gamma) || !(0.0..=1.0).contains(&s.tau) || s.initial_alpha <= 0.0 || s.log_std_min >= s.log_std_max {
+        if s.batch_size == 0
+            || !(0.0..=1.0).contains(&s.gamma)
+            || !(0.0..=1.0).contains(&s.tau)
+            || s.initial_alpha <= 0.0
+            || s.log_std_min >= s.log_std_max
+        {
             return invalid("sac", format!("{s:?}"), "batch_size > 0, gamma and tau in [0, 1], initial_alpha > 0, log_std_min < log_std_max");
         }
         let p = &self.policy;
-        if p.epochs == 0 || p.steps_per_epoch == 0 || p.rollout_every == 0 || p.rollout_starts == 0 || p.horizon == 0 || p.retain_rounds == 0 || p.eval_every == 0 || p.eval_episodes == 0 || p.score_last == 0 || p.checkpoint_every == 0 {
+        if p.epochs == 0
+            || p.steps_per_epoch == 0
+            || p.rollout_every == 0
+            || p.rollout_starts == 0
+            || p.horizon == 0
+            || p.retain_rounds == 0
+            || p.eval_every == 0
+            || p.eval_episodes == 0
+            || p.score_last == 0
+            || p.checkpoint_every == 0
+        {
             return invalid("policy", format!("{p:?}"), "every count must be > 0");
         }
         if !(0.0..=1.0).contains(&p.real_ratio) {
             return invalid("policy.real_ratio", p.real_ratio.to_string(), "must be in [0, 1]");
         }
         let e = &self.ensemble;
-        if e.members == 0 || e.elites == 0 || e.elites > e.members || !e.lambda.is_finite() || e.lambda < 0.0 {
-            return invalid("ensemble", format!("{e:?}"), "needs 1 <= elites <= members and lambda >= 0");
+        if e.members == 0
+            || e.elites == 0
+            || e.elites > e.members
+            || !e.lambda.is_finite()
+            || e.lambda < 0.0
+        {
+            return invalid(
+                "ensemble",
+                format!("{e:?}"),
+                "needs 1 <= elites <= members and lambda >= 0",
+            );
         }
         if self.threads == 0 {
             return invalid("threads", "0".into(), "must be >= 1");
@@ -421,9 +484,92 @@ impl ModelConfig {
     }
 
     /// The task, if any.
-    pub fn task(&self) -> Option<emo_core::Task> {
-        emo_core::Task::from_name(&self.mdp.task)
+    pub fn task(&self) -> Option<Task> {
+        self.mdp.task
     }
+
+    /// The task whose reward formula the model's last output feeds, where the reward is known.
+    pub fn known_reward_task(&self) -> Option<Task> {
+        if self.mdp.reward == RewardMode::Known {
+            self.mdp.task
+        } else {
+            None
+        }
+    }
+
+    /// The config `collect` trains its behaviour SAC with: the default preset with online SAC's
+    /// own learning rates (Haarnoja et al. 2018, 3e-4 for every part); the offline preset's
+    /// slower actor rate is MOPO's choice for model data.
+    pub fn collect_preset() -> ModelConfig {
+        let mut cfg = ModelConfig::default_preset();
+        (cfg.sac.actor_lr, cfg.sac.alpha_lr) = (3e-4, 3e-4);
+        cfg
+    }
+}
+
+/// `mdp.task` in TOML: a task's name, or `""` for a generic task (the form configs have always
+/// had, so existing files still read).
+mod task_name {
+    use emo_core::Task;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(task: &Option<Task>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(task.map_or("", Task::name))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Task>, D::Error> {
+        let name = String::deserialize(d)?;
+        if name.is_empty() {
+            return Ok(None);
+        }
+        Task::from_name(&name).map(Some).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "mdp.task {name:?}: must be halfcheetah, hopper, walker2d or empty"
+            ))
+        })
+    }
+}
+
+/// Which config a run uses: a preset, a TOML file over it, a seed over both. The same flags on
+/// every command that trains (`--preset`, `--config`, `--seed`).
+#[derive(Debug, Clone, Default, PartialEq, Eq, clap::Args)]
+pub struct ConfigChoice {
+    /// A shipped preset (default: the one named in the dataset's file name, else `default`).
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// A TOML file of config values, layered over the preset.
+    #[arg(long = "config")]
+    pub file: Option<PathBuf>,
+    /// Overrides the config's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl ConfigChoice {
+    /// The resolved config of a run on `dataset`: the preset (given, or [`preset_for`] the
+    /// dataset's file name), the file over it, the seed over both.
+    pub fn resolve(&self, dataset: &Path) -> Result<ModelConfig, ConfigError> {
+        let preset = self.preset.clone().unwrap_or_else(|| preset_for(dataset).to_string());
+        let mut cfg = ModelConfig::preset(&preset)?;
+        if let Some(path) = &self.file {
+            cfg = cfg.with_file(path)?;
+        }
+        if let Some(seed) = self.seed {
+            cfg.seed = seed;
+        }
+        Ok(cfg)
+    }
+}
+
+/// The preset whose name the dataset's file name contains (the longest such), else `default`.
+pub fn preset_for(dataset: &Path) -> &'static str {
+    let name = dataset.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+    PRESETS
+        .iter()
+        .map(|(n, _)| *n)
+        .filter(|n| n.contains('-') && name.contains(n))
+        .max_by_key(|n| n.len())
+        .unwrap_or("default")
 }
 
 fn parse_table(path: &str, text: &str) -> Result<toml::Table, ConfigError> {
@@ -431,7 +577,8 @@ fn parse_table(path: &str, text: &str) -> Result<toml::Table, ConfigError> {
 }
 
 fn from_table(path: &str, table: toml::Table) -> Result<ModelConfig, ConfigError> {
-    let cfg: ModelConfig = table.try_into().map_err(|source| ConfigError::Parse { path: path.into(), source })?;
+    let cfg: ModelConfig =
+        table.try_into().map_err(|source| ConfigError::Parse { path: path.into(), source })?;
     cfg.validate()?;
     Ok(cfg)
 }
@@ -458,7 +605,7 @@ mod tests {
             let cfg = ModelConfig::preset(name).unwrap_or_else(|e| panic!("{name}: {e}"));
             if name.contains('-') {
                 let task = name.split('-').next().unwrap();
-                assert_eq!(cfg.mdp.task, task, "{name}");
+                assert_eq!(cfg.mdp.task.map(emo_core::Task::name), Some(task), "{name}");
             }
         }
     }
@@ -478,7 +625,10 @@ mod tests {
         std::fs::write(&f, "[mdp]\nlambda = -1.0\n").unwrap();
         let e = ModelConfig::default_preset().with_file(&f).unwrap_err().to_string();
         assert!(e.contains("mdp.lambda"), "{e}");
-        assert!(ModelConfig::preset("nope").unwrap_err().to_string().contains("halfcheetah-medium"));
+        assert!(ModelConfig::preset("nope")
+            .unwrap_err()
+            .to_string()
+            .contains("halfcheetah-medium"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -59,20 +59,34 @@ pub fn final_score(points: &[EvalPoint], n: usize) -> Option<f64> {
 pub fn register_font() -> bool {
     const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
     match std::fs::read(FONT) {
-        Ok(bytes) => plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, Box::leak(bytes.into_boxed_slice())).is_ok(),
+        Ok(bytes) => plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            Box::leak(bytes.into_boxed_slice()),
+        )
+        .is_ok(),
         Err(_) => false,
     }
 }
 
 /// One line per named curve, score (or return) against steps.
-pub fn plot(curves: &[(String, Vec<EvalPoint>)], y_label: &str, path: &Path) -> Result<(), CurveError> {
+pub fn plot_curves(
+    curves: &[(String, Vec<EvalPoint>)],
+    y_label: &str,
+    path: &Path,
+) -> Result<(), CurveError> {
     use plotters::prelude::*;
-    let err = |e: &dyn std::fmt::Display| CurveError::Plot { path: path.display().to_string(), reason: e.to_string() };
+    let err = |e: &dyn std::fmt::Display| CurveError::Plot {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
     let labelled = register_font();
     let all = || curves.iter().flat_map(|(_, p)| p.iter());
     let x_max = all().map(|p| p.step).max().unwrap_or(1).max(1) as f64;
-    let (lo, hi) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.value()), b.max(p.value())));
-    let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.clamp(-1.0, 0.0), lo.max(0.0) + 1.0) };
+    let (lo, hi) = all()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.value()), b.max(p.value())));
+    let (lo, hi) =
+        if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.clamp(-1.0, 0.0), lo.max(0.0) + 1.0) };
     let pad = 0.05 * (hi - lo);
     let tmp = path.with_extension("tmp.png");
     {
@@ -81,9 +95,16 @@ pub fn plot(curves: &[(String, Vec<EvalPoint>)], y_label: &str, path: &Path) -> 
         let mut builder = ChartBuilder::on(&root);
         builder.margin(20);
         if labelled {
-            builder.caption("learning curve (deterministic policy, real environment)", ("sans-serif", 22)).x_label_area_size(50).y_label_area_size(70);
+            builder
+                .caption(
+                    "learning curve (deterministic policy, real environment)",
+                    ("sans-serif", 22),
+                )
+                .x_label_area_size(50)
+                .y_label_area_size(70);
         }
-        let mut chart = builder.build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad)).map_err(|e| err(&e))?;
+        let mut chart =
+            builder.build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad)).map_err(|e| err(&e))?;
         let mut mesh = chart.configure_mesh();
         if labelled {
             mesh.x_desc("steps").y_desc(y_label);
@@ -94,14 +115,24 @@ pub fn plot(curves: &[(String, Vec<EvalPoint>)], y_label: &str, path: &Path) -> 
         for (k, (name, points)) in curves.iter().enumerate() {
             let colour = Palette99::pick(k).to_rgba();
             let series = chart
-                .draw_series(LineSeries::new(points.iter().map(|p| (p.step as f64, p.value())), colour.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    points.iter().map(|p| (p.step as f64, p.value())),
+                    colour.stroke_width(2),
+                ))
                 .map_err(|e| err(&e))?;
             if labelled {
-                series.label(name.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+                series.label(name.clone()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
             }
         }
         if labelled && curves.len() > 1 {
-            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(&e))?;
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| err(&e))?;
         }
         root.present().map_err(|e| err(&e))?;
     }
@@ -110,16 +141,24 @@ pub fn plot(curves: &[(String, Vec<EvalPoint>)], y_label: &str, path: &Path) -> 
 
 /// `emo-train curves`: the learning curves of pipeline runs (their `report.json` files), one
 /// line each, named by the report's folder, into one PNG.
-pub fn compare(reports: &[std::path::PathBuf], out: &Path) -> Result<(), CurveError> {
+pub fn plot_runs(reports: &[std::path::PathBuf], out: &Path) -> Result<(), CurveError> {
     let mut curves = Vec::new();
     for path in reports {
         let bad = |reason: String| CurveError::Plot { path: path.display().to_string(), reason };
         let text = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
-        let value: serde_json::Value = serde_json::from_slice(&text).map_err(|e| bad(e.to_string()))?;
-        let points: Vec<EvalPoint> = serde_json::from_value(value.get("curve").cloned().unwrap_or_default()).map_err(|e| bad(format!("no learning curve: {e}")))?;
-        let name = path.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
-        curves.push((name, points));
+        let report: crate::pipeline::PipelineReport = serde_json::from_slice(&text)
+            .map_err(|e| bad(format!("not a pipeline report.json: {e}")))?;
+        let name = path
+            .parent()
+            .and_then(|p| p.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| path.display().to_string());
+        curves.push((name, report.policy.curve));
     }
-    let label = if curves.iter().flat_map(|(_, p)| p).any(|p| p.score.is_some()) { "D4RL normalised score" } else { "return" };
-    plot(&curves, label, out)
+    let label = if curves.iter().flat_map(|(_, p)| p).any(|p| p.score.is_some()) {
+        "D4RL normalised score"
+    } else {
+        "return"
+    };
+    plot_curves(&curves, label, out)
 }

@@ -7,20 +7,17 @@
 use std::path::{Path, PathBuf};
 
 use emo_env::{Env, EnvError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::output::{write_atomic, WriteError};
+use crate::files::{load_emo, read_emo, EmoFileError};
 use crate::score::{mean_std, normalised_score, task_of};
 
 /// What evaluation can fail on.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
-    /// The agent file cannot be read.
-    #[error("cannot read {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
-    /// The agent file is not a valid `.emo` file, or a query failed.
-    #[error("{path}: {source}")]
-    Model { path: PathBuf, source: emo_core::Error },
+    /// The agent file cannot be read, or is not a valid `.emo` file.
+    #[error(transparent)]
+    File(#[from] EmoFileError),
     /// A policy query failed (an observation the network overflows on).
     #[error("policy query failed: {0}")]
     Query(emo_core::Error),
@@ -35,14 +32,18 @@ pub enum EvalError {
     Env(#[from] EnvError),
     /// The file's shapes are not the environment's.
     #[error("{path}: the model has obs {model_obs} act {model_act}, {env} has obs {env_obs} act {env_act}")]
-    Shapes { path: PathBuf, env: String, model_obs: usize, model_act: usize, env_obs: usize, env_act: usize },
-    /// The results cannot be written.
-    #[error(transparent)]
-    Write(#[from] WriteError),
+    Shapes {
+        path: PathBuf,
+        env: String,
+        model_obs: usize,
+        model_act: usize,
+        env_obs: usize,
+        env_act: usize,
+    },
 }
 
 /// The result of an evaluation, as saved.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     /// The environment.
     pub env: String,
@@ -65,7 +66,12 @@ pub struct EvalReport {
 }
 
 /// Runs `episodes` episodes of `model`'s policy in `env`.
-pub fn evaluate(model: &emo_core::Model<'_>, env: &mut dyn Env, episodes: usize, seed: u64) -> Result<EvalReport, EvalError> {
+pub fn evaluate(
+    model: &emo_core::Model<'_>,
+    env: &mut dyn Env,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalReport, EvalError> {
     run_episodes(env, episodes, seed, &mut |s, a| model.act(s, a).map_err(EvalError::Query))
 }
 
@@ -101,7 +107,8 @@ pub fn run_episodes(
         lengths.push(len);
     }
     let (return_mean, return_std) = mean_std(&returns);
-    let scores: Option<Vec<f64>> = task_of(env.name(), env.obs_dim(), env.act_dim()).map(|t| returns.iter().map(|&r| normalised_score(t, r)).collect());
+    let scores: Option<Vec<f64>> = task_of(env.name(), env.obs_dim(), env.act_dim())
+        .map(|t| returns.iter().map(|&r| normalised_score(t, r)).collect());
     let (score_mean, score_std) = match &scores {
         Some(s) => {
             let (m, sd) = mean_std(s);
@@ -109,14 +116,29 @@ pub fn run_episodes(
         }
         None => (None, None),
     };
-    Ok(EvalReport { env: env.name().into(), episodes, seed, returns, lengths, return_mean, return_std, score_mean, score_std })
+    Ok(EvalReport {
+        env: env.name().into(),
+        episodes,
+        seed,
+        returns,
+        lengths,
+        return_mean,
+        return_std,
+        score_mean,
+        score_std,
+    })
 }
 
-/// `emo-train eval`: evaluates, prints, and writes the report to `out` (default: beside the
-/// agent, `NAME.eval.json`).
-pub fn run(agent: &Path, env_name: &str, episodes: usize, seed: u64, out: Option<&Path>) -> Result<EvalReport, EvalError> {
-    let bytes = std::fs::read(agent).map_err(|source| EvalError::Read { path: agent.into(), source })?;
-    let model = emo_core::Model::load(&bytes).map_err(|source| EvalError::Model { path: agent.into(), source })?;
+/// The policy of the agent file at `agent` evaluated in `env_name` (as [`evaluate`]), after
+/// checking that the file has a policy and the environment's shapes.
+pub fn evaluate_file(
+    agent: &Path,
+    env_name: &str,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalReport, EvalError> {
+    let bytes = read_emo(agent)?;
+    let model = load_emo(&bytes, agent)?;
     if !model.has_policy() {
         return Err(EvalError::NoPolicy { path: agent.into() });
     }
@@ -131,20 +153,5 @@ pub fn run(agent: &Path, env_name: &str, episodes: usize, seed: u64, out: Option
             env_act: env.act_dim(),
         });
     }
-    let report = evaluate(&model, env.as_mut(), episodes, seed)?;
-    println!(
-        "{}: {} episodes, return {:.2} +- {:.2}{}",
-        report.env,
-        report.episodes,
-        report.return_mean,
-        report.return_std,
-        match (report.score_mean, report.score_std) {
-            (Some(m), Some(s)) => format!(", D4RL normalised score {m:.2} +- {s:.2}"),
-            _ => String::new(),
-        }
-    );
-    let out = out.map(Path::to_path_buf).unwrap_or_else(|| crate::model_command::beside(agent, ".eval.json"));
-    write_atomic(&out, serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
-    println!("wrote {}", out.display());
-    Ok(report)
+    evaluate(&model, env.as_mut(), episodes, seed)
 }

@@ -21,7 +21,12 @@ impl Console {
     /// Writes metrics to `metrics_path` (appending when `append`, as a resumed run does, else
     /// truncating it); `quiet` hides the bars.
     pub fn new(metrics_path: &Path, quiet: bool, append: bool) -> std::io::Result<Console> {
-        let file = std::fs::OpenOptions::new().create(true).write(true).append(append).truncate(!append).open(metrics_path)?;
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .write(true)
+            .append(append)
+            .truncate(!append)
+            .open(metrics_path)?;
         Ok(Console { bar: None, metrics: Some(BufWriter::new(file)), quiet })
     }
 
@@ -39,9 +44,11 @@ impl Observer for Console {
             return;
         }
         let bar = ProgressBar::new(total);
-        let style = ProgressStyle::with_template("{msg:22} [{bar:40}] {pos}/{len} {elapsed_precise} ETA {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> ");
+        let style = ProgressStyle::with_template(
+            "{msg:22} [{bar:40}] {pos}/{len} {elapsed_precise} ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
         bar.set_style(style);
         bar.set_message(name.to_string());
         self.bar = Some(bar);

@@ -36,6 +36,26 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     result.map_err(err)
 }
 
+/// Writes `value` as pretty JSON to `path` atomically. A value that cannot be serialised is an
+/// error naming the file, never an empty or partial file.
+pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Result<(), WriteError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| WriteError {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(format!("cannot serialise: {e}")),
+    })?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Creates the folder `file` goes into (and its parents), if it has one.
+pub fn create_parent(file: &Path) -> Result<(), WriteError> {
+    match file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(dir) => {
+            fs::create_dir_all(dir).map_err(|source| WriteError { path: dir.to_path_buf(), source })
+        }
+        None => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

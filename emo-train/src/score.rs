@@ -1,5 +1,5 @@
 //! The D4RL normalised score: `100 * (return - random) / (expert - random)`, with the reference
-//! returns of D4RL's `infos.py` (v2 reuses v0's; reference-facts.md section 1).
+//! returns of D4RL's `infos.py` (v2 reuses v0's; docs/reference.md section 1).
 
 use emo_core::Task;
 
@@ -57,6 +57,10 @@ mod tests {
         assert_eq!(task_of("walker2d-medium-v2.hdf5", 17, 6), Some(Task::Walker2d));
         assert_eq!(task_of("data.hdf5", 11, 3), Some(Task::Hopper));
         assert_eq!(task_of("data.hdf5", 17, 6), None);
-        assert_eq!(task_of("hopper-wrong.hdf5", 17, 6), None, "a name that contradicts the shapes is not trusted");
+        assert_eq!(
+            task_of("hopper-wrong.hdf5", 17, 6),
+            None,
+            "a name that contradicts the shapes is not trusted"
+        );
     }
 }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use emo_core::format::{Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
 use emo_core::random::RandomSpec;
 use emo_core::{Model, Task};
-use emo_train::calibrate::{calibrate, run, CalibrateError};
+use emo_train::calibrate::{calibrate, CalibrateError, CalibrationSettings};
 use emo_train::dataset::{Dataset, LoadOptions};
 
 fn fixture(name: &str) -> PathBuf {
@@ -39,13 +39,22 @@ fn dataset_rows_replay_exactly_and_every_group_is_measured() {
     let model = Model::load(&bytes).unwrap();
     let ds = Dataset::load(&fixture("hopper-random-5k.hdf5"), &LoadOptions::default()).unwrap();
     let mut env = emo_env::make("Hopper-v4").unwrap();
-    let (report, pairs) = calibrate(&model, env.as_mut(), &ds, 200, 5, 1).unwrap();
+    let (report, pairs) = calibrate(
+        &model,
+        env.as_mut(),
+        &ds,
+        &CalibrationSettings { samples: 200, horizon: 5, seed: 1 },
+    )
+    .unwrap();
     // The fixture was recorded by Gymnasium on the same MuJoCo: stepping a row's state and action
     // gives the row's next observation.
     assert!(report.replay_max_abs_diff <= 1e-6, "replay differs by {}", report.replay_max_abs_diff);
     assert_eq!(report.groups.len(), 6);
     assert_eq!(report.groups[0].n, 200);
-    assert!(report.groups[1].n == 200 && report.groups[5].n <= report.groups[1].n, "rollouts stop where hopper falls");
+    assert!(
+        report.groups[1].n == 200 && report.groups[5].n <= report.groups[1].n,
+        "rollouts stop where hopper falls"
+    );
     assert_eq!(pairs.len(), report.groups.iter().map(|g| g.n).sum::<usize>());
     assert!(pairs.iter().all(|p| p.u > 0.0 && p.error.is_finite()));
     assert!(report.spearman.abs() <= 1.0);
@@ -57,16 +66,34 @@ fn the_command_writes_json_and_png_and_refuses_data_without_states() {
     std::fs::create_dir_all(&dir).unwrap();
     let model = dir.join("h.emo");
     std::fs::write(&model, hopper_model()).unwrap();
-    run(&model, "Hopper-v4", &fixture("hopper-random-5k.hdf5"), 50, 3, 0, None).unwrap();
-    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("h.calibration.json")).unwrap()).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["calibrate", "--env", "Hopper-v4", "--samples", "50", "--horizon", "3", "--model"])
+        .arg(&model)
+        .arg("--dataset")
+        .arg(fixture("hopper-random-5k.hdf5"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("h.calibration.json")).unwrap()).unwrap();
     assert_eq!(json["groups"].as_array().unwrap().len(), 4);
     let png = std::fs::read(dir.join("h.calibration.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // Minari files carry no simulator states: said so, not guessed.
-    let e = run(&model, "Walker2d-v4", &fixture("walker2d-random-3k-minari.hdf5"), 10, 3, 0, None).unwrap_err();
-    assert!(matches!(e, CalibrateError::NoStates { .. }) && e.to_string().contains("infos/qpos"), "{e}");
+    let bytes = hopper_model();
+    let loaded = Model::load(&bytes).unwrap();
+    let settings = CalibrationSettings { samples: 10, horizon: 3, seed: 0 };
+    let refusal = |env: &str, data: &str| {
+        let ds = Dataset::load(&fixture(data), &LoadOptions::default()).unwrap();
+        calibrate(&loaded, emo_env::make(env).unwrap().as_mut(), &ds, &settings).unwrap_err()
+    };
+    let e = refusal("Walker2d-v4", "walker2d-random-3k-minari.hdf5");
+    assert!(
+        matches!(e, CalibrateError::NoStates { .. }) && e.to_string().contains("infos/qpos"),
+        "{e}"
+    );
     // A model of another task's shapes.
-    let e = run(&model, "HalfCheetah-v4", &fixture("halfcheetah-random-4k-f64.hdf5"), 10, 3, 0, None).unwrap_err();
+    let e = refusal("HalfCheetah-v4", "halfcheetah-random-4k-f64.hdf5");
     assert!(matches!(e, CalibrateError::Shapes { .. }), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

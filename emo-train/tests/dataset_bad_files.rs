@@ -25,7 +25,8 @@ fn temp_path(name: &str) -> PathBuf {
 /// One NPY file (version 1.0, header padded to 64 bytes as numpy does).
 fn npy(descr: &str, shape: &[usize], data: &[u8]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(ToString::to_string).collect();
-    let shape = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
+    let shape =
+        if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
     let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
     while !(10 + header.len() + 1).is_multiple_of(64) {
         header.push(' ');
@@ -51,11 +52,15 @@ type Members = BTreeMap<String, Vec<u8>>;
 
 fn write_npz(name: &str, members: &Members, compressed: bool) -> PathBuf {
     use zip::write::SimpleFileOptions;
-    let method = if compressed { zip::CompressionMethod::Deflated } else { zip::CompressionMethod::Stored };
+    let method =
+        if compressed { zip::CompressionMethod::Deflated } else { zip::CompressionMethod::Stored };
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     for (key, bytes) in members {
-        zip.start_file(format!("{key}.npy"), SimpleFileOptions::default().compression_method(method))
-            .unwrap();
+        zip.start_file(
+            format!("{key}.npy"),
+            SimpleFileOptions::default().compression_method(method),
+        )
+        .unwrap();
         zip.write_all(bytes).unwrap();
     }
     let path = temp_path(name);
@@ -118,7 +123,11 @@ fn dropping(path: &Path) -> Result<Dataset, DatasetError> {
 /// The error's message names the file (every variant must).
 fn message(err: &DatasetError, path: &Path) -> String {
     let text = err.to_string();
-    assert!(text.contains(&path.display().to_string()), "{text:?} does not name {}", path.display());
+    assert!(
+        text.contains(&path.display().to_string()),
+        "{text:?} does not name {}",
+        path.display()
+    );
     assert_eq!(err.file(), path);
     text
 }
@@ -133,8 +142,12 @@ fn h5_bool(name: &str, v: &[bool]) -> (String, DatasetBuilder) {
         EnumMember { name: "FALSE".into(), value: vec![0] },
         EnumMember { name: "TRUE".into(), value: vec![1] },
     ];
-    let d = DatasetBuilder::new(name, Datatype::Enum { base: Box::new(int8), members }, vec![v.len() as u64])
-        .raw_data(v.iter().map(|&b| u8::from(b)).collect::<Vec<_>>());
+    let d = DatasetBuilder::new(
+        name,
+        Datatype::Enum { base: Box::new(int8), members },
+        vec![v.len() as u64],
+    )
+    .raw_data(v.iter().map(|&b| u8::from(b)).collect::<Vec<_>>());
     (name.into(), d)
 }
 
@@ -142,23 +155,24 @@ fn h5_f32(name: &str, shape: &[usize], v: &[f32]) -> (String, DatasetBuilder) {
     let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
     // gzip-chunked like the D4RL files.
     let chunk: Vec<u64> = shape.iter().map(|&d| d.div_ceil(2).max(1)).collect();
-    let d = DatasetBuilder::typed_data(name, shape, v).unwrap().chunked(chunk).filter(FilterDescription {
-        id: FILTER_DEFLATE,
-        name: None,
-        client_data: vec![4],
-    });
+    let d = DatasetBuilder::typed_data(name, shape, v)
+        .unwrap()
+        .chunked(chunk)
+        .filter(FilterDescription { id: FILTER_DEFLATE, name: None, client_data: vec![4] });
     (name.into(), d)
 }
 
 fn h5_f64(name: &str, shape: &[usize], v: &[f64]) -> (String, DatasetBuilder) {
     (
         name.into(),
-        DatasetBuilder::typed_data(name, shape.iter().map(|&d| d as u64).collect::<Vec<_>>(), v).unwrap(),
+        DatasetBuilder::typed_data(name, shape.iter().map(|&d| d as u64).collect::<Vec<_>>(), v)
+            .unwrap(),
     )
 }
 
 fn write_h5(name: &str, datasets: H5) -> PathBuf {
-    let plan = datasets.into_values().fold(Hdf5Builder::new(), Hdf5Builder::dataset).into_plan().unwrap();
+    let plan =
+        datasets.into_values().fold(Hdf5Builder::new(), Hdf5Builder::dataset).into_plan().unwrap();
     let path = temp_path(name);
     std::fs::write(&path, plan.encode(hdf5_writer::WriteOptions::default()).unwrap()).unwrap();
     path
@@ -181,8 +195,9 @@ fn d4rl_h5(t: &Table) -> H5 {
 /// A Minari episode group: `steps` steps, obs 3 (float64, T + 1 rows), act 2.
 fn minari_episode(id: usize, steps: usize, terminated: bool) -> H5 {
     let g = format!("episode_{id}");
-    let obs: Vec<f64> =
-        (0..=steps).flat_map(|t| [id as f64 * 100.0 + t as f64, t as f64 * 0.5, -(t as f64)]).collect();
+    let obs: Vec<f64> = (0..=steps)
+        .flat_map(|t| [id as f64 * 100.0 + t as f64, t as f64 * 0.5, -(t as f64)])
+        .collect();
     let mut term = vec![false; steps];
     let mut trunc = vec![false; steps];
     if terminated {
@@ -193,7 +208,11 @@ fn minari_episode(id: usize, steps: usize, terminated: bool) -> H5 {
     H5::from([
         h5_f64(&format!("{g}/observations"), &[steps + 1, 3], &obs),
         h5_f32(&format!("{g}/actions"), &[steps, 2], &vec![0.5; steps * 2]),
-        h5_f64(&format!("{g}/rewards"), &[steps], &(0..steps).map(|t| t as f64).collect::<Vec<_>>()),
+        h5_f64(
+            &format!("{g}/rewards"),
+            &[steps],
+            &(0..steps).map(|t| t as f64).collect::<Vec<_>>(),
+        ),
         h5_bool(&format!("{g}/terminations"), &term),
         h5_bool(&format!("{g}/truncations"), &trunc),
     ])
@@ -268,7 +287,10 @@ fn without_next_observations_no_row_is_rebuilt_across_an_episode_end() {
     assert_eq!(d.episodes(), vec![0..3, 3..5, 5..7]);
     assert!(d.terminals.iter().all(|&x| !x), "the terminal transition itself was dropped");
     let w = d.warnings.join("\n");
-    assert!(w.contains("dropped 3 rows whose s' is unknown (2 episode ends, and the last row)"), "{w}");
+    assert!(
+        w.contains("dropped 3 rows whose s' is unknown (2 episode ends, and the last row)"),
+        "{w}"
+    );
     assert!(w.contains("3 episodes end early"), "{w}");
 }
 
@@ -293,7 +315,9 @@ fn unmarked_discontinuities_are_reported_not_repaired() {
     let d = load(&write_npz("unmarked.npz", &t.members(), false)).unwrap();
     assert_eq!(d.episodes(), vec![0..10]);
     assert!(
-        d.warnings.join("\n").contains("1 rows have next_observations != observations of the next row"),
+        d.warnings
+            .join("\n")
+            .contains("1 rows have next_observations != observations of the next row"),
         "{:?}",
         d.warnings
     );
@@ -326,23 +350,32 @@ fn lengths_that_disagree() {
     assert!(message(&err, &path).contains("'rewards' has 9 rows, expected 10 (from observations)"));
 
     // The same in HDF5, and simulator state with the wrong number of rows.
-    let path = write_h5("short-actions.hdf5", with(d4rl_h5(&t), h5_f32("actions", &[8, 2], &t.act[..16])));
+    let path =
+        write_h5("short-actions.hdf5", with(d4rl_h5(&t), h5_f32("actions", &[8, 2], &t.act[..16])));
     let err = load(&path).unwrap_err();
     assert!(
         matches!(&err, DatasetError::Length { key, expected: 10, found: 8, .. } if key == "actions"),
         "{err:?}"
     );
     message(&err, &path);
-    let path = write_h5("short-qpos.hdf5", with(d4rl_h5(&t), h5_f64("infos/qpos", &[7, 4], &[0.0; 28])));
+    let path =
+        write_h5("short-qpos.hdf5", with(d4rl_h5(&t), h5_f64("infos/qpos", &[7, 4], &[0.0; 28])));
     let err = load(&path).unwrap_err();
-    assert!(matches!(&err, DatasetError::Length { key, found: 7, .. } if key == "infos/qpos"), "{err:?}");
+    assert!(
+        matches!(&err, DatasetError::Length { key, found: 7, .. } if key == "infos/qpos"),
+        "{err:?}"
+    );
 }
 
 #[test]
 fn wrong_dimensions() {
     let t = table(10);
     let cases: [(&str, Vec<u8>, &str); 4] = [
-        ("observations", f32s(&[30], &t.obs), "'observations' has shape [30], expected a 2-D array"),
+        (
+            "observations",
+            f32s(&[30], &t.obs),
+            "'observations' has shape [30], expected a 2-D array",
+        ),
         (
             "next_observations",
             f32s(&[10, 2], &t.next[..20]),
@@ -431,7 +464,12 @@ fn non_finite_rows_are_dropped_on_request() {
     t.rew[7] = f32::INFINITY;
     let d = dropping(&write_npz("nan-drop.npz", &t.members(), false)).unwrap();
     assert_eq!(d.len(), 8);
-    assert!(d.observations.iter().chain(&d.next_observations).chain(&d.rewards).all(|x| x.is_finite()));
+    assert!(d
+        .observations
+        .iter()
+        .chain(&d.next_observations)
+        .chain(&d.rewards)
+        .all(|x| x.is_finite()));
     let w = d.warnings.join("\n");
     assert!(w.contains("dropped 2 rows holding NaN or infinity (first rows [3, 7])"), "{w}");
     // The rows before the gaps (2 and 6 in the file) end their pieces of the episode.
@@ -453,7 +491,9 @@ fn not_a_dataset_file() {
     std::fs::write(&path, "just text").unwrap();
     let err = load(&path).unwrap_err();
     assert!(matches!(err, DatasetError::UnknownFormat { .. }), "{err:?}");
-    assert!(message(&err, &path).contains("the extension says NPZ but the file is not a ZIP archive"));
+    assert!(
+        message(&err, &path).contains("the extension says NPZ but the file is not a ZIP archive")
+    );
 }
 
 #[test]
@@ -503,10 +543,13 @@ fn minari_files_built_here() {
     assert!(d.timeouts[13] && !d.terminals[13] && d.terminals[11]);
 
     // A NaN in episode_1's observations at t = 2: s of row 3 + 2 and s' of row 3 + 1.
-    let mut obs: Vec<f64> = (0..=5).flat_map(|t| [100.0 + t as f64, t as f64 * 0.5, -(t as f64)]).collect();
+    let mut obs: Vec<f64> =
+        (0..=5).flat_map(|t| [100.0 + t as f64, t as f64 * 0.5, -(t as f64)]).collect();
     obs[2 * 3] = f64::NAN;
-    let path =
-        write_h5("minari-nan.hdf5", with(datasets.clone(), h5_f64("episode_1/observations", &[6, 3], &obs)));
+    let path = write_h5(
+        "minari-nan.hdf5",
+        with(datasets.clone(), h5_f64("episode_1/observations", &[6, 3], &obs)),
+    );
     let err = load(&path).unwrap_err();
     match &err {
         DatasetError::NonFinite { count, first_rows, key, key_row, .. } => {
@@ -557,7 +600,10 @@ fn minari_files_built_here() {
 #[test]
 fn minari_episode_without_an_end_flag_is_truncated() {
     let mut datasets = minari_episode(0, 3, true);
-    datasets.extend(with(minari_episode(1, 2, false), h5_bool("episode_1/truncations", &[false, false])));
+    datasets.extend(with(
+        minari_episode(1, 2, false),
+        h5_bool("episode_1/truncations", &[false, false]),
+    ));
     let d = load(&write_h5("minari-unended.hdf5", datasets)).unwrap();
     assert_eq!(d.episodes(), vec![0..3, 3..5]);
     assert!(d.timeouts[4]);

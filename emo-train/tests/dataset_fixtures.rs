@@ -171,7 +171,8 @@ fn the_three_halfcheetah_files_agree() {
 fn the_episode_limit_for_files_without_timeouts_is_an_option() {
     let path = fixture("halfcheetah-random-4k-no-next.hdf5");
     let d =
-        Dataset::load(&path, &LoadOptions { max_episode_steps: Some(500), ..Default::default() }).unwrap();
+        Dataset::load(&path, &LoadOptions { max_episode_steps: Some(500), ..Default::default() })
+            .unwrap();
     // Ends at 499, 999, ..., 3999: eight dropped rows, eight episodes of 499.
     assert_eq!(d.len(), 3992);
     assert_eq!(d.episodes().len(), 8);

@@ -5,7 +5,7 @@
 use emo_core::format::{F32s, Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
 use emo_core::random::RandomSpec;
 use emo_core::Model;
-use emo_train::eval::{evaluate, run, EvalError};
+use emo_train::eval::{evaluate, evaluate_file, EvalError};
 
 /// A Pendulum-shaped file whose policy always answers `tanh(b)`: a linear policy with zero
 /// weights and bias `b`.
@@ -64,8 +64,16 @@ fn bad_agents_are_refused_with_the_reason() {
     std::fs::create_dir_all(&dir).unwrap();
     let agent = dir.join("a.emo");
     std::fs::write(&agent, constant_policy(0.1)).unwrap();
-    let report = run(&agent, "Pendulum-v1", 2, 0, None).unwrap();
-    let saved: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("a.eval.json")).unwrap()).unwrap();
+    let report = evaluate_file(&agent, "Pendulum-v1", 2, 0).unwrap();
+    // The command writes the same evaluation beside the agent.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["eval", "--env", "Pendulum-v1", "--episodes", "2", "--agent"])
+        .arg(&agent)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let saved: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("a.eval.json")).unwrap()).unwrap();
     assert_eq!(saved["returns"].as_array().unwrap().len(), 2);
     assert!((saved["return_mean"].as_f64().unwrap() - report.return_mean).abs() < 1e-12);
 
@@ -76,7 +84,7 @@ fn bad_agents_are_refused_with_the_reason() {
     let mut bytes = vec![0u8; file.encoded_len().unwrap()];
     file.encode(&mut bytes).unwrap();
     std::fs::write(&cheetah, &bytes).unwrap();
-    let e = run(&cheetah, "Pendulum-v1", 1, 0, None).unwrap_err();
+    let e = evaluate_file(&cheetah, "Pendulum-v1", 1, 0).unwrap_err();
     assert!(matches!(e, EvalError::Shapes { .. }) && e.to_string().contains("obs 17 act 6"), "{e}");
 
     let none = dir.join("n.emo");
@@ -86,9 +94,15 @@ fn bad_agents_are_refused_with_the_reason() {
     let mut bytes = vec![0u8; file.encoded_len().unwrap()];
     file.encode(&mut bytes).unwrap();
     std::fs::write(&none, &bytes).unwrap();
-    assert!(matches!(run(&none, "HalfCheetah-v4", 1, 0, None).unwrap_err(), EvalError::NoPolicy { .. }));
-    assert!(run(&dir.join("missing.emo"), "Pendulum-v1", 1, 0, None).unwrap_err().to_string().contains("missing.emo"));
-    assert!(run(&agent, "Ant-v4", 1, 0, None).is_err());
+    assert!(matches!(
+        evaluate_file(&none, "HalfCheetah-v4", 1, 0).unwrap_err(),
+        EvalError::NoPolicy { .. }
+    ));
+    assert!(evaluate_file(&dir.join("missing.emo"), "Pendulum-v1", 1, 0)
+        .unwrap_err()
+        .to_string()
+        .contains("missing.emo"));
+    assert!(evaluate_file(&agent, "Ant-v4", 1, 0).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -91,10 +91,18 @@ fn regularisation_raises_ood_uncertainty_relative_to_the_data() {
     let out = train(&ds, &cfg, &mut Quiet).unwrap();
     let (w, e) = (&out.report.warm_up_diagnostics, &out.report.diagnostics);
     eprintln!("warm-up: {}\nEMO:     {}", w.summary(), e.summary());
-    assert!(e.ood_ratio_h5 > w.ood_ratio_h5, "EMO ratio {} not above warm-up ratio {}", e.ood_ratio_h5, w.ood_ratio_h5);
+    assert!(
+        e.ood_ratio_h5 > w.ood_ratio_h5,
+        "EMO ratio {} not above warm-up ratio {}",
+        e.ood_ratio_h5,
+        w.ood_ratio_h5
+    );
     assert!(e.mean_u_rollouts_h5 > e.mean_u_data, "EMO is more uncertain away from the data");
     assert!(out.report.warm_up.epochs >= 1 && out.report.regularise.iterations == 800);
-    assert_eq!(out.report.parameter_count, 14 * 200 + 200 + 3 * (200 * 200 + 200) + 2 * (200 * 12 + 12));
+    assert_eq!(
+        out.report.parameter_count,
+        14 * 200 + 200 + 3 * (200 * 200 + 200) + 2 * (200 * 12 + 12)
+    );
 }
 
 #[test]
@@ -120,9 +128,11 @@ fn head_only_keeps_the_entropy_gradient_out_of_the_trunk() {
     let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
     let (x, _) = data.gather(&[0, 1, 2, 3]);
     let x = Tensor::from_slice(&x, (4, data.in_dim()), &Device::Cpu).unwrap();
-    for (mode, trunk_grad) in [(EntropyGradient::TrunkAndHead, true), (EntropyGradient::HeadOnly, false)] {
+    for (mode, trunk_grad) in
+        [(EntropyGradient::TrunkAndHead, true), (EntropyGradient::HeadOnly, false)]
+    {
         let grads = rollout_entropy(&net, &x, mode).unwrap().backward().unwrap();
-        assert_eq!(grads.get(&net.trunk[0].w).is_some(), trunk_grad, "{mode:?}");
+        assert_eq!(grads.get(&net.trunk.layers[0].w).is_some(), trunk_grad, "{mode:?}");
         assert!(grads.get(&net.log_var_head.w).is_some(), "{mode:?}: the head always learns");
         assert!(grads.get(&net.mean_head.w).is_none(), "{mode:?}: L2 never moves the mean");
     }
@@ -167,7 +177,7 @@ fn the_model_command_writes_the_model_and_everything_beside_it() {
     let model = Model::load(&bytes).unwrap();
     // The preset came from the file name; the config file's values were layered over it.
     let saved: ModelConfig = toml::from_str(model.file().provenance.config).unwrap();
-    assert_eq!((saved.mdp.task.as_str(), saved.warm_up.max_epochs), ("halfcheetah", 2));
+    assert_eq!((saved.mdp.task, saved.warm_up.max_epochs), (Some(emo_core::Task::HalfCheetah), 2));
     let metrics = std::fs::read_to_string(dir.join("m.metrics.jsonl")).unwrap();
     assert_eq!(metrics.lines().filter(|l| l.contains("\"phase\":\"warm-up\"")).count(), 2);
     assert_eq!(metrics.lines().filter(|l| l.contains("\"phase\":\"regularise\"")).count(), 2);
@@ -185,7 +195,12 @@ fn the_model_command_writes_the_model_and_everything_beside_it() {
 /// Runs `emo-train model` on the halfcheetah NPZ fixture with `cfg`, writing `out`.
 fn model_command(cfg: &Path, out: &Path, resume: bool) -> std::process::Command {
     let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"));
-    c.args(["model", "--quiet", "--dataset"]).arg(fixture("halfcheetah-random-4k.npz")).arg("--config").arg(cfg).arg("--out").arg(out);
+    c.args(["model", "--quiet", "--dataset"])
+        .arg(fixture("halfcheetah-random-4k.npz"))
+        .arg("--config")
+        .arg(cfg)
+        .arg("--out")
+        .arg(out);
     if resume {
         c.arg("--resume");
     }
@@ -218,14 +233,20 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
             if std::fs::read_to_string(&ckpt).is_ok_and(|t| t.contains(marker)) {
                 break;
             }
-            assert!(child.try_wait().unwrap().is_none(), "{name}: the run ended before it could be killed");
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "{name}: the run ended before it could be killed"
+            );
             assert!(std::time::Instant::now() < deadline, "{name}: no checkpoint seen");
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         child.kill().unwrap();
         child.wait().unwrap();
         assert!(!out.exists(), "{name}: killed before the model was written");
-        assert!(model_command(&cfg, &out, true).status().unwrap().success(), "{name}: resume failed");
+        assert!(
+            model_command(&cfg, &out, true).status().unwrap().success(),
+            "{name}: resume failed"
+        );
         assert_eq!(std::fs::read(&out).unwrap(), want, "{name}: the resumed run's model differs");
     }
     // A checkpoint of another config is refused, not resumed.
@@ -236,8 +257,15 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
     child.kill().unwrap();
     child.wait().unwrap();
     std::fs::write(&cfg, "seed = 99\n").unwrap();
-    let out = model_command(&cfg, &dir.join("x.emo"), true).stderr(std::process::Stdio::piped()).output().unwrap();
+    let out = model_command(&cfg, &dir.join("x.emo"), true)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("another config"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("another config"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

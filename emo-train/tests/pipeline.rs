@@ -27,7 +27,8 @@ fn emo_train() -> Command {
 
 fn run(c: &mut Command) -> String {
     let out = c.output().unwrap();
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let text =
+        format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert!(out.status.success(), "{c:?} failed:\n{text}");
     text
 }
@@ -56,7 +57,21 @@ fn pendulum_random() -> &'static Path {
     FILE.get_or_init(|| {
         let d = dir("data");
         let file = d.join("pendulum-random.hdf5");
-        run(emo_train().args(["collect", "--quiet", "--env", "Pendulum-v1", "--kind", "random", "--size", "3000", "--seed", "4", "--out"]).arg(&file));
+        run(emo_train()
+            .args([
+                "collect",
+                "--quiet",
+                "--env",
+                "Pendulum-v1",
+                "--kind",
+                "random",
+                "--size",
+                "3000",
+                "--seed",
+                "4",
+                "--out",
+            ])
+            .arg(&file));
         file
     })
 }
@@ -67,7 +82,8 @@ fn collected_files_read_back_with_h5py_and_replay_in_the_simulator() {
     let ds = Dataset::load(file, &LoadOptions::default()).unwrap();
     assert_eq!((ds.len(), ds.obs_dim, ds.act_dim), (3000, 3, 1));
     // Pendulum's time limit is 200 steps: 15 whole episodes, each ended by a timeout.
-    let ends: Vec<usize> = ds.timeouts.iter().enumerate().filter(|(_, &t)| t).map(|(i, _)| i).collect();
+    let ends: Vec<usize> =
+        ds.timeouts.iter().enumerate().filter(|(_, &t)| t).map(|(i, _)| i).collect();
     assert_eq!(ends, (1..=15).map(|k| 200 * k - 1).collect::<Vec<_>>());
     assert!(ds.terminals.iter().all(|&t| !t));
     assert!(ds.actions.iter().all(|&a| (-2.0..=2.0).contains(&a)));
@@ -94,8 +110,18 @@ for k in ["observations", "next_observations", "actions", "rewards", "terminals"
     a = np.asarray(f[k])
     print(k, a.dtype, "x".join(map(str, a.shape)), repr(float(np.asarray(a, dtype=np.float64).sum())))
 "#;
-    let out = Command::new("python3").arg("-c").arg(script).arg(file).output().expect("python3 is needed (with h5py: .ci/run installs it)");
-    assert!(out.status.success(), "h5py could not read {}: {}", file.display(), String::from_utf8_lossy(&out.stderr));
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(file)
+        .output()
+        .expect("python3 is needed (with h5py: .ci/run installs it)");
+    assert!(
+        out.status.success(),
+        "h5py could not read {}: {}",
+        file.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     let sum32 = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>();
     let count = |v: &[bool]| v.iter().filter(|&&x| x).count() as f64;
@@ -126,12 +152,29 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
     let mut params = Vec::new();
     for method in ["emo", "nll", "nll-penalty", "emo-informed", "mopo"] {
         let out = d.join(method);
-        let text = run(emo_train().args(["pipeline", "--quiet", "--env", "Pendulum-v1", "--method", method, "--config"]).arg(&cfg).arg("--dataset").arg(data).arg("--out").arg(&out));
+        let text = run(emo_train()
+            .args(["pipeline", "--quiet", "--env", "Pendulum-v1", "--method", method, "--config"])
+            .arg(&cfg)
+            .arg("--dataset")
+            .arg(data)
+            .arg("--out")
+            .arg(&out));
         assert!(text.contains(&format!("{method}: score")), "{text}");
-        for f in ["agent.emo", "agent.curve.csv", "agent.curve.png", "agent.policy.json", "agent.eval.json", "report.json", "report.md", "config.toml", "metrics.jsonl"] {
+        for f in [
+            "agent.emo",
+            "agent.curve.csv",
+            "agent.curve.png",
+            "agent.policy.json",
+            "agent.eval.json",
+            "report.json",
+            "report.md",
+            "config.toml",
+            "metrics.jsonl",
+        ] {
             assert!(out.join(f).is_file(), "{method}: {f} missing");
         }
-        let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
         assert_eq!(report["method"], method);
         let lambda = report["lambda"].as_f64().unwrap();
         let want = match method {
@@ -140,7 +183,11 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
             _ => 1.0,
         };
         assert!((lambda - want).abs() < 1e-6, "{method}: lambda {lambda}");
-        assert_eq!(report["curve"].as_array().unwrap().len(), 4, "{method}: one evaluation per epoch");
+        assert_eq!(
+            report["curve"].as_array().unwrap().len(),
+            4,
+            "{method}: one evaluation per epoch"
+        );
         let csv = std::fs::read_to_string(out.join("agent.curve.csv")).unwrap();
         assert_eq!(csv.lines().count(), 5, "{method}: header + 4 rows");
         // The agent file holds the policy and the lambda it was trained under.
@@ -153,22 +200,41 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
         let ret = report["final_eval"]["return_mean"].as_f64().unwrap();
         assert!((-3300.0..=0.0).contains(&ret), "{method}: {ret}");
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-        assert!(md.contains("score (mean of the last 2 evaluations)") && md.contains("## Config"), "{md}");
+        assert!(
+            md.contains("score (mean of the last 2 evaluations)") && md.contains("## Config"),
+            "{md}"
+        );
         params.push((method, report["model_parameters"].as_u64().unwrap()));
     }
     // The curves side by side, and a file without a curve refused by name.
     let png = d.join("curves.png");
-    let reports: Vec<PathBuf> = ["emo", "nll", "mopo"].iter().map(|m| d.join(m).join("report.json")).collect();
+    let reports: Vec<PathBuf> =
+        ["emo", "nll", "mopo"].iter().map(|m| d.join(m).join("report.json")).collect();
     run(emo_train().arg("curves").args(&reports).arg("--out").arg(&png));
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
-    let out = emo_train().arg("curves").arg(d.join("emo/config.toml")).arg("--out").arg(&png).output().unwrap();
+    let out = emo_train()
+        .arg("curves")
+        .arg(d.join("emo/config.toml"))
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("config.toml"));
     // A dataset of another environment is refused before any training.
     let wrong = d.join("wrong-env");
-    let out = emo_train().args(["pipeline", "--quiet", "--env", "Pendulum-v1", "--dataset"]).arg(format!("{}/../../shared/data/hopper-random-5k.hdf5", env!("CARGO_MANIFEST_DIR"))).arg("--out").arg(&wrong).output().unwrap();
+    let out = emo_train()
+        .args(["pipeline", "--quiet", "--env", "Pendulum-v1", "--dataset"])
+        .arg(format!("{}/../../shared/data/hopper-random-5k.hdf5", env!("CARGO_MANIFEST_DIR")))
+        .arg("--out")
+        .arg(&wrong)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("hopper-random-5k.hdf5") && err.contains("Pendulum-v1 has obs 3 act 1"), "{err}");
+    assert!(
+        err.contains("hopper-random-5k.hdf5") && err.contains("Pendulum-v1 has obs 3 act 1"),
+        "{err}"
+    );
     assert!(!wrong.join("model.emo").exists());
     // MOPO's ensemble counts every member: three networks of EMO's size.
     assert_eq!(params[4].1, 3 * params[0].1, "{params:?}");
@@ -177,7 +243,12 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
     let read = |p: PathBuf| std::fs::read(p).unwrap();
     let warm = |m: &str| read(d.join(m).join("model.warm-up.emo"));
     let (emo, nll, informed) = (warm("emo"), warm("nll"), warm("emo-informed"));
-    let dynamics = |b: &[u8]| format!("{:?}", emo_core::Model::load(b).unwrap().file().dynamics.mean_head.weight.as_bytes());
+    let dynamics = |b: &[u8]| {
+        format!(
+            "{:?}",
+            emo_core::Model::load(b).unwrap().file().dynamics.mean_head.weight.as_bytes()
+        )
+    };
     assert_eq!(dynamics(&emo), dynamics(&nll));
     assert_eq!(dynamics(&emo), dynamics(&informed));
     let trained = read(d.join("emo-informed/model.informed.emo"));
@@ -208,10 +279,23 @@ fn a_killed_policy_run_resumes_to_the_same_agent() {
     let cfg = tiny_config(&d);
     let data = pendulum_random();
     let model = d.join("model.emo");
-    run(emo_train().args(["model", "--quiet", "--config"]).arg(&cfg).arg("--dataset").arg(data).arg("--out").arg(&model));
+    run(emo_train()
+        .args(["model", "--quiet", "--config"])
+        .arg(&cfg)
+        .arg("--dataset")
+        .arg(data)
+        .arg("--out")
+        .arg(&model));
     let policy = |out: &Path, resume: bool| {
         let mut c = emo_train();
-        c.args(["policy", "--quiet", "--env", "Pendulum-v1", "--config"]).arg(&cfg).arg("--dataset").arg(data).arg("--model").arg(&model).arg("--out").arg(out);
+        c.args(["policy", "--quiet", "--env", "Pendulum-v1", "--config"])
+            .arg(&cfg)
+            .arg("--dataset")
+            .arg(data)
+            .arg("--model")
+            .arg(&model)
+            .arg("--out")
+            .arg(out);
         if resume {
             c.arg("--resume");
         }
@@ -221,9 +305,18 @@ fn a_killed_policy_run_resumes_to_the_same_agent() {
     run(&mut policy(&reference, false));
     assert!(!d.join("ref.checkpoint.json").exists(), "a finished run removes its checkpoint");
     let out = d.join("killed.emo");
-    kill_after_checkpoint(policy(&out, false), &d.join("killed.checkpoint.json"), "\"epoch\":2", &out);
+    kill_after_checkpoint(
+        policy(&out, false),
+        &d.join("killed.checkpoint.json"),
+        "\"epoch\":2",
+        &out,
+    );
     run(&mut policy(&out, true));
-    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&reference).unwrap(), "the resumed run's agent differs");
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        std::fs::read(&reference).unwrap(),
+        "the resumed run's agent differs"
+    );
     let curve = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
     assert_eq!(curve("killed.curve.csv"), curve("ref.curve.csv"));
 }
@@ -236,10 +329,24 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
     // medium-replay: SAC until the deterministic policy returns -900, all its transitions.
     let collect = |out: &Path, resume: bool| {
         let mut c = emo_train();
-        c.args(["collect", "--quiet", "--env", "Pendulum-v1", "--kind", "medium-replay", "--size", "100000", "--medium-return", "-900", "--train-steps", "8000", "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(out);
+        c.args([
+            "collect",
+            "--quiet",
+            "--env",
+            "Pendulum-v1",
+            "--kind",
+            "medium-replay",
+            "--size",
+            "100000",
+            "--medium-return",
+            "-900",
+            "--train-steps",
+            "8000",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(out);
         if resume {
             c.arg("--resume");
         }
@@ -250,11 +357,22 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
     assert!(text.contains("medium policy at step"), "{text}");
     let out = d.join("killed.hdf5");
     // The first checkpoint comes after 10 episodes (2,000 steps): before the -900 is reached.
-    kill_after_checkpoint(collect(&out, false), &d.join("killed.checkpoint.json"), "\"episode\":10", &out);
+    kill_after_checkpoint(
+        collect(&out, false),
+        &d.join("killed.checkpoint.json"),
+        "\"episode\":10",
+        &out,
+    );
     run(&mut collect(&out, true));
-    let (a, b) = (Dataset::load(&reference, &LoadOptions::default()).unwrap(), Dataset::load(&out, &LoadOptions::default()).unwrap());
+    let (a, b) = (
+        Dataset::load(&reference, &LoadOptions::default()).unwrap(),
+        Dataset::load(&out, &LoadOptions::default()).unwrap(),
+    );
     assert!(a.len() > 2000, "{} rows", a.len());
-    assert_eq!((a.observations, a.actions, a.rewards, a.timeouts, a.qpos), (b.observations, b.actions, b.rewards, b.timeouts, b.qpos));
+    assert_eq!(
+        (a.observations, a.actions, a.rewards, a.timeouts, a.qpos),
+        (b.observations, b.actions, b.rewards, b.timeouts, b.qpos)
+    );
 }
 
 #[test]
@@ -265,7 +383,13 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
     let out = d.join("run");
     let pipeline = |extra: &[&str]| {
         let mut c = emo_train();
-        c.args(["pipeline", "--env", "Pendulum-v1", "--method", "mopo", "--config"]).arg(&cfg).arg("--dataset").arg(data).arg("--out").arg(&out).args(extra);
+        c.args(["pipeline", "--env", "Pendulum-v1", "--method", "mopo", "--config"])
+            .arg(&cfg)
+            .arg("--dataset")
+            .arg(data)
+            .arg("--out")
+            .arg(&out)
+            .args(extra);
         c
     };
     run(&mut pipeline(&["--quiet"]));
@@ -276,17 +400,31 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
         std::fs::remove_file(out.join(f)).unwrap();
     }
     let text = run(&mut pipeline(&["--resume"]));
-    assert!(text.contains("member 0: kept") && text.contains("member 1: kept") && !text.contains("member 2: kept"), "{text}");
-    assert_eq!((member(1), member(2)), (m1, m2.clone()), "member 2 is trained again to the same bytes");
+    assert!(
+        text.contains("member 0: kept")
+            && text.contains("member 1: kept")
+            && !text.contains("member 2: kept"),
+        "{text}"
+    );
+    assert_eq!(
+        (member(1), member(2)),
+        (m1, m2.clone()),
+        "member 2 is trained again to the same bytes"
+    );
     // Another seed is another recipe: nothing is kept.
     std::fs::remove_file(out.join("agent.emo")).unwrap();
     let text = run(&mut pipeline(&["--resume", "--seed", "5"]));
     assert!(!text.contains("kept from the earlier run (holdout"), "{text}");
     assert_ne!(member(2), m2);
     // A finished run resumed keeps both stages and writes the same report's scores again.
-    let before: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let before: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
     let text = run(&mut pipeline(&["--resume", "--seed", "5"]));
     assert!(text.contains("policy stage: kept from the earlier run"), "{text}");
-    let after: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
-    assert_eq!((&before["score"], &before["curve"], &before["final_eval"]), (&after["score"], &after["curve"], &after["final_eval"]));
+    let after: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        (&before["score"], &before["curve"], &before["final_eval"]),
+        (&after["score"], &after["curve"], &after["final_eval"])
+    );
 }

@@ -13,7 +13,8 @@ use emo_train::dataset::{Dataset, LoadOptions};
 
 fn run(c: &mut Command) -> String {
     let out = c.env("RAYON_NUM_THREADS", "1").output().unwrap();
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let text =
+        format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert!(out.status.success(), "{c:?} failed:\n{text}");
     text
 }
@@ -24,7 +25,19 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     let data = d.join("halfcheetah-random-3k.hdf5");
-    run(Command::new(env!("CARGO_BIN_EXE_emo-train")).args(["collect", "--quiet", "--env", "HalfCheetah-v4", "--kind", "random", "--size", "3000", "--out"]).arg(&data));
+    run(Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args([
+            "collect",
+            "--quiet",
+            "--env",
+            "HalfCheetah-v4",
+            "--kind",
+            "random",
+            "--size",
+            "3000",
+            "--out",
+        ])
+        .arg(&data));
 
     // The rows replay: the simulator put in row i's state and given its action lands on its
     // next observation with its reward.
@@ -50,9 +63,16 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     )
     .unwrap();
     let out = d.join("run");
-    let text = run(Command::new(env!("CARGO_BIN_EXE_emo-train")).args(["pipeline", "--quiet", "--env", "HalfCheetah-v4", "--config"]).arg(&cfg).arg("--dataset").arg(&data).arg("--out").arg(&out));
+    let text = run(Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["pipeline", "--quiet", "--env", "HalfCheetah-v4", "--config"])
+        .arg(&cfg)
+        .arg("--dataset")
+        .arg(&data)
+        .arg("--out")
+        .arg(&out));
     assert!(text.contains("emo: score"), "{text}");
-    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
     // The preset came from the file name: halfcheetah-random, known reward, lambda 0.5.
     assert!((report["lambda"].as_f64().unwrap() - 0.5).abs() < 1e-6, "{}", report["lambda"]);
     assert!(report["config"].as_str().unwrap().contains("task = \"halfcheetah\""));
@@ -61,7 +81,10 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     assert!(report["final_eval"]["score_mean"].as_f64().is_some());
     let bytes = std::fs::read(out.join("agent.emo")).unwrap();
     let agent = emo_core::Model::load(&bytes).unwrap();
-    assert_eq!(agent.file().rules.termination, emo_core::format::TerminationRule::Task(emo_core::Task::HalfCheetah));
+    assert_eq!(
+        agent.file().rules.termination,
+        emo_core::format::TerminationRule::Task(emo_core::Task::HalfCheetah)
+    );
     // The file's policy moves the cheetah: its actions are not constant, and the root moves.
     let mut obs = env.reset(Some(3)).unwrap();
     let x0 = env.state().0[0];
@@ -73,6 +96,9 @@ fn the_pipeline_on_collected_halfcheetah_data() {
         actions.push(action);
         obs = env.step(&action.iter().map(|&a| f64::from(a)).collect::<Vec<_>>()).unwrap().obs;
     }
-    assert!(actions.iter().any(|a| a != &actions[0]), "the policy answers one action to every state");
+    assert!(
+        actions.iter().any(|a| a != &actions[0]),
+        "the policy answers one action to every state"
+    );
     assert!((env.state().0[0] - x0).abs() > 1e-3, "the cheetah did not move");
 }

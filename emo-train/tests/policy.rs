@@ -48,7 +48,11 @@ fn the_batched_mdp_is_emo_core_row_by_row() {
             reward: RewardRule::Learned,
             termination: TerminationRule::Generic { max_abs: 5.0 },
         },
-        Rules { penalty: Penalty { kind: PenaltyKind::Trace, lambda: 2.5 }, reward: RewardRule::Velocity(Task::Hopper), termination: TerminationRule::Task(Task::Hopper) },
+        Rules {
+            penalty: Penalty { kind: PenaltyKind::Trace, lambda: 2.5 },
+            reward: RewardRule::Velocity(Task::Hopper),
+            termination: TerminationRule::Task(Task::Hopper),
+        },
     ];
     for (k, rules) in rule_sets.into_iter().enumerate() {
         let (d, a) = match rules.termination {
@@ -66,13 +70,19 @@ fn the_batched_mdp_is_emo_core_row_by_row() {
         let (mut next, mut var) = (vec![0.0f32; d], vec![0.0f32; d + 1]);
         let mut dones = 0;
         for i in 0..n {
-            let step = model.predict(&obs[i * d..(i + 1) * d], &act[i * a..(i + 1) * a], &mut next, &mut var).unwrap();
+            let step = model
+                .predict(&obs[i * d..(i + 1) * d], &act[i * a..(i + 1) * a], &mut next, &mut var)
+                .unwrap();
             for (j, &want) in next.iter().enumerate() {
                 close(t.next_obs[i * d + j], want, &format!("rules {k} row {i} next_obs[{j}]"));
             }
             close(t.reward[i], step.reward, &format!("rules {k} row {i} reward"));
             close(t.uncertainty[i], step.uncertainty, &format!("rules {k} row {i} u"));
-            close(t.penalised_reward[i], step.penalised_reward, &format!("rules {k} row {i} penalised"));
+            close(
+                t.penalised_reward[i],
+                step.penalised_reward,
+                &format!("rules {k} row {i} penalised"),
+            );
             assert_eq!(t.done[i], step.done, "rules {k} row {i} done");
             assert!(t.finite[i]);
             dones += usize::from(step.done);
@@ -90,7 +100,10 @@ fn the_ensemble_penalty_is_the_largest_member_uncertainty() {
     let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
     let files: Vec<Vec<u8>> = (0..3).map(|s| encoded(&spec, 40 + s)).collect();
     let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
-    let nets: Vec<GaussianNet> = models.iter().map(|m| GaussianNet::from_file(&m.file().dynamics, &candle_core::Device::Cpu).unwrap()).collect();
+    let nets: Vec<GaussianNet> = models
+        .iter()
+        .map(|m| GaussianNet::from_file(&m.file().dynamics, &candle_core::Device::Cpu).unwrap())
+        .collect();
     let rules = models[0].file().rules;
     let mdp = EnsembleMdp::new(nets, rules, 17, 6, 0);
     let n = 200;
@@ -102,7 +115,14 @@ fn the_ensemble_penalty_is_the_largest_member_uncertainty() {
         let steps: Vec<_> = models
             .iter()
             .map(|m| {
-                let s = m.predict(&obs[i * 17..(i + 1) * 17], &act[i * 6..(i + 1) * 6], &mut next, &mut var).unwrap();
+                let s = m
+                    .predict(
+                        &obs[i * 17..(i + 1) * 17],
+                        &act[i * 6..(i + 1) * 6],
+                        &mut next,
+                        &mut var,
+                    )
+                    .unwrap();
                 (s, next.clone())
             })
             .collect();
@@ -111,10 +131,20 @@ fn the_ensemble_penalty_is_the_largest_member_uncertainty() {
         // The next state and reward are one member's.
         let k = steps
             .iter()
-            .position(|(s, nx)| (s.reward - t.reward[i]).abs() <= 1e-4 * (1.0 + s.reward.abs()) && nx.iter().zip(&t.next_obs[i * 17..(i + 1) * 17]).all(|(x, y)| (x - y).abs() <= 1e-4 * (1.0 + x.abs())))
+            .position(|(s, nx)| {
+                (s.reward - t.reward[i]).abs() <= 1e-4 * (1.0 + s.reward.abs())
+                    && nx
+                        .iter()
+                        .zip(&t.next_obs[i * 17..(i + 1) * 17])
+                        .all(|(x, y)| (x - y).abs() <= 1e-4 * (1.0 + x.abs()))
+            })
             .unwrap_or_else(|| panic!("row {i}: the step is no member's"));
         picked[k] += 1;
-        close(t.penalised_reward[i], t.reward[i] - rules.penalty.lambda * u_max, &format!("row {i} penalised"));
+        close(
+            t.penalised_reward[i],
+            t.reward[i] - rules.penalty.lambda * u_max,
+            &format!("row {i} penalised"),
+        );
     }
     assert!(picked.iter().all(|&c| c > 30), "members are drawn uniformly: {picked:?}");
 }

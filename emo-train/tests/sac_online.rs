@@ -4,7 +4,7 @@
 use emo_core::SplitMix64;
 use emo_train::config::{ModelConfig, OnlineConfig};
 use emo_train::model::train::Quiet;
-use emo_train::sac::online::{train_online, Control, OnlineState};
+use emo_train::sac::online::{train_online, Control, OnlineRun, OnlineState};
 use emo_train::sac::{ReplayBuffer, Sac};
 
 #[test]
@@ -21,7 +21,8 @@ fn sac_learns_pendulum() {
     sac_cfg.alpha_lr = 1e-3;
     sac_cfg.batch_size = 128;
     let (low, high) = env.action_bounds();
-    let (low, high): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
+    let (low, high): (Vec<f32>, Vec<f32>) =
+        (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
     let mut sac = Sac::new(env.obs_dim(), &low, &high, &sac_cfg, &mut SplitMix64::new(1)).unwrap();
     let mut cfg = OnlineConfig::for_env("Pendulum-v1", 8000);
     cfg.eval_every = 1000;
@@ -37,11 +38,26 @@ fn sac_learns_pendulum() {
         let done = n >= 2 && s.curve[n - 2..].iter().all(|p| p.return_mean >= -300.0);
         Ok(if done { Control::Stop } else { Control::Continue })
     };
-    train_online(env.as_mut(), eval_env.as_mut(), &mut sac, &mut buffer, &cfg, 0, &mut state, &mut Quiet, None, &mut hook).unwrap();
-    let curve: Vec<(usize, i64)> = state.curve.iter().map(|p| (p.step, p.return_mean as i64)).collect();
+    let run = OnlineRun {
+        env: env.as_mut(),
+        eval_env: eval_env.as_mut(),
+        sac: &mut sac,
+        buffer: &mut buffer,
+        cfg: &cfg,
+        seed: 0,
+        state: &mut state,
+        record: None,
+    };
+    train_online(run, &mut Quiet, &mut hook).unwrap();
+    let curve: Vec<(usize, i64)> =
+        state.curve.iter().map(|p| (p.step, p.return_mean as i64)).collect();
     eprintln!("curve: {curve:?}");
     let last = state.curve.last().unwrap();
-    assert!(last.return_mean >= -300.0, "final evaluation {:.1} < -300; curve {curve:?}", last.return_mean);
+    assert!(
+        last.return_mean >= -300.0,
+        "final evaluation {:.1} < -300; curve {curve:?}",
+        last.return_mean
+    );
     // It learned: the random-policy start is around -1200.
     assert!(state.curve[0].return_mean < last.return_mean, "{curve:?}");
     assert_eq!(buffer.len(), state.step.min(cfg.buffer_size));

@@ -51,7 +51,11 @@ impl Kernel {
     pub(crate) fn dense(self, layer: &Layer<'_>, x: &[f32], y: &mut [f32]) {
         let (n_in, n_out) = (layer.fan_in as usize, layer.fan_out as usize);
         let (w, b) = (layer.weight.as_bytes(), layer.bias.as_bytes());
-        if x.len() != n_in || y.len() != n_out || w.len() != 4 * n_in * n_out || b.len() != 4 * n_out {
+        if x.len() != n_in
+            || y.len() != n_out
+            || w.len() != 4 * n_in * n_out
+            || b.len() != 4 * n_out
+        {
             debug_assert!(false, "dense layer called with shapes validation should have refused");
             return;
         }

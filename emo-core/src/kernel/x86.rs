@@ -138,10 +138,18 @@ unsafe fn block_avx2<const R: usize, const S: usize>(
 
 /// The last `n_out - col < 8` columns, with masked loads and stores.
 #[target_feature(enable = "avx2,fma")]
-unsafe fn tail_avx2(w: *const f32, b: *const f32, x: &[f32], y: *mut f32, n_out: usize, col: usize) {
+unsafe fn tail_avx2(
+    w: *const f32,
+    b: *const f32,
+    x: &[f32],
+    y: *mut f32,
+    n_out: usize,
+    col: usize,
+) {
     const S: usize = 8;
     let left = (n_out - col) as i32;
-    let mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(left), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    let mask =
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(left), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
     let n_in = x.len();
     let mut acc = [_mm256_setzero_ps(); S];
     // SAFETY: masked-off lanes are not accessed; the others are columns < n_out.
@@ -174,7 +182,8 @@ fn exp_avx2(v: __m256) -> __m256 {
         p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(*c));
     }
     let p = _mm256_fmadd_ps(p, _mm256_mul_ps(r, r), _mm256_add_ps(r, _mm256_set1_ps(1.0)));
-    let scale = _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_add_epi32(k, _mm256_set1_epi32(127))));
+    let scale =
+        _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_add_epi32(k, _mm256_set1_epi32(127))));
     _mm256_mul_ps(p, scale)
 }
 
@@ -228,7 +237,8 @@ pub(super) unsafe fn bound_log_var_avx2(lv: &mut [f32], min: &[u8], max: &[u8]) 
     while i + 8 <= n {
         // SAFETY: i + 8 <= n, and `min`, `max` hold n values.
         unsafe {
-            let (l, h, v) = (_mm256_loadu_ps(lo.add(i)), _mm256_loadu_ps(hi.add(i)), _mm256_loadu_ps(p.add(i)));
+            let (l, h, v) =
+                (_mm256_loadu_ps(lo.add(i)), _mm256_loadu_ps(hi.add(i)), _mm256_loadu_ps(p.add(i)));
             let v = _mm256_sub_ps(h, softplus_avx2(_mm256_sub_ps(h, v)));
             let v = _mm256_add_ps(l, softplus_avx2(_mm256_sub_ps(v, l)));
             _mm256_storeu_ps(p.add(i), v);
@@ -246,7 +256,8 @@ const EXP_MAX: f32 = 88.0;
 const LN2_HI: f32 = 0.693_359_4;
 const LN2_LO: f32 = -2.121_944_4e-4;
 /// `exp(r) ~ 1 + r + r^2 * P(r)`, `P` from Cephes `expf`, highest degree first.
-const EXP_POLY: [f32; 6] = [1.987_569_1e-4, 1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 1.666_666_5e-1, 0.5];
+const EXP_POLY: [f32; 6] =
+    [1.987_569_1e-4, 1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 1.666_666_5e-1, 0.5];
 
 // --- AVX-512F --------------------------------------------------------------------------------
 
@@ -264,7 +275,8 @@ pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) 
     // column blocks below, which split the inputs over several accumulators, are faster.
     let vectors = n_out.div_ceil(16);
     if (5..=16).contains(&vectors) {
-        let tail: __mmask16 = if n_out.is_multiple_of(16) { u16::MAX } else { (1u16 << (n_out % 16)) - 1 };
+        let tail: __mmask16 =
+            if n_out.is_multiple_of(16) { u16::MAX } else { (1u16 << (n_out % 16)) - 1 };
         // SAFETY: `rows_avx512::<V>` touches V vectors of columns, the last masked to n_out.
         unsafe {
             macro_rules! rows {
@@ -307,7 +319,14 @@ pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) 
 /// All `n_out <= 16 V` outputs in `V` registers, the last vector masked by `tail`.
 #[inline]
 #[target_feature(enable = "avx512f")]
-unsafe fn rows_avx512<const V: usize>(w: *const f32, b: *const f32, x: &[f32], y: *mut f32, n_out: usize, tail: __mmask16) {
+unsafe fn rows_avx512<const V: usize>(
+    w: *const f32,
+    b: *const f32,
+    x: &[f32],
+    y: *mut f32,
+    n_out: usize,
+    tail: __mmask16,
+) {
     let mut acc = [_mm512_setzero_ps(); V];
     // SAFETY: vectors 0..V-1 are whole columns < n_out; the last one is masked to n_out.
     unsafe {
@@ -317,7 +336,8 @@ unsafe fn rows_avx512<const V: usize>(w: *const f32, b: *const f32, x: &[f32], y
             for (r, a) in acc.iter_mut().enumerate().take(V - 1) {
                 *a = _mm512_fmadd_ps(xj, _mm512_loadu_ps(row.add(16 * r)), *a);
             }
-            acc[V - 1] = _mm512_fmadd_ps(xj, _mm512_maskz_loadu_ps(tail, row.add(16 * (V - 1))), acc[V - 1]);
+            acc[V - 1] =
+                _mm512_fmadd_ps(xj, _mm512_maskz_loadu_ps(tail, row.add(16 * (V - 1))), acc[V - 1]);
         }
         for (r, a) in acc.iter().enumerate().take(V - 1) {
             _mm512_storeu_ps(y.add(16 * r), _mm512_add_ps(*a, _mm512_loadu_ps(b.add(16 * r))));
@@ -371,7 +391,14 @@ unsafe fn block_avx512<const R: usize, const S: usize>(
 }
 
 #[target_feature(enable = "avx512f")]
-unsafe fn tail_avx512(w: *const f32, b: *const f32, x: &[f32], y: *mut f32, n_out: usize, col: usize) {
+unsafe fn tail_avx512(
+    w: *const f32,
+    b: *const f32,
+    x: &[f32],
+    y: *mut f32,
+    n_out: usize,
+    col: usize,
+) {
     const S: usize = 8;
     let mask: __mmask16 = (1u16 << (n_out - col)) - 1; // n_out - col < 16
     let n_in = x.len();
@@ -405,7 +432,8 @@ fn exp_avx512(v: __m512) -> __m512 {
         p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(*c));
     }
     let p = _mm512_fmadd_ps(p, _mm512_mul_ps(r, r), _mm512_add_ps(r, _mm512_set1_ps(1.0)));
-    let scale = _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(k, _mm512_set1_epi32(127))));
+    let scale =
+        _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(k, _mm512_set1_epi32(127))));
     _mm512_mul_ps(p, scale)
 }
 

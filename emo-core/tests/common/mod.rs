@@ -3,7 +3,9 @@
 #![allow(dead_code)]
 #![allow(clippy::unwrap_used)]
 
-use emo_core::format::{Activation, EmoFile, F32s, Layer, Normalisation, PenaltyKind, RewardRule, TerminationRule};
+use emo_core::format::{
+    Activation, EmoFile, F32s, Layer, Normalisation, PenaltyKind, RewardRule, TerminationRule,
+};
 use emo_core::random::RandomSpec;
 use nalgebra::{DMatrix, DVector};
 
@@ -126,18 +128,27 @@ pub fn reference_act(file: &EmoFile<'_>, obs: &[f32]) -> (Vec<f64>, f64) {
     }
     let mu = dense(&p.mean_head, &h);
     let (lo, hi) = (f64s(&p.action_low), f64s(&p.action_high));
-    let act = mu.iter().enumerate().map(|(i, m)| lo[i] + (m.tanh() + 1.0) * 0.5 * (hi[i] - lo[i])).collect();
+    let act = mu
+        .iter()
+        .enumerate()
+        .map(|(i, m)| lo[i] + (m.tanh() + 1.0) * 0.5 * (hi[i] - lo[i]))
+        .collect();
     (act, mu.amax())
 }
 
-/// The termination rules of reference-facts.md section 4, written out again in f64.
+/// The termination rules of docs/reference.md section 4, written out again in f64.
 pub fn reference_done(rule: TerminationRule, s: &[f64]) -> bool {
     let small = |xs: &[f64]| xs.iter().all(|v| v.abs() < 100.0);
     match rule {
         TerminationRule::Generic { max_abs } => !s.iter().all(|v| v.abs() < f64::from(max_abs)),
         TerminationRule::Task(t) => match t.name() {
             "halfcheetah" => !small(s),
-            "hopper" => !(s.iter().all(|v| v.is_finite()) && small(&s[1..]) && s[0] > 0.7 && s[1].abs() < 0.2),
+            "hopper" => {
+                !(s.iter().all(|v| v.is_finite())
+                    && small(&s[1..])
+                    && s[0] > 0.7
+                    && s[1].abs() < 0.2)
+            }
             "walker2d" => !(small(s) && s[0] > 0.8 && s[0] < 2.0 && s[1] > -1.0 && s[1] < 1.0),
             other => panic!("unknown task {other}"),
         },
@@ -166,7 +177,13 @@ impl TestRng {
 
 /// Inputs around the normalisation statistics, `mean + spread * std * U(-1, 1)`: `spread` 1 is
 /// in distribution, 100 and 1000 are far out of it.
-pub fn input_around(norm: &Normalisation<'_>, offset: usize, n: usize, spread: f32, rng: &mut TestRng) -> Vec<f32> {
+pub fn input_around(
+    norm: &Normalisation<'_>,
+    offset: usize,
+    n: usize,
+    spread: f32,
+    rng: &mut TestRng,
+) -> Vec<f32> {
     (0..n)
         .map(|i| {
             let m = norm.mean.get(offset + i).expect("input index");

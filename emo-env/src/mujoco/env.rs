@@ -52,7 +52,9 @@ impl MujocoEnv {
     pub fn from_xml(task: Task, xml: &Path) -> Result<Self, EnvError> {
         let sim = Sim::load(xml)?;
         let (nq, nv, nu) = task.model_dims();
-        for (what, expected, got) in [("nq", nq, sim.nq()), ("nv", nv, sim.nv()), ("nu", nu, sim.nu())] {
+        for (what, expected, got) in
+            [("nq", nq, sim.nq()), ("nv", nv, sim.nv()), ("nu", nu, sim.nu())]
+        {
             if got != expected {
                 return Err(EnvError::ModelShape { env: task.name(), what, expected, got });
             }
@@ -155,7 +157,10 @@ impl Env for MujocoEnv {
         let (qpos, qvel): (Vec<f64>, Vec<f64>) = match self.task.reset_noise() {
             ResetNoise::UniformNormal(s) => (
                 self.init_qpos.iter().map(|q| q + rng.random_range(-s..s)).collect(),
-                self.init_qvel.iter().map(|v| v + s * rng.sample::<f64, _>(StandardNormal)).collect(),
+                self.init_qvel
+                    .iter()
+                    .map(|v| v + s * rng.sample::<f64, _>(StandardNormal))
+                    .collect(),
             ),
             ResetNoise::Uniform(s) => (
                 self.init_qpos.iter().map(|q| q + rng.random_range(-s..s)).collect(),

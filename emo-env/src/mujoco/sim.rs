@@ -49,7 +49,12 @@ impl Sim {
         // SAFETY: c_path is NUL-terminated; a null VFS means "read from the file system"; the
         // error buffer is writable for the length passed (MuJoCo NUL-terminates within it).
         let model = unsafe {
-            ffi::mj_loadXML(c_path.as_ptr(), std::ptr::null(), message.as_mut_ptr(), message.len() as i32)
+            ffi::mj_loadXML(
+                c_path.as_ptr(),
+                std::ptr::null(),
+                message.as_mut_ptr(),
+                message.len() as i32,
+            )
         };
         let Some(model) = NonNull::new(model) else {
             // SAFETY: MuJoCo wrote a NUL-terminated string into the buffer, which was zeroed

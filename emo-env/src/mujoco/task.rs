@@ -1,7 +1,7 @@
 //! What differs between HalfCheetah-v4, Hopper-v4 and Walker2d-v4: the MJCF file, frame skip,
 //! observation, reward weights, health (termination) and reset noise. Values and rules are those
 //! of Gymnasium 1.2.2's `half_cheetah_v4.py`, `hopper_v4.py` and `walker2d_v4.py`
-//! (reference-facts.md section 3).
+//! (docs/reference.md section 3).
 
 /// One of the three locomotion tasks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

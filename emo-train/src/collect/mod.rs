@@ -29,8 +29,9 @@ use crate::config::{ConfigError, ModelConfig, OnlineConfig};
 use crate::model::checkpoint::Checkpointer;
 use crate::model::train::Observer;
 use crate::model::TrainError;
-use crate::observer::Console;
-use crate::sac::online::{to_f32, train_online, Control, Event, OnlineError, OnlineState};
+use crate::sac::online::{
+    to_f32, train_online, Control, Event, OnlineError, OnlineRun, OnlineState,
+};
 use crate::sac::{ReplayBuffer, Sac};
 use crate::score::{reference_returns, task_of};
 use writer::{write_d4rl, D4rlRows, Row, WriteD4rlError};
@@ -57,31 +58,62 @@ impl Kind {
     }
 }
 
-/// The command's arguments.
-#[derive(Debug, Clone)]
-pub struct CollectArgs {
-    /// Gymnasium id.
+/// What to collect: the `emo-train collect` flags that say which dataset (the command adds the
+/// SAC config file and the run flags).
+#[derive(Debug, Clone, PartialEq, clap::Args)]
+pub struct CollectSpec {
+    /// HalfCheetah-v4, Hopper-v4, Walker2d-v4 (built with --features mujoco), Pendulum-v1.
+    #[arg(long)]
     pub env: String,
-    /// Which dataset.
+    /// random, medium, medium-replay, expert, medium-expert.
+    #[arg(long, value_enum)]
     pub kind: Kind,
-    /// Rows to write (medium-replay: the most).
+    /// Rows to write (medium-replay: at most this many).
+    #[arg(long)]
     pub size: usize,
-    /// The HDF5 file.
+    /// The HDF5 file to write.
+    #[arg(long)]
     pub out: PathBuf,
-    /// Seed of everything.
+    /// Seed of the SAC run and of the episodes' resets.
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// SAC's environment-step budget (default 300k; expert data wants 1M+).
+    /// SAC's budget of environment steps (expert data wants 1M+).
+    #[arg(long, default_value_t = 300_000)]
     pub train_steps: usize,
-    /// Medium = this share of the expert reference return.
+    /// Medium = the first evaluation reaching this share of the expert reference return.
+    #[arg(long, default_value_t = 1.0 / 3.0)]
     pub medium_fraction: f64,
-    /// Medium = this return instead (for tasks without D4RL reference returns, e.g. Pendulum).
+    /// Medium = the first evaluation reaching this return (instead of the share; for tasks
+    /// without D4RL reference returns, e.g. Pendulum-v1).
+    #[arg(long, allow_negative_numbers = true)]
     pub medium_return: Option<f64>,
-    /// A TOML file whose `[sac]` table changes the SAC settings.
-    pub config: Option<PathBuf>,
-    /// Continue a killed run.
-    pub resume: bool,
-    /// No progress bars.
-    pub quiet: bool,
+}
+
+impl CollectSpec {
+    /// Checks the values that can be checked before anything runs.
+    pub fn validate(&self) -> Result<(), CollectError> {
+        if self.size == 0 {
+            return Err(CollectError::Invalid("--size must be at least 1".into()));
+        }
+        if !(self.medium_fraction > 0.0 && self.medium_fraction < 1.0) {
+            return Err(CollectError::Invalid(format!(
+                "--medium-fraction {} must be in (0, 1)",
+                self.medium_fraction
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// What a finished collection wrote.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Collected {
+    /// Rows.
+    pub rows: usize,
+    /// Episodes ended in the data (terminal or timeout rows).
+    pub episodes: usize,
+    /// Mean reward of a row.
+    pub mean_reward: f64,
 }
 
 /// What `collect` can fail on.
@@ -114,7 +146,8 @@ impl From<candle_core::Error> for CollectError {
 }
 
 /// A behaviour policy: an observation and the run's stream in, an action out.
-pub type BehaviourPolicy<'p> = dyn FnMut(&[f32], &mut SplitMix64) -> Result<Vec<f32>, CollectError> + 'p;
+pub type BehaviourPolicy<'p> =
+    dyn FnMut(&[f32], &mut SplitMix64) -> Result<Vec<f32>, CollectError> + 'p;
 
 /// `size` rows of `policy` in `env`, episodes reset with `seed + k`.
 pub fn generate(
@@ -137,7 +170,16 @@ pub fn generate(
             let (qpos, qvel) = env.state();
             let step = env.step(&action.iter().map(|&a| f64::from(a)).collect::<Vec<_>>())?;
             let next = to_f32(&step.obs);
-            rows.push(Row { obs: &obs, act: &action, reward: step.reward as f32, next_obs: &next, terminal: step.terminated, timeout: step.truncated, qpos: &qpos, qvel: &qvel });
+            rows.push(Row {
+                obs: &obs,
+                act: &action,
+                reward: step.reward as f32,
+                next_obs: &next,
+                terminal: step.terminated,
+                timeout: step.truncated,
+                qpos: &qpos,
+                qvel: &qvel,
+            });
             observer.advance(1);
             if step.done() || rows.len() == size {
                 break;
@@ -150,7 +192,10 @@ pub fn generate(
 }
 
 /// Uniform actions in the box.
-fn random_policy(low: Vec<f32>, high: Vec<f32>) -> impl FnMut(&[f32], &mut SplitMix64) -> Result<Vec<f32>, CollectError> {
+fn random_policy(
+    low: Vec<f32>,
+    high: Vec<f32>,
+) -> impl FnMut(&[f32], &mut SplitMix64) -> Result<Vec<f32>, CollectError> {
     move |_, rng| Ok(low.iter().zip(&high).map(|(l, h)| l + (h - l) * uniform_open0(rng)).collect())
 }
 
@@ -167,24 +212,57 @@ struct Progress {
     medium_return: Option<f64>,
 }
 
-fn rows_to_tensors(rows: &D4rlRows, prefix: &str, dev: &Device, out: &mut HashMap<String, Tensor>) -> candle_core::Result<()> {
+fn rows_to_tensors(
+    rows: &D4rlRows,
+    prefix: &str,
+    dev: &Device,
+    out: &mut HashMap<String, Tensor>,
+) -> candle_core::Result<()> {
     let b = |v: &[bool]| v.iter().map(|&x| u8::from(x)).collect::<Vec<u8>>();
-    out.insert(format!("{prefix}.observations"), Tensor::from_slice(&rows.observations, rows.observations.len(), dev)?);
-    out.insert(format!("{prefix}.actions"), Tensor::from_slice(&rows.actions, rows.actions.len(), dev)?);
-    out.insert(format!("{prefix}.rewards"), Tensor::from_slice(&rows.rewards, rows.rewards.len(), dev)?);
-    out.insert(format!("{prefix}.next_observations"), Tensor::from_slice(&rows.next_observations, rows.next_observations.len(), dev)?);
-    out.insert(format!("{prefix}.terminals"), Tensor::from_vec(b(&rows.terminals), rows.terminals.len(), dev)?);
-    out.insert(format!("{prefix}.timeouts"), Tensor::from_vec(b(&rows.timeouts), rows.timeouts.len(), dev)?);
+    out.insert(
+        format!("{prefix}.observations"),
+        Tensor::from_slice(&rows.observations, rows.observations.len(), dev)?,
+    );
+    out.insert(
+        format!("{prefix}.actions"),
+        Tensor::from_slice(&rows.actions, rows.actions.len(), dev)?,
+    );
+    out.insert(
+        format!("{prefix}.rewards"),
+        Tensor::from_slice(&rows.rewards, rows.rewards.len(), dev)?,
+    );
+    out.insert(
+        format!("{prefix}.next_observations"),
+        Tensor::from_slice(&rows.next_observations, rows.next_observations.len(), dev)?,
+    );
+    out.insert(
+        format!("{prefix}.terminals"),
+        Tensor::from_vec(b(&rows.terminals), rows.terminals.len(), dev)?,
+    );
+    out.insert(
+        format!("{prefix}.timeouts"),
+        Tensor::from_vec(b(&rows.timeouts), rows.timeouts.len(), dev)?,
+    );
     out.insert(format!("{prefix}.qpos"), Tensor::from_slice(&rows.qpos, rows.qpos.len(), dev)?);
     out.insert(format!("{prefix}.qvel"), Tensor::from_slice(&rows.qvel, rows.qvel.len(), dev)?);
     Ok(())
 }
 
-fn rows_from_tensors(t: &HashMap<String, Tensor>, prefix: &str, like: &D4rlRows) -> candle_core::Result<D4rlRows> {
-    let get = |k: &str| t.get(&format!("{prefix}.{k}")).cloned().ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {prefix}.{k}")));
+fn rows_from_tensors(
+    t: &HashMap<String, Tensor>,
+    prefix: &str,
+    like: &D4rlRows,
+) -> candle_core::Result<D4rlRows> {
+    let get = |k: &str| {
+        t.get(&format!("{prefix}.{k}"))
+            .cloned()
+            .ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {prefix}.{k}")))
+    };
     let f32s = |k: &str| get(k)?.to_vec1::<f32>();
     let f64s = |k: &str| get(k)?.to_dtype(DType::F64)?.to_vec1::<f64>();
-    let bools = |k: &str| Ok::<_, candle_core::Error>(get(k)?.to_vec1::<u8>()?.into_iter().map(|x| x != 0).collect());
+    let bools = |k: &str| {
+        Ok::<_, candle_core::Error>(get(k)?.to_vec1::<u8>()?.into_iter().map(|x| x != 0).collect())
+    };
     Ok(D4rlRows {
         observations: f32s("observations")?,
         actions: f32s("actions")?,
@@ -201,57 +279,60 @@ fn rows_from_tensors(t: &HashMap<String, Tensor>, prefix: &str, like: &D4rlRows)
 /// Episodes between checkpoints.
 const CHECKPOINT_EVERY: usize = 10;
 
-/// Runs the command; returns the rows written.
-pub fn run(args: &CollectArgs) -> Result<usize, CollectError> {
-    if args.size == 0 {
-        return Err(CollectError::Invalid("--size must be at least 1".into()));
-    }
-    if !(args.medium_fraction > 0.0 && args.medium_fraction < 1.0) {
-        return Err(CollectError::Invalid(format!("--medium-fraction {} must be in (0, 1)", args.medium_fraction)));
-    }
-    let mut cfg = ModelConfig::default_preset();
-    // Online SAC's own learning rates (Haarnoja et al.): the offline preset's slower actor rate
-    // is MOPO's choice for model data.
-    (cfg.sac.actor_lr, cfg.sac.alpha_lr) = (3e-4, 3e-4);
-    if let Some(path) = &args.config {
-        cfg = cfg.with_file(path)?;
-    }
-    cfg.apply_threads();
-    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| WriteD4rlError::Write(crate::output::WriteError { path: dir.into(), source }))?;
-    }
-    let mut env = emo_env::make(&args.env)?;
-    let mut data_env = emo_env::make(&args.env)?;
-    let metrics = crate::model_command::beside(&args.out, ".metrics.jsonl");
-    let mut console = Console::new(&metrics, args.quiet, args.resume).map_err(|e| CollectError::Invalid(format!("cannot create {}: {e}", metrics.display())))?;
+/// Collects the dataset `spec` names and writes it to `spec.out`; SAC (for every kind but
+/// random) learns with `cfg.sac`, and continues from its checkpoint with `resume`.
+pub fn collect(
+    spec: &CollectSpec,
+    cfg: &ModelConfig,
+    resume: bool,
+    observer: &mut dyn Observer,
+) -> Result<Collected, CollectError> {
+    spec.validate()?;
+    let mut env = emo_env::make(&spec.env)?;
+    let mut data_env = emo_env::make(&spec.env)?;
     let (low, high) = env.action_bounds();
-    let (low, high): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
-    let data_seed = args.seed.wrapping_add(1 << 40);
-    let mut rng = SplitMix64::new(args.seed ^ 0x00c0_11ec7);
+    let (low, high): (Vec<f32>, Vec<f32>) =
+        (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
+    let data_seed = spec.seed.wrapping_add(1 << 40);
+    let mut rng = SplitMix64::new(spec.seed ^ 0x00c0_11ec7);
 
-    let rows = if args.kind == Kind::Random {
-        generate(data_env.as_mut(), args.size, data_seed, &mut random_policy(low, high), &mut rng, &mut console)?
+    let rows = if spec.kind == Kind::Random {
+        generate(
+            data_env.as_mut(),
+            spec.size,
+            data_seed,
+            &mut random_policy(low, high),
+            &mut rng,
+            observer,
+        )?
     } else {
-        collect_with_sac(args, &cfg, env.as_mut(), data_env.as_mut(), &low, &high, data_seed, &mut console)?
+        let behaviour = Behaviour { spec, cfg, resume, low, high, data_seed };
+        collect_with_sac(&behaviour, env.as_mut(), data_env.as_mut(), observer)?
     };
-    write_d4rl(&rows, &args.out)?;
+    write_d4rl(&rows, &spec.out)?;
     let episodes = rows.terminals.iter().zip(&rows.timeouts).filter(|(t, o)| **t || **o).count();
-    let mean_reward = rows.rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / rows.len().max(1) as f64;
-    println!("wrote {} ({} rows, {episodes} episodes, mean reward {mean_reward:.3})", args.out.display(), rows.len());
-    Ok(rows.len())
+    let mean_reward =
+        rows.rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / rows.len().max(1) as f64;
+    Ok(Collected { rows: rows.len(), episodes, mean_reward })
 }
 
-#[allow(clippy::too_many_arguments)]
+/// A SAC-made collection: what it is, how SAC learns, the action box, the data's seed.
+struct Behaviour<'a> {
+    spec: &'a CollectSpec,
+    cfg: &'a ModelConfig,
+    resume: bool,
+    low: Vec<f32>,
+    high: Vec<f32>,
+    data_seed: u64,
+}
+
 fn collect_with_sac(
-    args: &CollectArgs,
-    cfg: &ModelConfig,
+    b: &Behaviour<'_>,
     env: &mut dyn Env,
     data_env: &mut dyn Env,
-    low: &[f32],
-    high: &[f32],
-    data_seed: u64,
-    console: &mut Console,
+    console: &mut dyn Observer,
 ) -> Result<D4rlRows, CollectError> {
+    let Behaviour { spec: args, cfg, resume, ref low, ref high, data_seed } = *b;
     let dev = Device::Cpu;
     let task = task_of(env.name(), env.obs_dim(), env.act_dim());
     let threshold = match (args.medium_return, task, args.kind.needs_medium()) {
@@ -259,7 +340,10 @@ fn collect_with_sac(
         (Some(r), _, true) => Some(r),
         (None, Some(t), true) => Some(args.medium_fraction * reference_returns(t).1),
         (None, None, true) => {
-            return Err(CollectError::Invalid(format!("{}: no D4RL expert return to take a share of; give --medium-return", env.name())))
+            return Err(CollectError::Invalid(format!(
+                "{}: no D4RL expert return to take a share of; give --medium-return",
+                env.name()
+            )))
         }
     };
     let online_cfg = OnlineConfig::for_env(env.name(), args.train_steps);
@@ -270,7 +354,14 @@ fn collect_with_sac(
     let mut buffer = ReplayBuffer::new(env.obs_dim(), env.act_dim(), online_cfg.buffer_size);
     let mut replay_rows = (args.kind == Kind::MediumReplay).then(|| empty.clone());
     let mut medium_rows: Option<D4rlRows> = None;
-    let mut progress = Progress { online: OnlineState { rng: args.seed, ..OnlineState::default() }, sac_steps: [0; 3], sac_updates: 0, buffer_head: 0, medium_done: false, medium_return: None };
+    let mut progress = Progress {
+        online: OnlineState { rng: args.seed, ..OnlineState::default() },
+        sac_steps: [0; 3],
+        sac_updates: 0,
+        buffer_head: 0,
+        medium_done: false,
+        medium_return: None,
+    };
     let identity = format!(
         "collect {} {:?} size {} seed {} steps {} fraction {} return {:?}\n{}",
         args.env,
@@ -283,17 +374,22 @@ fn collect_with_sac(
         toml::to_string(&cfg.sac).unwrap_or_default()
     );
     let mut checkpoint = Checkpointer::new(&args.out, &identity, "");
-    if args.resume {
+    if resume {
         if let Some((saved, tensors)) = checkpoint.load_tensors::<Progress>(&dev)? {
             sac.restore(&tensors, saved.sac_steps, saved.sac_updates)?;
-            buffer.restore_tensors("buffer", &tensors, saved.buffer_head).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
+            buffer
+                .restore_tensors("buffer", &tensors, saved.buffer_head)
+                .map_err(|e| TrainError::Checkpoint(e.to_string()))?;
             if replay_rows.is_some() {
                 replay_rows = Some(rows_from_tensors(&tensors, "replay", &empty)?);
             }
             if saved.medium_done && args.kind == Kind::MediumExpert {
                 medium_rows = Some(rows_from_tensors(&tensors, "medium", &empty)?);
             }
-            console.message(&format!("resumed at step {} (episode {})", saved.online.step, saved.online.episode));
+            console.message(&format!(
+                "resumed at step {} (episode {})",
+                saved.online.step, saved.online.episode
+            ));
             progress = saved;
         }
     }
@@ -301,9 +397,15 @@ fn collect_with_sac(
     let mut episodes_since = 0usize;
     let mut state = progress.online.clone();
     let mut stop_reason: Option<String> = None;
-    let train = state.step < online_cfg.steps && !(progress.medium_done && args.kind != Kind::MediumExpert);
+    let train =
+        state.step < online_cfg.steps && !(progress.medium_done && args.kind != Kind::MediumExpert);
     {
-        let mut hook = |s: &OnlineState, sac: &Sac, buf: &ReplayBuffer, recorded: Option<&D4rlRows>, event: Event| -> Result<Control, OnlineError> {
+        let mut hook = |s: &OnlineState,
+                        sac: &Sac,
+                        buf: &ReplayBuffer,
+                        recorded: Option<&D4rlRows>,
+                        event: Event|
+         -> Result<Control, OnlineError> {
             match event {
                 Event::Evaluated => {
                     let reached = match (threshold, s.curve.last()) {
@@ -314,11 +416,26 @@ fn collect_with_sac(
                         let ret = s.curve.last().map(|p| p.return_mean);
                         progress.medium_done = true;
                         progress.medium_return = ret;
-                        stop_reason = Some(format!("medium policy at step {}: return {:.1}", s.step, ret.unwrap_or_default()));
+                        stop_reason = Some(format!(
+                            "medium policy at step {}: return {:.1}",
+                            s.step,
+                            ret.unwrap_or_default()
+                        ));
                         if args.kind == Kind::MediumExpert {
-                            let mut policy = |o: &[f32], r: &mut SplitMix64| Ok(sac.actor.act(o, 1, true, r)?);
+                            let mut policy =
+                                |o: &[f32], r: &mut SplitMix64| Ok(sac.actor.act(o, 1, true, r)?);
                             let mut rng = SplitMix64::new(data_seed);
-                            medium_rows = Some(generate(data_env, medium_size, data_seed, &mut policy, &mut rng, &mut crate::model::train::Quiet).map_err(|e| OnlineError::Hook(e.to_string()))?);
+                            medium_rows = Some(
+                                generate(
+                                    data_env,
+                                    medium_size,
+                                    data_seed,
+                                    &mut policy,
+                                    &mut rng,
+                                    &mut crate::model::train::Quiet,
+                                )
+                                .map_err(|e| OnlineError::Hook(e.to_string()))?,
+                            );
                             return Ok(Control::Continue);
                         }
                         return Ok(Control::Stop);
@@ -341,7 +458,13 @@ fn collect_with_sac(
                             if let Some(r) = &medium_rows {
                                 rows_to_tensors(r, "medium", &dev, &mut tensors)?;
                             }
-                            let p = Progress { online: s.clone(), sac_steps: sac.optimiser_steps(), sac_updates: sac.updates, buffer_head: head, ..progress.clone() };
+                            let p = Progress {
+                                online: s.clone(),
+                                sac_steps: sac.optimiser_steps(),
+                                sac_updates: sac.updates,
+                                buffer_head: head,
+                                ..progress.clone()
+                            };
                             checkpoint.save_tensors(&tensors, &p)
                         };
                         save().map_err(|e| OnlineError::Hook(e.to_string()))?;
@@ -351,7 +474,17 @@ fn collect_with_sac(
             }
         };
         if train {
-            train_online(env, eval_env.as_mut(), &mut sac, &mut buffer, &online_cfg, args.seed, &mut state, console, replay_rows.as_mut(), &mut hook)?;
+            let run = OnlineRun {
+                env,
+                eval_env: eval_env.as_mut(),
+                sac: &mut sac,
+                buffer: &mut buffer,
+                cfg: &online_cfg,
+                seed: args.seed,
+                state: &mut state,
+                record: replay_rows.as_mut(),
+            };
+            train_online(run, console, &mut hook)?;
         }
     }
     if let Some(reason) = &stop_reason {
@@ -365,20 +498,51 @@ fn collect_with_sac(
             state.curve.last().map(|p| p.return_mean).unwrap_or(f64::NAN)
         ));
     }
-    crate::curve::write_csv(&state.curve, &crate::model_command::beside(&args.out, ".sac-curve.csv")).map_err(|e| CollectError::Invalid(e.to_string()))?;
+    crate::curve::write_csv(&state.curve, &crate::files::beside(&args.out, ".sac-curve.csv"))
+        .map_err(|e| CollectError::Invalid(e.to_string()))?;
     let mut policy = |o: &[f32], r: &mut SplitMix64| Ok(sac.actor.act(o, 1, true, r)?);
     let rows = match args.kind {
-        Kind::Random => return Err(CollectError::Invalid("random data is made without SAC".into())),
+        Kind::Random => {
+            return Err(CollectError::Invalid("random data is made without SAC".into()))
+        }
         Kind::MediumReplay => replay_rows.unwrap_or(empty).truncated(args.size),
-        Kind::Medium => generate(data_env, args.size, data_seed, &mut policy, &mut SplitMix64::new(data_seed), console)?,
-        Kind::Expert => generate(data_env, args.size, data_seed, &mut policy, &mut SplitMix64::new(data_seed), console)?,
+        Kind::Medium => generate(
+            data_env,
+            args.size,
+            data_seed,
+            &mut policy,
+            &mut SplitMix64::new(data_seed),
+            console,
+        )?,
+        Kind::Expert => generate(
+            data_env,
+            args.size,
+            data_seed,
+            &mut policy,
+            &mut SplitMix64::new(data_seed),
+            console,
+        )?,
         Kind::MediumExpert => {
             let mut rows = match medium_rows {
                 Some(m) => m,
-                None => generate(data_env, medium_size, data_seed, &mut policy, &mut SplitMix64::new(data_seed), console)?,
+                None => generate(
+                    data_env,
+                    medium_size,
+                    data_seed,
+                    &mut policy,
+                    &mut SplitMix64::new(data_seed),
+                    console,
+                )?,
             };
             let expert_seed = data_seed.wrapping_add(1 << 20);
-            rows.extend(&generate(data_env, args.size - medium_size, expert_seed, &mut policy, &mut SplitMix64::new(expert_seed), console)?);
+            rows.extend(&generate(
+                data_env,
+                args.size - medium_size,
+                expert_seed,
+                &mut policy,
+                &mut SplitMix64::new(expert_seed),
+                console,
+            )?);
             rows
         }
     };

@@ -1,6 +1,6 @@
 //! D4RL-layout HDF5 output: the rows of a collected dataset, and the file they become.
 //!
-//! Keys and types as reference-facts.md section 2 gives them (and as `emo_train::dataset`
+//! Keys and types as docs/reference.md section 2 gives them (and as `emo_train::dataset`
 //! reads them): `observations`, `next_observations`, `actions`, `rewards` (float32),
 //! `terminals`, `timeouts` (h5py's bool: an enum on int8), `infos/qpos`, `infos/qvel`
 //! (float64), gzip-chunked like the D4RL files. Written with `hdf5-writer` (pure Rust) into
@@ -8,7 +8,9 @@
 
 use std::path::Path;
 
-use hdf5_writer::{ByteOrder, DatasetBuilder, Datatype, EnumMember, FilterDescription, Hdf5Builder, FILTER_DEFLATE};
+use hdf5_writer::{
+    ByteOrder, DatasetBuilder, Datatype, EnumMember, FilterDescription, Hdf5Builder, FILTER_DEFLATE,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::output::{write_atomic, WriteError};
@@ -148,23 +150,40 @@ fn chunked(d: DatasetBuilder, shape: &[u64]) -> DatasetBuilder {
     // About 64k rows per chunk, whole rows, gzip level 4 (D4RL's files are gzip-chunked too).
     let mut chunk = shape.to_vec();
     chunk[0] = shape[0].clamp(1, 65_536);
-    d.chunked(chunk).filter(FilterDescription { id: FILTER_DEFLATE, name: None, client_data: vec![4] })
+    d.chunked(chunk).filter(FilterDescription {
+        id: FILTER_DEFLATE,
+        name: None,
+        client_data: vec![4],
+    })
 }
 
-fn floats<T: hdf5_writer::H5WriteElement>(name: &str, rows: usize, width: Option<usize>, v: &[T]) -> Result<DatasetBuilder, String> {
+fn floats<T: hdf5_writer::H5WriteElement>(
+    name: &str,
+    rows: usize,
+    width: Option<usize>,
+    v: &[T],
+) -> Result<DatasetBuilder, String> {
     let shape: Vec<u64> = match width {
         Some(w) => vec![rows as u64, w as u64],
         None => vec![rows as u64],
     };
-    Ok(chunked(DatasetBuilder::typed_data(name, shape.clone(), v).map_err(|e| e.to_string())?, &shape))
+    Ok(chunked(
+        DatasetBuilder::typed_data(name, shape.clone(), v).map_err(|e| e.to_string())?,
+        &shape,
+    ))
 }
 
 fn bools(name: &str, v: &[bool]) -> DatasetBuilder {
     // h5py's numpy bool: an enum {FALSE = 0, TRUE = 1} on int8.
     let int8 = Datatype::FixedPoint { size: 1, signed: true, byte_order: ByteOrder::LittleEndian };
-    let members = vec![EnumMember { name: "FALSE".into(), value: vec![0] }, EnumMember { name: "TRUE".into(), value: vec![1] }];
+    let members = vec![
+        EnumMember { name: "FALSE".into(), value: vec![0] },
+        EnumMember { name: "TRUE".into(), value: vec![1] },
+    ];
     let shape = [v.len() as u64];
-    let d = DatasetBuilder::new(name, Datatype::Enum { base: Box::new(int8), members }, shape.to_vec()).raw_data(v.iter().map(|&b| u8::from(b)).collect::<Vec<_>>());
+    let d =
+        DatasetBuilder::new(name, Datatype::Enum { base: Box::new(int8), members }, shape.to_vec())
+            .raw_data(v.iter().map(|&b| u8::from(b)).collect::<Vec<_>>());
     chunked(d, &shape)
 }
 
@@ -182,10 +201,15 @@ pub fn write_d4rl(rows: &D4rlRows, path: &Path) -> Result<(), WriteD4rlError> {
             floats("infos/qpos", n, Some(rows.nq), &rows.qpos)?,
             floats("infos/qvel", n, Some(rows.nv), &rows.qvel)?,
         ];
-        let plan = datasets.into_iter().fold(Hdf5Builder::new(), Hdf5Builder::dataset).into_plan().map_err(|e| e.to_string())?;
+        let plan = datasets
+            .into_iter()
+            .fold(Hdf5Builder::new(), Hdf5Builder::dataset)
+            .into_plan()
+            .map_err(|e| e.to_string())?;
         plan.encode(hdf5_writer::WriteOptions::default()).map_err(|e| e.to_string())
     };
-    let bytes = encode().map_err(|reason| WriteD4rlError::Encode { path: path.display().to_string(), reason })?;
+    let bytes = encode()
+        .map_err(|reason| WriteD4rlError::Encode { path: path.display().to_string(), reason })?;
     write_atomic(path, &bytes)?;
     Ok(())
 }

@@ -47,7 +47,11 @@ pub(super) trait KeySource {
 }
 
 /// Reads `key`, which the layout cannot do without.
-pub(super) fn required(file: &Path, source: &mut dyn KeySource, key: &str) -> Result<RawArray, DatasetError> {
+pub(super) fn required(
+    file: &Path,
+    source: &mut dyn KeySource,
+    key: &str,
+) -> Result<RawArray, DatasetError> {
     source.read(key)?.ok_or_else(|| DatasetError::MissingKey { file: file.into(), key: key.into() })
 }
 
@@ -97,7 +101,12 @@ impl RawArray {
         Ok(n)
     }
 
-    fn check_rows(&self, file: &Path, found: usize, rows: Option<(usize, &str)>) -> Result<(), DatasetError> {
+    fn check_rows(
+        &self,
+        file: &Path,
+        found: usize,
+        rows: Option<(usize, &str)>,
+    ) -> Result<(), DatasetError> {
         match rows {
             Some((expected, reference)) if expected != found => Err(DatasetError::Length {
                 file: file.into(),
@@ -215,7 +224,9 @@ mod tests {
         let Some(Elements::F32(a)) = decode(&le, Numeric::Float(4), Endian::Little) else {
             panic!("not f32")
         };
-        let Some(Elements::F32(b)) = decode(&be, Numeric::Float(4), Endian::Big) else { panic!("not f32") };
+        let Some(Elements::F32(b)) = decode(&be, Numeric::Float(4), Endian::Big) else {
+            panic!("not f32")
+        };
         assert_eq!((a, b), (vec![1.5], vec![1.5]));
         let Some(Elements::Int(i)) = decode(&[0xff, 0x01], Numeric::Int(1), Endian::Little) else {
             panic!("not int")
@@ -227,16 +238,25 @@ mod tests {
     #[test]
     fn shapes_are_checked() {
         let file = Path::new("f.npz");
-        let a = RawArray { key: "rewards".into(), shape: vec![5, 1], elements: Elements::F32(vec![0.0; 5]) };
+        let a = RawArray {
+            key: "rewards".into(),
+            shape: vec![5, 1],
+            elements: Elements::F32(vec![0.0; 5]),
+        };
         assert_eq!(a.column(file, Some((5, "observations"))).unwrap(), 5);
         assert!(matches!(
             a.column(file, Some((4, "observations"))),
             Err(DatasetError::Length { expected: 4, found: 5, .. })
         ));
-        let m = RawArray { key: "obs".into(), shape: vec![5, 3], elements: Elements::F32(vec![0.0; 15]) };
+        let m = RawArray {
+            key: "obs".into(),
+            shape: vec![5, 3],
+            elements: Elements::F32(vec![0.0; 15]),
+        };
         assert_eq!(m.matrix(file, None, None).unwrap(), (5, 3));
         assert!(matches!(m.matrix(file, None, Some((4, "x"))), Err(DatasetError::Shape { .. })));
-        let flat = RawArray { key: "obs".into(), shape: vec![5], elements: Elements::F32(vec![0.0; 5]) };
+        let flat =
+            RawArray { key: "obs".into(), shape: vec![5], elements: Elements::F32(vec![0.0; 5]) };
         assert!(matches!(flat.matrix(file, None, None), Err(DatasetError::Shape { .. })));
     }
 }

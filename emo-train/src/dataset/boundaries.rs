@@ -20,11 +20,18 @@ pub const D4RL_MAX_EPISODE_STEPS: usize = 1000;
 
 /// Timeouts inferred from `next_observations`: row i (not terminal, not the last row) ends its
 /// episode where `next[i] != obs[i + 1]` (exact comparison: the two are copies of one state).
-pub(super) fn timeouts_from_next(obs: &[f32], next: &[f32], dim: usize, terminals: &[bool]) -> Vec<bool> {
+pub(super) fn timeouts_from_next(
+    obs: &[f32],
+    next: &[f32],
+    dim: usize,
+    terminals: &[bool],
+) -> Vec<bool> {
     let n = terminals.len();
     (0..n)
         .map(|i| {
-            i + 1 < n && !terminals[i] && next[i * dim..(i + 1) * dim] != obs[(i + 1) * dim..(i + 2) * dim]
+            i + 1 < n
+                && !terminals[i]
+                && next[i * dim..(i + 1) * dim] != obs[(i + 1) * dim..(i + 2) * dim]
         })
         .collect()
 }
@@ -65,7 +72,9 @@ pub(super) fn unmarked_breaks(
     let n = terminals.len();
     (0..n.saturating_sub(1))
         .filter(|&i| {
-            !terminals[i] && !timeouts[i] && next[i * dim..(i + 1) * dim] != obs[(i + 1) * dim..(i + 2) * dim]
+            !terminals[i]
+                && !timeouts[i]
+                && next[i * dim..(i + 1) * dim] != obs[(i + 1) * dim..(i + 2) * dim]
         })
         .count()
 }
@@ -96,7 +105,10 @@ mod tests {
         let obs = [0.0, 1.0, 2.0, 10.0, 11.0];
         let next = [1.0, 2.0, 2.5, 11.0, 12.0];
         let terminals = [false; 5];
-        assert_eq!(timeouts_from_next(&obs, &next, 1, &terminals), vec![false, false, true, false, false]);
+        assert_eq!(
+            timeouts_from_next(&obs, &next, 1, &terminals),
+            vec![false, false, true, false, false]
+        );
         let timeouts = [false, false, true, false, false];
         assert_eq!(unmarked_breaks(&obs, &next, 1, &terminals, &timeouts), 0);
         assert_eq!(unmarked_breaks(&obs, &next, 1, &terminals, &[false; 5]), 1);

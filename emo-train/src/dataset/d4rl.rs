@@ -1,4 +1,4 @@
-//! The D4RL layout (one array per key, one row per transition; reference-facts.md section 2),
+//! The D4RL layout (one array per key, one row per transition; docs/reference.md section 2),
 //! from HDF5 or NPZ alike: validates the shapes, converts to `f32`, and settles the two things
 //! a file may leave out: `next_observations` (rebuilt from the next row, never across an episode
 //! end) and `timeouts` (inferred by the rules in `boundaries`).
@@ -19,7 +19,10 @@ pub(super) fn assemble(
     let obs = required(file, source, "observations")?;
     let (n, obs_dim) = obs.matrix(file, None, None)?;
     if n == 0 {
-        return Err(DatasetError::Empty { file: file.into(), reason: "'observations' has no rows".into() });
+        return Err(DatasetError::Empty {
+            file: file.into(),
+            reason: "'observations' has no rows".into(),
+        });
     }
     let rows = Some((n, "observations"));
     let observations = obs.into_f32(file)?;
@@ -67,7 +70,8 @@ pub(super) fn assemble(
     let mut warnings = Vec::new();
     let timeouts = match (timeouts, &next) {
         (Some(timeouts), Next::Given(next)) => {
-            let breaks = boundaries::unmarked_breaks(&observations, next, obs_dim, &terminals, &timeouts);
+            let breaks =
+                boundaries::unmarked_breaks(&observations, next, obs_dim, &terminals, &timeouts);
             if breaks > 0 {
                 warnings.push(format!(
                     "{breaks} rows have next_observations != observations of the next row but no terminal \

@@ -122,13 +122,13 @@ fn read_array(file: &Path, key: &str, ds: &hdf5_reader::Dataset) -> Result<RawAr
     let (numeric, endian, width) = numeric_of(dtype)
         .ok_or_else(|| dtype_error(file, key.into(), "numbers or bools", describe(dtype)))?;
     let shape =
-        ds.shape().iter().map(|&d| usize::try_from(d)).collect::<Result<Vec<_>, _>>().map_err(|_| {
-            DatasetError::Unsupported {
+        ds.shape().iter().map(|&d| usize::try_from(d)).collect::<Result<Vec<_>, _>>().map_err(
+            |_| DatasetError::Unsupported {
                 file: file.into(),
                 key: key.into(),
                 reason: format!("shape {:?} does not fit in memory", ds.shape()),
-            }
-        })?;
+            },
+        )?;
     let count: usize = shape.iter().product();
     let raw = ds.read_raw_bytes().map_err(|e| hdf5_error(file, Some(key.into()), e))?;
     if Some(raw.len()) != count.checked_mul(width) {

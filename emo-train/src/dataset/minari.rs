@@ -23,8 +23,11 @@ pub(super) fn is_minari(root_groups: &[String]) -> bool {
 pub(super) fn assemble(source: &mut Hdf5Source) -> Result<Transitions, DatasetError> {
     let file = source.file().to_path_buf();
     // Numeric order: the file lists groups by name, where episode_10 sorts before episode_2.
-    let mut episodes: Vec<(u64, String)> =
-        source.root_groups()?.into_iter().filter_map(|g| episode_id(&g).map(|id| (id, g))).collect();
+    let mut episodes: Vec<(u64, String)> = source
+        .root_groups()?
+        .into_iter()
+        .filter_map(|g| episode_id(&g).map(|id| (id, g)))
+        .collect();
     episodes.sort();
 
     let mut dims: Option<(usize, usize, String)> = None; // obs, act, and the episode that set them
@@ -86,7 +89,8 @@ pub(super) fn assemble(source: &mut Hdf5Source) -> Result<Transitions, DatasetEr
         rewards.extend(rew.into_f32(&file)?);
         let mut term = term.into_bool();
         let mut trunc = trunc.into_bool();
-        early_ends += term[..steps - 1].iter().zip(&trunc[..steps - 1]).filter(|(a, b)| **a || **b).count();
+        early_ends +=
+            term[..steps - 1].iter().zip(&trunc[..steps - 1]).filter(|(a, b)| **a || **b).count();
         // An episode group always ends its episode; when the file marks neither flag on the
         // last step (recording stopped mid-episode), call it a truncation so the next group's
         // reset state is never taken for a continuation.

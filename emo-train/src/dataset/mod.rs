@@ -16,11 +16,13 @@
 //!
 //! Files: `detect` picks the container, `hdf5` and `npz` (with `npy`) read arrays,
 //! `d4rl` and `minari` give the arrays their meaning, `boundaries` holds the episode-end
-//! rules, `transitions` and `finite` do the shared cleaning and packing.
+//! rules, `transitions` and `finite` do the shared cleaning and packing; `describe` is the
+//! summary `emo-train dataset-info` prints.
 
 mod array;
 mod boundaries;
 mod d4rl;
+mod describe;
 mod detect;
 mod error;
 mod finite;
@@ -37,6 +39,7 @@ use std::path::{Path, PathBuf};
 use sha2::{Digest, Sha256};
 
 pub use boundaries::D4RL_MAX_EPISODE_STEPS;
+pub use describe::describe;
 pub use error::DatasetError;
 
 /// The layout a dataset was read from.
@@ -108,7 +111,8 @@ pub struct Dataset {
 impl Dataset {
     /// Reads `path`; the format comes from the file's content (see the module `detect`).
     pub fn load(path: &Path, options: &LoadOptions) -> Result<Dataset, DatasetError> {
-        let bytes = std::fs::read(path).map_err(|source| DatasetError::Io { file: path.into(), source })?;
+        let bytes =
+            std::fs::read(path).map_err(|source| DatasetError::Io { file: path.into(), source })?;
         let sha256 = sha256_hex(&bytes);
         let (format, transitions) = match detect::sniff(path, &bytes)? {
             detect::Container::Zip => {
@@ -118,7 +122,9 @@ impl Dataset {
             detect::Container::Hdf5 => {
                 // The bytes move into the decoder: no second copy of a large file.
                 let mut source = hdf5::Hdf5Source::open(path, bytes)?;
-                if !source.root_has_dataset("observations")? && minari::is_minari(&source.root_groups()?) {
+                if !source.root_has_dataset("observations")?
+                    && minari::is_minari(&source.root_groups()?)
+                {
                     (Format::MinariHdf5, minari::assemble(&mut source)?)
                 } else {
                     (Format::D4rlHdf5, d4rl::assemble(path, &mut source, options)?)
@@ -228,6 +234,9 @@ mod tests {
 
     #[test]
     fn sha256_of_abc() {
-        assert_eq!(sha256_hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+        assert_eq!(
+            sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
     }
 }

@@ -43,7 +43,8 @@ pub(super) fn parse(file: &Path, key: &str, bytes: &[u8]) -> Result<RawArray, Da
         .iter()
         .try_fold(1usize, |acc, &d| acc.checked_mul(d))
         .ok_or_else(|| bad(format!("shape {shape:?} overflows")))?;
-    let expected = count.checked_mul(width).ok_or_else(|| bad(format!("shape {shape:?} overflows")))?;
+    let expected =
+        count.checked_mul(width).ok_or_else(|| bad(format!("shape {shape:?} overflows")))?;
     let data = &bytes[data_start.min(bytes.len())..];
     if data.len() != expected {
         return Err(bad(format!(
@@ -58,7 +59,9 @@ pub(super) fn parse(file: &Path, key: &str, bytes: &[u8]) -> Result<RawArray, Da
         (false, _) | (true, [] | [_]) => elements,
         (true, &[rows, cols]) => transpose(elements, rows, cols),
         (true, _) => {
-            return Err(bad(format!("Fortran-ordered array of shape {shape:?} (only 1-D and 2-D are read)")))
+            return Err(bad(format!(
+                "Fortran-ordered array of shape {shape:?} (only 1-D and 2-D are read)"
+            )))
         }
     };
     Ok(RawArray { key: key.into(), shape, elements })
@@ -78,8 +81,9 @@ impl Header {
     /// list, are refused).
     fn parse(text: &str) -> Result<Header, String> {
         let value_after = |name: &str| -> Result<&str, String> {
-            let at =
-                text.find(&format!("'{name}'")).ok_or_else(|| format!("header has no '{name}': {text:?}"))?;
+            let at = text
+                .find(&format!("'{name}'"))
+                .ok_or_else(|| format!("header has no '{name}': {text:?}"))?;
             let rest = &text[at + name.len() + 2..];
             let rest = rest.trim_start();
             rest.strip_prefix(':')
@@ -91,7 +95,9 @@ impl Header {
             .strip_prefix('\'')
             .and_then(|d| d.split('\'').next())
             .ok_or_else(|| {
-                format!("descr is not a simple dtype string (structured arrays are not read): {text:?}")
+                format!(
+                    "descr is not a simple dtype string (structured arrays are not read): {text:?}"
+                )
             })?
             .to_string();
         let fortran = value_after("fortran_order")?;
@@ -112,7 +118,9 @@ impl Header {
             .map(str::trim)
             .filter(|s| !s.is_empty())
             .map(|s| {
-                s.trim_end_matches('L').parse::<usize>().map_err(|_| format!("bad dimension {s:?} in shape"))
+                s.trim_end_matches('L')
+                    .parse::<usize>()
+                    .map_err(|_| format!("bad dimension {s:?} in shape"))
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Header { descr, fortran_order, shape })
@@ -148,7 +156,10 @@ fn parse_descr(descr: &str) -> Option<(Numeric, Endian)> {
 fn transpose(elements: Elements, rows: usize, cols: usize) -> Elements {
     fn t<T: Copy>(v: Vec<T>, rows: usize, cols: usize) -> Vec<T> {
         // Element (r, c) sits at c * rows + r in Fortran order.
-        (0..rows).flat_map(|r| (0..cols).map(move |c| (r, c))).map(|(r, c)| v[c * rows + r]).collect()
+        (0..rows)
+            .flat_map(|r| (0..cols).map(move |c| (r, c)))
+            .map(|(r, c)| v[c * rows + r])
+            .collect()
     }
     match elements {
         Elements::F32(v) => Elements::F32(t(v, rows, cols)),
@@ -179,23 +190,30 @@ mod tests {
 
     #[test]
     fn header_forms_numpy_writes() {
-        let h = Header::parse("{'descr': '<f4', 'fortran_order': False, 'shape': (4000, 17), }").unwrap();
+        let h = Header::parse("{'descr': '<f4', 'fortran_order': False, 'shape': (4000, 17), }")
+            .unwrap();
         assert_eq!(h, Header { descr: "<f4".into(), fortran_order: false, shape: vec![4000, 17] });
         assert_eq!(
-            Header::parse("{'descr': '|b1', 'fortran_order': False, 'shape': (5,), }").unwrap().shape,
+            Header::parse("{'descr': '|b1', 'fortran_order': False, 'shape': (5,), }")
+                .unwrap()
+                .shape,
             vec![5]
         );
         assert_eq!(
             Header::parse("{'descr': '<f8', 'fortran_order': True, 'shape': (), }").unwrap().shape,
             Vec::<usize>::new()
         );
-        assert!(Header::parse("{'descr': [('a', '<f4')], 'fortran_order': False, 'shape': (2,), }").is_err());
+        assert!(Header::parse(
+            "{'descr': [('a', '<f4')], 'fortran_order': False, 'shape': (2,), }"
+        )
+        .is_err());
     }
 
     #[test]
     fn fortran_order_is_transposed() {
         // [[1, 2, 3], [4, 5, 6]] stored column by column.
-        let data: Vec<u8> = [1.0f64, 4.0, 2.0, 5.0, 3.0, 6.0].iter().flat_map(|x| x.to_le_bytes()).collect();
+        let data: Vec<u8> =
+            [1.0f64, 4.0, 2.0, 5.0, 3.0, 6.0].iter().flat_map(|x| x.to_le_bytes()).collect();
         let a = parse(
             Path::new("x.npz"),
             "a",

@@ -36,7 +36,9 @@ impl KeySource for NpzSource<'_> {
         // the member's real end, and the CRC is checked by the zip crate when it gets there.
         let hint = usize::try_from(entry.size()).unwrap_or(0).min(1 << 30);
         let mut bytes = Vec::with_capacity(hint);
-        entry.read_to_end(&mut bytes).map_err(|e| zip_error(&self.file, Some(key), ZipError::Io(e)))?;
+        entry
+            .read_to_end(&mut bytes)
+            .map_err(|e| zip_error(&self.file, Some(key), ZipError::Io(e)))?;
         npy::parse(&self.file, key, &bytes).map(Some)
     }
 }

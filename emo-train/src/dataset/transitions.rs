@@ -114,7 +114,8 @@ impl Transitions {
     pub fn finish(mut self, options: &LoadOptions) -> Result<Packed, DatasetError> {
         let bad = finite::scan(&self);
         if let Some(&(first_row, field)) = bad.first() {
-            let first_rows: Vec<usize> = bad.iter().take(finite::SHOWN_ROWS).map(|&(r, _)| r).collect();
+            let first_rows: Vec<usize> =
+                bad.iter().take(finite::SHOWN_ROWS).map(|&(r, _)| r).collect();
             if !options.drop_nonfinite {
                 let (key, key_row) = self.locate(first_row, field);
                 return Err(DatasetError::NonFinite {
@@ -159,7 +160,11 @@ impl Transitions {
                 reason: if self.rows == 0 {
                     "the file has no rows".into()
                 } else {
-                    format!("none of its {} rows is usable ({})", self.rows, self.warnings.join("; "))
+                    format!(
+                        "none of its {} rows is usable ({})",
+                        self.rows,
+                        self.warnings.join("; ")
+                    )
                 },
             });
         }

@@ -25,8 +25,10 @@ const EPS: f64 = 1e-8;
 impl Adam {
     /// A fresh optimiser for `vars`.
     pub fn new(vars: Vec<Var>, lr: f64) -> candle_core::Result<Adam> {
-        let m = vars.iter().map(|v| v.as_tensor().zeros_like()).collect::<candle_core::Result<_>>()?;
-        let v = vars.iter().map(|v| v.as_tensor().zeros_like()).collect::<candle_core::Result<_>>()?;
+        let m =
+            vars.iter().map(|v| v.as_tensor().zeros_like()).collect::<candle_core::Result<_>>()?;
+        let v =
+            vars.iter().map(|v| v.as_tensor().zeros_like()).collect::<candle_core::Result<_>>()?;
         Ok(Adam { vars, m, v, t: 0, lr })
     }
 
@@ -46,7 +48,9 @@ impl Adam {
         }
         for ((mi, vi), var) in m.iter().zip(&v).zip(&self.vars) {
             if mi.dims() != var.dims() || vi.dims() != var.dims() {
-                return Err(candle_core::Error::Msg("checkpoint moments of the wrong shape".into()));
+                return Err(candle_core::Error::Msg(
+                    "checkpoint moments of the wrong shape".into(),
+                ));
             }
         }
         (self.m, self.v, self.t) = (m, v, t);

@@ -96,7 +96,12 @@ fn list(tensors: &HashMap<String, Tensor>, prefix: &str) -> Vec<Tensor> {
 
 impl Restored {
     /// Puts the network and the optimiser back; returns the best snapshot (warm-up only).
-    pub fn apply(&self, net: &GaussianNet, adam: &mut Adam, adam_t: usize) -> Result<Vec<Tensor>, TrainError> {
+    pub fn apply(
+        &self,
+        net: &GaussianNet,
+        adam: &mut Adam,
+        adam_t: usize,
+    ) -> Result<Vec<Tensor>, TrainError> {
         let vars = list(&self.tensors, "net");
         if vars.len() != net.snapshot()?.len() {
             return Err(TrainError::Checkpoint("checkpoint does not match the network".into()));
@@ -110,7 +115,10 @@ impl Restored {
 impl Checkpointer {
     /// Checkpoints of the run writing `out`, for this config and dataset.
     pub fn new(out: &Path, config: &str, dataset_sha256: &str) -> Checkpointer {
-        let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+        let stem = out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "model".into());
         Checkpointer {
             base: out.with_file_name(format!("{stem}.checkpoint")),
             config: config.into(),
@@ -130,7 +138,13 @@ impl Checkpointer {
     }
 
     /// Saves the network, the optimiser, an optional best snapshot and the counters.
-    pub fn save(&mut self, net: &GaussianNet, adam: &Adam, best: &[Tensor], saved: Saved) -> Result<(), TrainError> {
+    pub fn save(
+        &mut self,
+        net: &GaussianNet,
+        adam: &Adam,
+        best: &[Tensor],
+        saved: Saved,
+    ) -> Result<(), TrainError> {
         let mut tensors: HashMap<String, Tensor> = HashMap::new();
         for (i, t) in net.snapshot()?.into_iter().enumerate() {
             tensors.insert(format!("net.{i}"), t);
@@ -148,7 +162,11 @@ impl Checkpointer {
 
     /// Saves any named tensors with any serialisable counters: the one checkpoint mechanism,
     /// which the policy and collect runs use too.
-    pub fn save_tensors<S: Serialize>(&mut self, tensors: &HashMap<String, Tensor>, saved: &S) -> Result<(), TrainError> {
+    pub fn save_tensors<S: Serialize>(
+        &mut self,
+        tensors: &HashMap<String, Tensor>,
+        saved: &S,
+    ) -> Result<(), TrainError> {
         self.generation += 1;
         let file = self.base.with_extension(format!("checkpoint-{}.safetensors", self.generation));
         candle_core::safetensors::save(tensors, &file)?;
@@ -157,10 +175,12 @@ impl Checkpointer {
             dataset_sha256: self.dataset_sha256.clone(),
             generation: self.generation,
             tensors: file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-            saved: serde_json::to_value(saved).map_err(|e| TrainError::Checkpoint(e.to_string()))?,
+            saved: serde_json::to_value(saved)
+                .map_err(|e| TrainError::Checkpoint(e.to_string()))?,
         };
         let json = serde_json::to_vec(&meta).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
-        write_atomic(&self.meta_path(), &json).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
+        write_atomic(&self.meta_path(), &json)
+            .map_err(|e| TrainError::Checkpoint(e.to_string()))?;
         if let Some(old) = self.previous.replace(file) {
             let _ = std::fs::remove_file(old);
         }
@@ -173,21 +193,26 @@ impl Checkpointer {
     }
 
     /// The counters and tensors [`Checkpointer::save_tensors`] wrote, if a checkpoint exists.
-    pub fn load_tensors<S: serde::de::DeserializeOwned>(&mut self, dev: &Device) -> Result<Option<(S, Tensors)>, TrainError> {
+    pub fn load_tensors<S: serde::de::DeserializeOwned>(
+        &mut self,
+        dev: &Device,
+    ) -> Result<Option<(S, Tensors)>, TrainError> {
         let path = self.meta_path();
         let text = match std::fs::read(&path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
             Err(e) => return Err(TrainError::Checkpoint(format!("{}: {e}", path.display()))),
         };
-        let meta: Meta = serde_json::from_slice(&text).map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
+        let meta: Meta = serde_json::from_slice(&text)
+            .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
         if meta.config != self.config || meta.dataset_sha256 != self.dataset_sha256 {
             return Err(TrainError::Checkpoint(format!(
                 "{} belongs to a run with another config or dataset; remove it or run without --resume",
                 path.display()
             )));
         }
-        let saved: S = serde_json::from_value(meta.saved).map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
+        let saved: S = serde_json::from_value(meta.saved)
+            .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
         let file = self.base.with_file_name(&meta.tensors);
         let tensors = candle_core::safetensors::load(&file, dev)?;
         self.generation = meta.generation;

@@ -33,7 +33,13 @@ pub struct TrainingData {
 
 impl TrainingData {
     /// Builds the view; `task` selects the known-reward mode.
-    pub fn new(ds: &Dataset, task: Option<Task>, holdout_fraction: f64, holdout_max: usize, rng: &mut SplitMix64) -> Self {
+    pub fn new(
+        ds: &Dataset,
+        task: Option<Task>,
+        holdout_fraction: f64,
+        holdout_max: usize,
+        rng: &mut SplitMix64,
+    ) -> Self {
         let (d, a, n) = (ds.obs_dim, ds.act_dim, ds.len());
         let mut inputs = Vec::with_capacity(n * (d + a));
         let mut targets = Vec::with_capacity(n * (d + 1));
@@ -50,11 +56,22 @@ impl TrainingData {
         }
         let mut order: Vec<usize> = (0..n).collect();
         shuffle(&mut order, rng);
-        let n_holdout = ((n as f64 * holdout_fraction).round() as usize).min(holdout_max).min(n.saturating_sub(1));
+        let n_holdout = ((n as f64 * holdout_fraction).round() as usize)
+            .min(holdout_max)
+            .min(n.saturating_sub(1));
         let holdout = order[..n_holdout].to_vec();
         let train = order[n_holdout..].to_vec();
         let (input_mean, input_std) = column_stats(&inputs, d + a, &train);
-        TrainingData { obs_dim: d, act_dim: a, inputs, targets, train, holdout, input_mean, input_std }
+        TrainingData {
+            obs_dim: d,
+            act_dim: a,
+            inputs,
+            targets,
+            train,
+            holdout,
+            input_mean,
+            input_std,
+        }
     }
 
     /// Input width `d + act`.
@@ -116,7 +133,11 @@ fn column_stats(x: &[f32], width: usize, rows: &[usize]) -> (Vec<f32>, Vec<f32>)
         .zip(&mean)
         .map(|(s, m)| {
             let sd = (s / n - m * m).max(0.0).sqrt();
-            if sd < 1e-12 { 1.0 } else { sd as f32 }
+            if sd < 1e-12 {
+                1.0
+            } else {
+                sd as f32
+            }
         })
         .collect();
     (mean.iter().map(|&m| m as f32).collect(), std)

@@ -40,7 +40,12 @@ impl Diagnostics {
 }
 
 /// Measures the model in `bytes` on `data`.
-pub fn diagnostics(bytes: &[u8], data: &TrainingData, cfg: &ModelConfig, rng: &mut SplitMix64) -> Result<Diagnostics, TrainError> {
+pub fn diagnostics(
+    bytes: &[u8],
+    data: &TrainingData,
+    cfg: &ModelConfig,
+    rng: &mut SplitMix64,
+) -> Result<Diagnostics, TrainError> {
     let model = Model::load(bytes)?;
     let n = cfg.diagnostics.samples;
     let (d, a) = (data.obs_dim, data.act_dim);
@@ -77,5 +82,11 @@ pub fn diagnostics(bytes: &[u8], data: &TrainingData, cfg: &ModelConfig, rng: &m
     };
     let h2 = rollout_mean(2)?;
     let h5 = rollout_mean(5)?;
-    Ok(Diagnostics { mean_u_data, mean_u_rollouts_h2: h2, mean_u_rollouts_h5: h5, ood_ratio_h5: h5 / mean_u_data, samples: n })
+    Ok(Diagnostics {
+        mean_u_data,
+        mean_u_rollouts_h2: h2,
+        mean_u_rollouts_h5: h5,
+        ood_ratio_h5: h5 / mean_u_data,
+        samples: n,
+    })
 }

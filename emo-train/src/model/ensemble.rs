@@ -1,6 +1,6 @@
 //! The `mopo` baseline's model: an ensemble of the same Gaussian networks, each warmed up
 //! (equation 2) from its own initialisation on the same split, the `elites` with the lowest
-//! holdout MSE kept (MOPO's recipe, reference-facts.md section 5). No regularisation: MOPO's
+//! holdout MSE kept (MOPO's recipe, docs/reference.md section 5). No regularisation: MOPO's
 //! uncertainty is the disagreement-free `max_k ||sigma_k||` of the elites.
 //!
 //! Each finished member is written as `member-K.emo` in the ensemble's folder (with its
@@ -18,9 +18,9 @@ use super::network::GaussianNet;
 use super::train::{purpose, stream, Observer};
 use super::warm_up::warm_up;
 use super::TrainError;
-use crate::config::{ModelConfig, RewardMode};
+use crate::config::ModelConfig;
 use crate::dataset::Dataset;
-use crate::output::write_atomic;
+use crate::output::{write_atomic, write_json};
 
 /// One trained member.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -38,7 +38,15 @@ pub struct MemberReport {
 
 /// The recipe string of the members of `cfg` on `ds`.
 fn recipe(ds: &Dataset, cfg: &ModelConfig) -> String {
-    format!("{} seed {} {:?} {:?} {:?} {}", ds.sha256, cfg.seed, cfg.network, cfg.warm_up, cfg.mdp.reward, cfg.mdp.task)
+    format!(
+        "{} seed {} {:?} {:?} {:?} {}",
+        ds.sha256,
+        cfg.seed,
+        cfg.network,
+        cfg.warm_up,
+        cfg.mdp.reward,
+        cfg.mdp.task.map_or("", emo_core::Task::name)
+    )
 }
 
 /// The trained ensemble.
@@ -56,15 +64,31 @@ pub struct Ensemble {
 
 /// Trains (or, with `resume`, finishes) the ensemble of `cfg.ensemble` on `ds`, writing the
 /// members into `dir`.
-pub fn train_ensemble(ds: &Dataset, cfg: &ModelConfig, dir: &Path, resume: bool, observer: &mut dyn Observer) -> Result<Ensemble, TrainError> {
+pub fn train_ensemble(
+    ds: &Dataset,
+    cfg: &ModelConfig,
+    dir: &Path,
+    resume: bool,
+    observer: &mut dyn Observer,
+) -> Result<Ensemble, TrainError> {
     let dev = Device::Cpu;
     let e = &cfg.ensemble;
-    let task = if cfg.mdp.reward == RewardMode::Known { cfg.task() } else { None };
-    let data = TrainingData::new(ds, task, cfg.warm_up.holdout_fraction, cfg.warm_up.holdout_max, &mut stream(cfg.seed, purpose::SPLIT));
+    let task = cfg.known_reward_task();
+    let data = TrainingData::new(
+        ds,
+        task,
+        cfg.warm_up.holdout_fraction,
+        cfg.warm_up.holdout_max,
+        &mut stream(cfg.seed, purpose::SPLIT),
+    );
     if data.train.is_empty() {
-        return Err(TrainError::Data { path: ds.path.display().to_string(), reason: "no rows to train on".into() });
+        return Err(TrainError::Data {
+            path: ds.path.display().to_string(),
+            reason: "no rows to train on".into(),
+        });
     }
-    std::fs::create_dir_all(dir).map_err(|err| TrainError::Checkpoint(format!("{}: {err}", dir.display())))?;
+    std::fs::create_dir_all(dir)
+        .map_err(|err| TrainError::Checkpoint(format!("{}: {err}", dir.display())))?;
     let mut member_cfg = cfg.clone();
     member_cfg.mdp.lambda = e.lambda;
     let provenance = Provenance::of(ds, &member_cfg);
@@ -72,12 +96,23 @@ pub fn train_ensemble(ds: &Dataset, cfg: &ModelConfig, dir: &Path, resume: bool,
     let mut files = Vec::new();
     let mut parameter_count = 0;
     for k in 0..e.members {
-        let (file, report_path) = (dir.join(format!("member-{k}.emo")), dir.join(format!("member-{k}.json")));
+        let (file, report_path) =
+            (dir.join(format!("member-{k}.emo")), dir.join(format!("member-{k}.json")));
         if resume {
             if let (Ok(bytes), Ok(json)) = (std::fs::read(&file), std::fs::read(&report_path)) {
-                if let Some(report) = serde_json::from_slice::<MemberReport>(&json).ok().filter(|r| r.recipe == recipe(ds, cfg)) {
-                    parameter_count += GaussianNet::from_file(&emo_core::Model::load(&bytes)?.file().dynamics, &dev)?.parameter_count();
-                    observer.message(&format!("member {k}: kept from the earlier run (holdout MSE {:.5})", report.holdout_mse));
+                if let Some(report) = serde_json::from_slice::<MemberReport>(&json)
+                    .ok()
+                    .filter(|r| r.recipe == recipe(ds, cfg))
+                {
+                    parameter_count += GaussianNet::from_file(
+                        &emo_core::Model::load(&bytes)?.file().dynamics,
+                        &dev,
+                    )?
+                    .parameter_count();
+                    observer.message(&format!(
+                        "member {k}: kept from the earlier run (holdout MSE {:.5})",
+                        report.holdout_mse
+                    ));
                     members.push(report);
                     files.push(bytes);
                     continue;
@@ -87,12 +122,21 @@ pub fn train_ensemble(ds: &Dataset, cfg: &ModelConfig, dir: &Path, resume: bool,
         let seed = cfg.seed.wrapping_add(1000 * (k as u64 + 1));
         let net = GaussianNet::new(&cfg.network, &data, &mut stream(seed, purpose::INIT), &dev)?;
         parameter_count += net.parameter_count();
-        let warm = warm_up(&net, &data, cfg, &mut stream(seed, purpose::WARM_UP), observer, None, None)?;
+        let warm =
+            warm_up(&net, &data, cfg, &mut stream(seed, purpose::WARM_UP), observer, None, None)?;
         let bytes = export(&net, &member_cfg, &provenance)?;
-        let report = MemberReport { index: k, holdout_mse: warm.best_holdout_mse, epochs: warm.epochs, recipe: recipe(ds, cfg) };
-        observer.message(&format!("member {k}: holdout MSE {:.5} after {} epochs", report.holdout_mse, report.epochs));
+        let report = MemberReport {
+            index: k,
+            holdout_mse: warm.best_holdout_mse,
+            epochs: warm.epochs,
+            recipe: recipe(ds, cfg),
+        };
+        observer.message(&format!(
+            "member {k}: holdout MSE {:.5} after {} epochs",
+            report.holdout_mse, report.epochs
+        ));
         write_atomic(&file, &bytes).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
-        write_atomic(&report_path, &serde_json::to_vec(&report).unwrap_or_default()).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
+        write_json(&report_path, &report).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
         members.push(report);
         files.push(bytes);
     }

@@ -5,14 +5,15 @@
 //! a model that would not load is an error here, not on a robot.
 
 use emo_core::format::{
-    Activation, Dynamics, EmoFile, F32s, Layer, Normalisation, Penalty, PenaltyKind, Provenance as FileProvenance,
-    RewardRule, Rules, TerminationRule,
+    Activation, Dynamics, EmoFile, F32s, Layer, Normalisation, Penalty,
+    Provenance as FileProvenance, RewardRule, Rules, TerminationRule,
 };
 
-use super::network::{Dense, GaussianNet};
+use super::network::GaussianNet;
 use super::TrainError;
-use crate::config::{self, ModelConfig, RewardMode};
+use crate::config::{ModelConfig, RewardMode};
 use crate::dataset::Dataset;
+use crate::nn::Dense;
 
 /// Where a model came from.
 #[derive(Debug, Clone)]
@@ -31,7 +32,11 @@ impl Provenance {
     /// The provenance of a run of `cfg` on `ds`.
     pub fn of(ds: &Dataset, cfg: &ModelConfig) -> Provenance {
         Provenance {
-            dataset: ds.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            dataset: ds
+                .path
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
             dataset_sha256: ds.sha256.clone(),
             config: cfg.to_toml(),
             seed: cfg.seed,
@@ -43,13 +48,7 @@ impl Provenance {
 pub fn rules(cfg: &ModelConfig) -> Rules {
     let task = cfg.task();
     Rules {
-        penalty: Penalty {
-            kind: match cfg.mdp.penalty {
-                config::Penalty::Trace => PenaltyKind::Trace,
-                config::Penalty::Det => PenaltyKind::Det,
-            },
-            lambda: cfg.mdp.lambda,
-        },
+        penalty: Penalty { kind: cfg.mdp.penalty, lambda: cfg.mdp.lambda },
         reward: match (cfg.mdp.reward, task) {
             (RewardMode::Known, Some(t)) => RewardRule::Velocity(t),
             _ => RewardRule::Learned,
@@ -81,21 +80,37 @@ pub(crate) struct LayerBytes {
 impl LayerBytes {
     pub(crate) fn of(l: &Dense) -> candle_core::Result<Self> {
         let (fan_in, fan_out) = l.w.as_tensor().dims2()?;
-        Ok(LayerBytes { fan_in: fan_in as u32, fan_out: fan_out as u32, w: tensor_bytes(l.w.as_tensor())?, b: tensor_bytes(l.b.as_tensor())? })
+        Ok(LayerBytes {
+            fan_in: fan_in as u32,
+            fan_out: fan_out as u32,
+            w: tensor_bytes(l.w.as_tensor())?,
+            b: tensor_bytes(l.b.as_tensor())?,
+        })
     }
 
     pub(crate) fn layer(&self) -> Layer<'_> {
-        Layer { fan_in: self.fan_in, fan_out: self.fan_out, weight: F32s::from_le_bytes(&self.w), bias: F32s::from_le_bytes(&self.b) }
+        Layer {
+            fan_in: self.fan_in,
+            fan_out: self.fan_out,
+            weight: F32s::from_le_bytes(&self.w),
+            bias: F32s::from_le_bytes(&self.b),
+        }
     }
 }
 
 /// Encodes `net` with the rules and provenance of the run; the result loads in `emo-core`.
-pub fn export(net: &GaussianNet, cfg: &ModelConfig, provenance: &Provenance) -> Result<Vec<u8>, TrainError> {
-    let trunk: Vec<LayerBytes> = net.trunk.iter().map(LayerBytes::of).collect::<candle_core::Result<_>>()?;
+pub fn export(
+    net: &GaussianNet,
+    cfg: &ModelConfig,
+    provenance: &Provenance,
+) -> Result<Vec<u8>, TrainError> {
+    let trunk: Vec<LayerBytes> =
+        net.trunk.layers.iter().map(LayerBytes::of).collect::<candle_core::Result<_>>()?;
     let mean_head = LayerBytes::of(&net.mean_head)?;
     let log_var_head = LayerBytes::of(&net.log_var_head)?;
     let (in_mean, in_std) = (tensor_bytes(&net.input_mean)?, tensor_bytes(&net.input_std)?);
-    let (lv_min, lv_max) = (tensor_bytes(net.log_var_min.as_tensor())?, tensor_bytes(&net.log_var_max)?);
+    let (lv_min, lv_max) =
+        (tensor_bytes(net.log_var_min.as_tensor())?, tensor_bytes(&net.log_var_max)?);
     let obs_dim = mean_head.fan_out as usize - 1;
     let act_dim = in_mean.len() / 4 - obs_dim;
     let mut layers = heapless::Vec::new();
@@ -113,7 +128,10 @@ pub fn export(net: &GaussianNet, cfg: &ModelConfig, provenance: &Provenance) -> 
             obs_dim: obs_dim as u16,
             act_dim: act_dim as u16,
             activation: Activation::Swish,
-            input_norm: Normalisation { mean: F32s::from_le_bytes(&in_mean), std: F32s::from_le_bytes(&in_std) },
+            input_norm: Normalisation {
+                mean: F32s::from_le_bytes(&in_mean),
+                std: F32s::from_le_bytes(&in_std),
+            },
             trunk: layers,
             mean_head: mean_head.layer(),
             log_var_head: log_var_head.layer(),

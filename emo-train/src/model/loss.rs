@@ -24,7 +24,7 @@ pub fn entropy(log_var: &Tensor) -> candle_core::Result<Tensor> {
 pub fn weight_decay(net: &GaussianNet, wd: &[f32]) -> candle_core::Result<Tensor> {
     let mut total = Tensor::zeros((), candle_core::DType::F32, net.input_mean.device())?;
     let heads = [&net.mean_head, &net.log_var_head];
-    for (i, layer) in net.trunk.iter().chain(heads).enumerate() {
+    for (i, layer) in net.trunk.layers.iter().chain(heads).enumerate() {
         let c = f64::from(wd[i.min(wd.len() - 1)]) * 0.5;
         total = (total + (layer.w.as_tensor().sqr()?.sum_all()? * c)?)?;
     }

@@ -8,7 +8,9 @@
 //! - [`rollouts`]: algorithm 1, model rollouts with an exploration policy;
 //! - [`regularise`]: phase 2, `L1 + alpha * L2`;
 //! - [`export`]: to a `.emo` file; [`diagnostics`]: tables 4 and 5;
-//! - [`train`]: the whole of algorithm 2, as the `model` command runs it.
+//! - [`train`]: the whole of algorithm 2; [`run`]: that with its files, as `emo-train model`
+//!   and the pipeline run it;
+//! - [`ensemble`]: the MOPO baseline's ensemble, trained the same way.
 
 pub mod adam;
 pub mod checkpoint;
@@ -20,6 +22,7 @@ pub mod loss;
 pub mod network;
 pub mod regularise;
 pub mod rollouts;
+pub mod run;
 pub mod train;
 pub mod warm_up;
 

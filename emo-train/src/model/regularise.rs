@@ -14,14 +14,14 @@ use serde::Serialize;
 
 use super::adam::Adam;
 use super::checkpoint::{Checkpointer, Restored, Saved};
-use super::diagnostics::Diagnostics;
-use super::warm_up::WarmUpReport;
 use super::data::{sample_rows, TrainingData};
+use super::diagnostics::Diagnostics;
 use super::export::rules;
 use super::loss;
 use super::network::GaussianNet;
 use super::rollouts::{rollouts, sample_pool, ExplorationPolicy, RolloutPool, UniformPolicy};
 use super::train::Observer;
+use super::warm_up::WarmUpReport;
 use super::warm_up::{data_loss, holdout_metrics, mean_u, predict_rows, HoldoutMetrics};
 use super::TrainError;
 use crate::config::{EntropyGradient, ModelConfig};
@@ -42,20 +42,40 @@ pub struct RegulariseReport {
 }
 
 /// Mean `u(s, a)` over rows of `x`, with emo-core's definition of `u`.
-pub fn mean_uncertainty(net: &GaussianNet, x: &[f32], in_dim: usize, kind: PenaltyKind) -> candle_core::Result<f64> {
+pub fn mean_uncertainty(
+    net: &GaussianNet,
+    x: &[f32],
+    in_dim: usize,
+    kind: PenaltyKind,
+) -> candle_core::Result<f64> {
     let (_, lv) = predict_rows(net, x, in_dim)?;
     mean_u(&lv, kind)
 }
 
 /// `L2` on rollout inputs `x`; with [`EntropyGradient::HeadOnly`] the hidden activation is
 /// detached, so the gradient reaches the log-variance head (and its learned bound) only.
-pub fn rollout_entropy(net: &GaussianNet, x: &Tensor, gradient: EntropyGradient) -> candle_core::Result<Tensor> {
+pub fn rollout_entropy(
+    net: &GaussianNet,
+    x: &Tensor,
+    gradient: EntropyGradient,
+) -> candle_core::Result<Tensor> {
     let h = net.hidden(x)?;
     let h = match gradient {
         EntropyGradient::TrunkAndHead => h,
         EntropyGradient::HeadOnly => h.detach(),
     };
     loss::entropy(&net.log_var(&h)?)
+}
+
+/// What phase 2 trains: the network, on the training rows of `data`, as `cfg` says.
+#[derive(Debug, Clone, Copy)]
+pub struct Target<'a> {
+    /// The network, trained in place.
+    pub net: &'a GaussianNet,
+    /// D's training rows (for L1) and the start states of the rollouts.
+    pub data: &'a TrainingData,
+    /// `regularise`, `network`, `mdp`.
+    pub cfg: &'a ModelConfig,
 }
 
 /// The state of phase 2 between steps: the optimiser, the current rollout pool, the report.
@@ -75,7 +95,13 @@ impl Regulariser {
         Ok(Regulariser {
             adam: Adam::new(net.vars(), cfg.regularise.lr)?,
             pool: RolloutPool::default(),
-            report: RegulariseReport { iterations: 0, refreshes: 0, last_l1: 0.0, last_l2: 0.0, holdout_mse: 0.0 },
+            report: RegulariseReport {
+                iterations: 0,
+                refreshes: 0,
+                last_l1: 0.0,
+                last_l2: 0.0,
+                holdout_mse: 0.0,
+            },
         })
     }
 
@@ -89,33 +115,38 @@ impl Regulariser {
         &mut self.adam
     }
 
-    /// Step `it` of phase 2: regenerates the pool with `policy` when `it` is a refresh point,
-    /// then one gradient step of `L1 + alpha L2`.
-    #[allow(clippy::too_many_arguments)]
+    /// Step `it` of phase 2 on `target`: regenerates the pool with `policy` when `it` is a
+    /// refresh point, then one gradient step of `L1 + alpha L2`.
     pub fn step(
         &mut self,
         it: usize,
-        net: &GaussianNet,
-        data: &TrainingData,
-        cfg: &ModelConfig,
+        target: Target<'_>,
         policy: &mut dyn ExplorationPolicy,
         rng: &mut SplitMix64,
         observer: &mut dyn Observer,
     ) -> Result<(), TrainError> {
+        let Target { net, data, cfg } = target;
         let r = &cfg.regularise;
         let rules = rules(cfg);
         let in_dim = data.in_dim();
         let dev = net.input_mean.device().clone();
         if it.is_multiple_of(r.refresh_every) || self.pool.rows == 0 {
-            self.pool = rollouts(net, data, r.rollout_starts, r.horizon, policy, rules.termination, rng)?;
+            self.pool =
+                rollouts(net, data, r.rollout_starts, r.horizon, policy, rules.termination, rng)?;
             self.report.refreshes += 1;
             if self.pool.rows == 0 {
-                return Err(TrainError::Diverged(format!("step {it}: every rollout terminated at once")));
+                return Err(TrainError::Diverged(format!(
+                    "step {it}: every rollout terminated at once"
+                )));
             }
         }
         let rows = sample_rows(&data.train, r.batch_size, rng);
         let (data_total, l1) = data_loss(net, data, &rows, cfg)?;
-        let xp = Tensor::from_slice(&sample_pool(&self.pool, in_dim, r.rollout_batch_size, rng), (r.rollout_batch_size, in_dim), &dev)?;
+        let xp = Tensor::from_slice(
+            &sample_pool(&self.pool, in_dim, r.rollout_batch_size, rng),
+            (r.rollout_batch_size, in_dim),
+            &dev,
+        )?;
         let l2 = rollout_entropy(net, &xp, r.entropy_gradient)?;
         let total = (data_total + (&l2 * f64::from(r.alpha))?)?;
         self.adam.backward_step(&total)?;
@@ -123,10 +154,19 @@ impl Regulariser {
         if (it + 1).is_multiple_of(r.log_every) || it + 1 == r.iterations {
             let (l1, l2) = (l1.to_scalar::<f32>()?, l2.to_scalar::<f32>()?);
             if !(l1.is_finite() && l2.is_finite()) {
-                return Err(TrainError::Diverged(format!("regularise step {}: L1 {l1}, L2 {l2}", it + 1)));
+                return Err(TrainError::Diverged(format!(
+                    "regularise step {}: L1 {l1}, L2 {l2}",
+                    it + 1
+                )));
             }
-            let HoldoutMetrics { mse, nll, mean_u: u_data } = holdout_metrics(net, data, rules.penalty.kind)?;
-            let u_pool = mean_uncertainty(net, &sample_pool(&self.pool, in_dim, 1000, rng), in_dim, rules.penalty.kind)?;
+            let HoldoutMetrics { mse, nll, mean_u: u_data } =
+                holdout_metrics(net, data, rules.penalty.kind)?;
+            let u_pool = mean_uncertainty(
+                net,
+                &sample_pool(&self.pool, in_dim, 1000, rng),
+                in_dim,
+                rules.penalty.kind,
+            )?;
             (self.report.last_l1, self.report.last_l2, self.report.holdout_mse) = (l1, l2, mse);
             observer.record(&serde_json::json!({
                 "phase": "regularise", "step": it + 1, "l1": l1, "l2": l2, "holdout_mse": mse, "holdout_nll": nll,
@@ -180,7 +220,7 @@ pub fn regularise(
                 }
             }
         }
-        reg.step(it, net, data, cfg, &mut policy, rng, observer)?;
+        reg.step(it, Target { net, data, cfg }, &mut policy, rng, observer)?;
     }
     Ok(reg.report)
 }

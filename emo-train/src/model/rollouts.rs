@@ -17,7 +17,13 @@ use super::network::GaussianNet;
 /// `pi_e`: actions for a batch of states.
 pub trait ExplorationPolicy {
     /// Writes one action per state (`states` row-major, `obs_dim` wide) into `actions`.
-    fn actions(&mut self, states: &[f32], obs_dim: usize, actions: &mut [f32], rng: &mut SplitMix64) -> candle_core::Result<()>;
+    fn actions(
+        &mut self,
+        states: &[f32],
+        obs_dim: usize,
+        actions: &mut [f32],
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<()>;
 }
 
 /// The paper's default `pi_e`: uniform in the action box.
@@ -37,7 +43,13 @@ impl UniformPolicy {
 }
 
 impl ExplorationPolicy for UniformPolicy {
-    fn actions(&mut self, _states: &[f32], _obs_dim: usize, actions: &mut [f32], rng: &mut SplitMix64) -> candle_core::Result<()> {
+    fn actions(
+        &mut self,
+        _states: &[f32],
+        _obs_dim: usize,
+        actions: &mut [f32],
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<()> {
         let a = self.low.len();
         for (k, x) in actions.iter_mut().enumerate() {
             let (lo, hi) = (self.low[k % a], self.high[k % a]);
@@ -49,7 +61,13 @@ impl ExplorationPolicy for UniformPolicy {
 
 /// Algorithm 4's `pi_e`: the current SAC policy's stochastic actions.
 impl ExplorationPolicy for crate::sac::actor::Actor {
-    fn actions(&mut self, states: &[f32], obs_dim: usize, actions: &mut [f32], rng: &mut SplitMix64) -> candle_core::Result<()> {
+    fn actions(
+        &mut self,
+        states: &[f32],
+        obs_dim: usize,
+        actions: &mut [f32],
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<()> {
         let n = states.len() / obs_dim.max(1);
         actions.copy_from_slice(&self.act(states, n, true, rng)?);
         Ok(())
@@ -79,7 +97,10 @@ pub fn rollouts(
 ) -> candle_core::Result<RolloutPool> {
     let (d, a) = (data.obs_dim, data.act_dim);
     let dev = net.input_mean.device();
-    let mut states: Vec<f32> = sample_rows(&data.train, starts, rng).iter().flat_map(|&r| data.state(r).to_vec()).collect();
+    let mut states: Vec<f32> = sample_rows(&data.train, starts, rng)
+        .iter()
+        .flat_map(|&r| data.state(r).to_vec())
+        .collect();
     let mut pool = RolloutPool::default();
     for _ in 0..horizon {
         let n = states.len() / d;
@@ -100,7 +121,9 @@ pub fn rollouts(
         let mut next = Vec::with_capacity(states.len());
         for i in 0..n {
             let s2: Vec<f32> = (0..d).map(|k| states[i * d + k] + mean[i * (d + 1) + k]).collect();
-            if s2.iter().all(|v| v.is_finite()) && !emo_core::pessimistic_mdp::terminated(termination, &s2) {
+            if s2.iter().all(|v| v.is_finite())
+                && !emo_core::pessimistic_mdp::terminated(termination, &s2)
+            {
                 next.extend_from_slice(&s2);
             }
         }

@@ -71,7 +71,7 @@ pub struct TrainOutput {
 }
 
 /// What a run measured, saved as JSON beside the model.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct TrainReport {
     /// Weights and biases of the dynamics network (the paper: about 0.34M for its model).
     pub parameter_count: usize,
@@ -90,7 +90,11 @@ pub struct TrainReport {
 }
 
 /// Trains the EMO dynamics model of `cfg` on `ds`.
-pub fn train(ds: &Dataset, cfg: &ModelConfig, observer: &mut dyn Observer) -> Result<TrainOutput, TrainError> {
+pub fn train(
+    ds: &Dataset,
+    cfg: &ModelConfig,
+    observer: &mut dyn Observer,
+) -> Result<TrainOutput, TrainError> {
     train_with_checkpoints(ds, cfg, observer, None, false)
 }
 
@@ -106,13 +110,16 @@ pub fn train_with_checkpoints(
     let dev = Device::Cpu;
     let data = TrainingData::new(
         ds,
-        if cfg.mdp.reward == crate::config::RewardMode::Known { cfg.task() } else { None },
+        cfg.known_reward_task(),
         cfg.warm_up.holdout_fraction,
         cfg.warm_up.holdout_max,
         &mut stream(cfg.seed, purpose::SPLIT),
     );
     if data.train.is_empty() {
-        return Err(TrainError::Data { path: ds.path.display().to_string(), reason: "no rows to train on".into() });
+        return Err(TrainError::Data {
+            path: ds.path.display().to_string(),
+            reason: "no rows to train on".into(),
+        });
     }
     if let Some(task) = cfg.task() {
         if (task.obs_dim(), task.act_dim()) != (data.obs_dim, data.act_dim) {
@@ -146,18 +153,31 @@ pub fn train_with_checkpoints(
     };
 
     let (warm, warm_up_model, warm_up_diagnostics) = match &restored {
-        Some(Restored { saved: Saved::Regularise { warm_up, warm_up_diagnostics, .. }, .. }) => {
+        Some(Restored {
+            saved: Saved::Regularise { warm_up, warm_up_diagnostics, .. }, ..
+        }) => {
             let path = checkpoint.as_ref().map(|c| c.warm_up_model_path()).unwrap_or_default();
-            let bytes = std::fs::read(&path).map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
+            let bytes = std::fs::read(&path)
+                .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
             observer.message("resuming after the warm-up");
             (warm_up.clone(), bytes, warm_up_diagnostics.clone())
         }
         _ => {
-            let warm = warm_up(&net, &data, cfg, &mut stream(cfg.seed, purpose::WARM_UP), observer, checkpoint.as_deref_mut(), restored.as_ref())?;
+            let warm = warm_up(
+                &net,
+                &data,
+                cfg,
+                &mut stream(cfg.seed, purpose::WARM_UP),
+                observer,
+                checkpoint.as_deref_mut(),
+                restored.as_ref(),
+            )?;
             let bytes = export(&net, cfg, &provenance)?;
-            let diag = diagnostics(&bytes, &data, cfg, &mut stream(cfg.seed, purpose::DIAGNOSTICS))?;
+            let diag =
+                diagnostics(&bytes, &data, cfg, &mut stream(cfg.seed, purpose::DIAGNOSTICS))?;
             if let Some(c) = checkpoint.as_deref_mut() {
-                write_atomic(&c.warm_up_model_path(), &bytes).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
+                write_atomic(&c.warm_up_model_path(), &bytes)
+                    .map_err(|e| TrainError::Checkpoint(e.to_string()))?;
             }
             (warm, bytes, diag)
         }

@@ -35,7 +35,11 @@ pub struct WarmUpReport {
 }
 
 /// Mean and log-variance for `x` (row-major, `in_dim` wide) in chunks, without gradients.
-pub fn predict_rows(net: &GaussianNet, x: &[f32], in_dim: usize) -> candle_core::Result<(Tensor, Tensor)> {
+pub fn predict_rows(
+    net: &GaussianNet,
+    x: &[f32],
+    in_dim: usize,
+) -> candle_core::Result<(Tensor, Tensor)> {
     let rows = x.len() / in_dim;
     let dev = net.input_mean.device();
     let mut means = Vec::new();
@@ -62,7 +66,11 @@ pub struct HoldoutMetrics {
 }
 
 /// The metrics on the holdout (on the training rows when nothing is held out).
-pub fn holdout_metrics(net: &GaussianNet, data: &TrainingData, kind: PenaltyKind) -> candle_core::Result<HoldoutMetrics> {
+pub fn holdout_metrics(
+    net: &GaussianNet,
+    data: &TrainingData,
+    kind: PenaltyKind,
+) -> candle_core::Result<HoldoutMetrics> {
     let rows = if data.holdout.is_empty() { &data.train } else { &data.holdout };
     let (x, y) = data.gather(rows);
     let (mean, lv) = predict_rows(net, &x, data.in_dim())?;
@@ -77,19 +85,26 @@ pub fn holdout_metrics(net: &GaussianNet, data: &TrainingData, kind: PenaltyKind
 /// Mean `u(s, a)` over the rows of a bounded log-variance `[B, d + 1]`, with emo-core's `u`.
 pub fn mean_u(log_var: &Tensor, kind: PenaltyKind) -> candle_core::Result<f64> {
     let rows = log_var.to_vec2::<f32>()?;
-    let sum: f64 = rows.iter().map(|r| f64::from(emo_core::pessimistic_mdp::uncertainty(kind, r))).sum();
+    let sum: f64 =
+        rows.iter().map(|r| f64::from(emo_core::pessimistic_mdp::uncertainty(kind, r))).sum();
     Ok(sum / rows.len().max(1) as f64)
 }
 
 /// The loss of one batch of D: equation 2 plus weight decay and the bound term.
-pub fn data_loss(net: &GaussianNet, data: &TrainingData, rows: &[usize], cfg: &ModelConfig) -> candle_core::Result<(Tensor, Tensor)> {
+pub fn data_loss(
+    net: &GaussianNet,
+    data: &TrainingData,
+    rows: &[usize],
+    cfg: &ModelConfig,
+) -> candle_core::Result<(Tensor, Tensor)> {
     let (x, y) = data.gather(rows);
     let dev = net.input_mean.device();
     let x = Tensor::from_slice(&x, (rows.len(), data.in_dim()), dev)?;
     let y = Tensor::from_slice(&y, (rows.len(), data.out_dim()), dev)?;
     let (mean, lv) = net.forward(&x)?;
     let l1 = loss::nll(&mean, &lv, &y)?;
-    let total = ((&l1 + loss::weight_decay(net, &cfg.network.weight_decay)?)? + loss::bounds(net, cfg.network.bound_loss_weight)?)?;
+    let total = ((&l1 + loss::weight_decay(net, &cfg.network.weight_decay)?)?
+        + loss::bounds(net, cfg.network.bound_loss_weight)?)?;
     Ok((total, l1))
 }
 
@@ -112,7 +127,16 @@ pub fn warm_up(
     let (mut best_epoch, mut since_best, mut epochs) = (0, 0, 0);
     observer.phase("warm-up (epochs)", w.max_epochs as u64);
     if let Some(restored) = resume {
-        if let Saved::WarmUp { epochs: e, best_epoch: b, since_best: s, best_mse: m, order: o, rng: r, adam_t } = &restored.saved {
+        if let Saved::WarmUp {
+            epochs: e,
+            best_epoch: b,
+            since_best: s,
+            best_mse: m,
+            order: o,
+            rng: r,
+            adam_t,
+        } = &restored.saved
+        {
             best = restored.apply(net, &mut adam, *adam_t)?;
             (epochs, best_epoch, since_best, best_mse, order) = (*e, *b, *s, *m, o.clone());
             *rng = SplitMix64::new(*r);
@@ -136,7 +160,8 @@ pub fn warm_up(
             adam.backward_step(&total)?;
         }
         let HoldoutMetrics { mse, nll, mean_u } = holdout_metrics(net, data, kind)?;
-        let improved = (best_mse - mse) / best_mse.max(f32::MIN_POSITIVE) > w.min_improvement as f32;
+        let improved =
+            (best_mse - mse) / best_mse.max(f32::MIN_POSITIVE) > w.min_improvement as f32;
         if improved {
             best_mse = mse;
             best = net.snapshot()?;
@@ -151,7 +176,15 @@ pub fn warm_up(
         }));
         observer.advance(1);
         if let Some(c) = checkpoint.as_deref_mut() {
-            let saved = Saved::WarmUp { epochs, best_epoch, since_best, best_mse, order: order.clone(), rng: rng.state(), adam_t: adam.t };
+            let saved = Saved::WarmUp {
+                epochs,
+                best_epoch,
+                since_best,
+                best_mse,
+                order: order.clone(),
+                rng: rng.state(),
+                adam_t: adam.t,
+            };
             c.save(net, &adam, &best, saved)?;
         }
     }
@@ -161,5 +194,11 @@ pub fn warm_up(
         "warm-up: {epochs} epochs ({}), best holdout MSE {best_mse:.5} at epoch {best_epoch}",
         if stopped_early { "early stop" } else { "max_epochs" }
     ));
-    Ok(WarmUpReport { epochs, best_epoch, best_holdout_mse: best_mse, stopped_early, steps: adam.t })
+    Ok(WarmUpReport {
+        epochs,
+        best_epoch,
+        best_holdout_mse: best_mse,
+        stopped_early,
+        steps: adam.t,
+    })
 }

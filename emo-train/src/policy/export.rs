@@ -11,14 +11,20 @@ use crate::model::export::{le_bytes, LayerBytes};
 use crate::sac::actor::Actor;
 
 /// Encodes `file` (a model's) with `rules` and, when given, `actor` as its policy.
-pub fn with_policy(file: &EmoFile<'_>, rules: Rules, actor: Option<&Actor>, config: &str) -> Result<Vec<u8>, PolicyExportError> {
+pub fn with_policy(
+    file: &EmoFile<'_>,
+    rules: Rules,
+    actor: Option<&Actor>,
+    config: &str,
+) -> Result<Vec<u8>, PolicyExportError> {
     let trunk: Vec<LayerBytes> = match actor {
-        Some(a) => a.trunk.iter().map(LayerBytes::of).collect::<candle_core::Result<_>>()?,
+        Some(a) => a.trunk.layers.iter().map(LayerBytes::of).collect::<candle_core::Result<_>>()?,
         None => Vec::new(),
     };
     let mean_head = actor.map(|a| LayerBytes::of(&a.mean_head)).transpose()?;
     let (low, high) = actor.map(|a| (le_bytes(&a.low), le_bytes(&a.high))).unwrap_or_default();
-    let mut layers: heapless::Vec<Layer<'_>, { emo_core::limits::MAX_LAYERS }> = heapless::Vec::new();
+    let mut layers: heapless::Vec<Layer<'_>, { emo_core::limits::MAX_LAYERS }> =
+        heapless::Vec::new();
     for l in &trunk {
         layers.push(l.layer()).map_err(|_| PolicyExportError::TooDeep(trunk.len()))?;
     }

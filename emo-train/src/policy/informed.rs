@@ -8,24 +8,27 @@
 //! (network, regulariser and learner together), so `--resume` continues inside a round.
 
 use std::collections::HashMap;
-use std::path::Path;
 use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use emo_core::SplitMix64;
 
 use super::checkpoint;
-use super::learn::{check_shapes, finish, new_learner, PolicyError, PolicyOutcome};
 use super::mdp::EmoMdp;
+use super::run::{
+    check_shapes, checkpoint_identity, finish, new_learner, PolicyError, PolicyOutcome, PolicyRun,
+};
 use crate::config::ModelConfig;
 use crate::dataset::Dataset;
+use crate::files::AgentFiles;
 use crate::model::checkpoint::Checkpointer;
 use crate::model::data::TrainingData;
 use crate::model::export::{export, rules as config_rules, Provenance};
 use crate::model::network::GaussianNet;
-use crate::model::regularise::Regulariser;
+use crate::model::regularise::{Regulariser, Target};
 use crate::model::train::{purpose, stream, Observer};
 use crate::model::TrainError;
+use crate::pipeline::Method;
 use crate::sac::online::OnlineError;
 
 /// Runs algorithm 4 from the warm-up model `warm_up_model`; returns the agent (whose dynamics
@@ -35,34 +38,52 @@ pub fn learn_informed(
     ds: &Dataset,
     env_name: &str,
     cfg: &ModelConfig,
-    out: &Path,
+    files: &AgentFiles,
     resume: bool,
     observer: &mut dyn Observer,
 ) -> Result<(PolicyOutcome, Vec<u8>), PolicyError> {
     let started = Instant::now();
     let dev = Device::Cpu;
-    let file = emo_core::Model::load(warm_up_model).map_err(|source| PolicyError::Model { path: out.into(), source })?;
+    let file = emo_core::Model::load(warm_up_model)
+        .map_err(|source| PolicyError::Model { path: files.agent.clone(), source })?;
     let mut net = GaussianNet::from_file(&file.file().dynamics, &dev)?;
     net.learn_log_var_min = cfg.network.learn_log_var_min;
-    let task = if cfg.mdp.reward == crate::config::RewardMode::Known { cfg.task() } else { None };
+    let task = cfg.known_reward_task();
     // The same split as the warm-up (same stream), so L1 sees the rows the warm-up did.
-    let data = TrainingData::new(ds, task, cfg.warm_up.holdout_fraction, cfg.warm_up.holdout_max, &mut stream(cfg.seed, purpose::SPLIT));
+    let data = TrainingData::new(
+        ds,
+        task,
+        cfg.warm_up.holdout_fraction,
+        cfg.warm_up.holdout_max,
+        &mut stream(cfg.seed, purpose::SPLIT),
+    );
     let rules = config_rules(cfg);
     let mdp = EmoMdp::new(net.clone(), rules, ds.obs_dim, ds.act_dim, cfg.policy.stochastic_model);
     let mut env = emo_env::make(env_name)?;
     check_shapes(ds, &mdp, env.as_ref())?;
     let mut learner = new_learner(ds, env.as_ref(), cfg)?;
     let mut reg = Regulariser::new(&net, cfg)?;
-    let identity = format!("policy emo-informed {env_name}\n{}", cfg.to_toml());
-    let mut ckpt = Checkpointer::new(out, &identity, &ds.sha256);
+    let identity = checkpoint_identity(Some(Method::EmoInformed), env_name, cfg);
+    let mut ckpt = Checkpointer::new(&files.agent, &identity, &ds.sha256);
     if resume {
         if let Some(tensors) = checkpoint::restore(&mut ckpt, &mut learner)? {
-            let list = |p: &str| (0..).map_while(|i| tensors.get(&format!("{p}.{i}")).cloned()).collect::<Vec<Tensor>>();
+            let list = |p: &str| {
+                (0..)
+                    .map_while(|i| tensors.get(&format!("{p}.{i}")).cloned())
+                    .collect::<Vec<Tensor>>()
+            };
             net.restore(&list("informed.net"))?;
             let progress = learner.state.informed.unwrap_or_default();
-            reg.adam_mut().restore(list("informed.adam.m"), list("informed.adam.v"), progress.adam_t)?;
+            reg.adam_mut().restore(
+                list("informed.adam.m"),
+                list("informed.adam.v"),
+                progress.adam_t,
+            )?;
             reg.report.iterations = progress.model_steps;
-            observer.message(&format!("resumed algorithm 4 after epoch {} (round {})", learner.state.epoch, progress.rounds));
+            observer.message(&format!(
+                "resumed algorithm 4 after epoch {} (round {})",
+                learner.state.epoch, progress.rounds
+            ));
         }
     }
     let mut rng = stream(cfg.seed, purpose::REGULARISE);
@@ -71,7 +92,11 @@ pub fn learn_informed(
     observer.phase("emo-informed (SAC updates)", (p.epochs * p.steps_per_epoch) as u64);
     observer.advance((learner.state.epoch * p.steps_per_epoch) as u64);
     let every = p.checkpoint_every;
-    let save = |ckpt: &mut Checkpointer, l: &super::learner::Learner, net: &GaussianNet, reg: &Regulariser| -> Result<(), TrainError> {
+    let save = |ckpt: &mut Checkpointer,
+                l: &super::learner::Learner,
+                net: &GaussianNet,
+                reg: &Regulariser|
+     -> Result<(), TrainError> {
         let mut extra: HashMap<String, Tensor> = HashMap::new();
         for (i, t) in net.snapshot()?.into_iter().enumerate() {
             extra.insert(format!("informed.net.{i}"), t);
@@ -94,7 +119,13 @@ pub fn learn_informed(
             let mut pi_e = learner.sac.actor.clone();
             let mut step_rng = SplitMix64::new(rng.state() ^ progress.rounds as u64);
             for it in progress.model_steps..round_model_end {
-                reg.step(it, &net, &data, cfg, &mut pi_e, &mut step_rng, &mut crate::model::train::Quiet)?;
+                reg.step(
+                    it,
+                    Target { net: &net, data: &data, cfg },
+                    &mut pi_e,
+                    &mut step_rng,
+                    &mut crate::model::train::Quiet,
+                )?;
             }
             rng = step_rng;
             progress.model_steps = round_model_end;
@@ -122,8 +153,21 @@ pub fn learn_informed(
     })?;
     let model = export(&net, cfg, &Provenance::of(ds, cfg))?;
     let outcome = {
-        let loaded = emo_core::Model::load(&model).map_err(|source| PolicyError::Model { path: out.into(), source })?;
-        finish(&learner, &mdp, loaded.file(), rules, env_name, cfg, "emo-informed", out, started, &mut ckpt)?
+        let loaded = emo_core::Model::load(&model)
+            .map_err(|source| PolicyError::Model { path: files.agent.clone(), source })?;
+        // The run as the policy stage sees it, with the final model.
+        let run = PolicyRun {
+            mdp: &mdp,
+            model: loaded.file(),
+            rules,
+            dataset: ds,
+            env: env_name,
+            config: cfg,
+            method: Some(Method::EmoInformed),
+            files,
+            resume,
+        };
+        finish(&run, &learner, started, &mut ckpt)?
     };
     Ok((outcome, model))
 }

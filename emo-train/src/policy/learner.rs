@@ -19,7 +19,7 @@ use crate::config::{PolicyConfig, SacConfig};
 use crate::curve::EvalPoint;
 use crate::dataset::Dataset;
 use crate::model::train::Observer;
-use crate::sac::online::{evaluate, OnlineError};
+use crate::sac::online::{evaluate_sac, OnlineError};
 use crate::sac::replay::Rows;
 use crate::sac::{ReplayBuffer, Sac, UpdateMetrics};
 
@@ -84,7 +84,14 @@ pub struct Learner {
 
 impl Learner {
     /// A fresh agent for `ds`'s shapes and the action box `[low, high]`.
-    pub fn new(ds: &Dataset, low: &[f32], high: &[f32], sac: &SacConfig, cfg: &PolicyConfig, seed: u64) -> candle_core::Result<Learner> {
+    pub fn new(
+        ds: &Dataset,
+        low: &[f32],
+        high: &[f32],
+        sac: &SacConfig,
+        cfg: &PolicyConfig,
+        seed: u64,
+    ) -> candle_core::Result<Learner> {
         let (d, a) = (ds.obs_dim, ds.act_dim);
         let agent = Sac::new(d, low, high, sac, &mut SplitMix64::new(seed))?;
         let mut real = ReplayBuffer::new(d, a, ds.len());
@@ -103,7 +110,11 @@ impl Learner {
     }
 
     /// One rollout round in `mdp` with the current policy.
-    pub fn rollout_round(&mut self, mdp: &dyn LearnedMdp, rng: &mut SplitMix64) -> Result<RoundStats, OnlineError> {
+    pub fn rollout_round(
+        &mut self,
+        mdp: &dyn LearnedMdp,
+        rng: &mut SplitMix64,
+    ) -> Result<RoundStats, OnlineError> {
         let (d, a) = (mdp.obs_dim(), mdp.act_dim());
         let b = self.cfg.rollout_starts;
         let mut states = Vec::with_capacity(b * d);
@@ -126,7 +137,13 @@ impl Learner {
                     continue;
                 }
                 let next = &t.next_obs[i * d..(i + 1) * d];
-                self.model_buffer.push(&states[i * d..(i + 1) * d], &actions[i * a..(i + 1) * a], t.penalised_reward[i], next, t.done[i]);
+                self.model_buffer.push(
+                    &states[i * d..(i + 1) * d],
+                    &actions[i * a..(i + 1) * a],
+                    t.penalised_reward[i],
+                    next,
+                    t.done[i],
+                );
                 stats.transitions += 1;
                 u_sum += f64::from(t.uncertainty[i]);
                 pr_sum += f64::from(t.penalised_reward[i]);
@@ -138,7 +155,8 @@ impl Learner {
             states = alive;
         }
         let n = stats.transitions.max(1) as f64;
-        (stats.mean_uncertainty, stats.mean_penalised_reward, stats.mean_reward) = (u_sum / n, pr_sum / n, r_sum / n);
+        (stats.mean_uncertainty, stats.mean_penalised_reward, stats.mean_reward) =
+            (u_sum / n, pr_sum / n, r_sum / n);
         stats.alive = (states.len() / d) as f64 / b as f64;
         self.state.rounds += 1;
         self.state.last_round = Some(stats);
@@ -170,7 +188,9 @@ impl Learner {
         while self.state.epoch < until.min(self.cfg.epochs) {
             let mut last = UpdateMetrics::default();
             for _ in 0..self.cfg.steps_per_epoch {
-                if self.sac.updates.is_multiple_of(self.cfg.rollout_every) || self.model_buffer.is_empty() {
+                if self.sac.updates.is_multiple_of(self.cfg.rollout_every)
+                    || self.model_buffer.is_empty()
+                {
                     self.rollout_round(mdp, &mut rng)?;
                 }
                 last = self.update(&mut rng)?;
@@ -178,8 +198,10 @@ impl Learner {
             }
             self.state.epoch += 1;
             let mut record = serde_json::json!({"phase": "policy", "epoch": self.state.epoch, "updates": self.sac.updates, "sac": last, "round": self.state.last_round});
-            if self.state.epoch.is_multiple_of(self.cfg.eval_every) || self.state.epoch == self.cfg.epochs {
-                let point = evaluate(&self.sac, env, self.cfg.eval_episodes, self.sac.updates)?;
+            if self.state.epoch.is_multiple_of(self.cfg.eval_every)
+                || self.state.epoch == self.cfg.epochs
+            {
+                let point = evaluate_sac(&self.sac, env, self.cfg.eval_episodes, self.sac.updates)?;
                 record["eval"] = serde_json::to_value(point).unwrap_or_default();
                 observer.message(&format!(
                     "epoch {}: return {:.1} +- {:.1}{}",

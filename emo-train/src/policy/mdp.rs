@@ -14,6 +14,7 @@ use emo_core::pessimistic_mdp::{penalised_reward, reward, terminated, uncertaint
 use emo_core::rng::{standard_normal, Rng};
 use emo_core::SplitMix64;
 
+use super::PolicyError;
 use crate::model::network::GaussianNet;
 
 /// Rows per forward pass: bounds the activations' memory (about 200 floats a row per layer).
@@ -55,7 +56,12 @@ pub trait LearnedMdp {
     /// Action dimension.
     fn act_dim(&self) -> usize;
     /// One step for each row of `obs`/`act` (row-major).
-    fn step(&self, obs: &[f32], act: &[f32], rng: &mut SplitMix64) -> candle_core::Result<Transitions>;
+    fn step(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<Transitions>;
     /// Weights and biases of the model(s).
     fn parameter_count(&self) -> usize;
     /// The rules of the MDP.
@@ -63,9 +69,17 @@ pub trait LearnedMdp {
 }
 
 /// Mean and log-variance rows of `net` for `[s, a]`, in chunks.
-fn gaussian_rows(net: &GaussianNet, obs: &[f32], act: &[f32], d: usize, a: usize, dev: &Device) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
+fn gaussian_rows(
+    net: &GaussianNet,
+    obs: &[f32],
+    act: &[f32],
+    d: usize,
+    a: usize,
+    dev: &Device,
+) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
     let n = obs.len() / d;
-    let (mut means, mut log_vars) = (Vec::with_capacity(n * (d + 1)), Vec::with_capacity(n * (d + 1)));
+    let (mut means, mut log_vars) =
+        (Vec::with_capacity(n * (d + 1)), Vec::with_capacity(n * (d + 1)));
     for start in (0..n).step_by(CHUNK) {
         let end = (start + CHUNK).min(n);
         let mut x = Vec::with_capacity((end - start) * (d + a));
@@ -95,14 +109,46 @@ pub struct EmoMdp {
 
 impl EmoMdp {
     /// The MDP of a network with `rules`.
-    pub fn new(net: GaussianNet, rules: Rules, obs_dim: usize, act_dim: usize, stochastic: bool) -> EmoMdp {
+    pub fn new(
+        net: GaussianNet,
+        rules: Rules,
+        obs_dim: usize,
+        act_dim: usize,
+        stochastic: bool,
+    ) -> EmoMdp {
         EmoMdp { net, rules, stochastic, obs_dim, act_dim }
     }
 
     /// The MDP of a `.emo` file's dynamics and rules.
-    pub fn from_file(file: &emo_core::format::EmoFile<'_>, stochastic: bool) -> candle_core::Result<EmoMdp> {
+    pub fn from_file(
+        file: &emo_core::format::EmoFile<'_>,
+        stochastic: bool,
+    ) -> candle_core::Result<EmoMdp> {
         let d = &file.dynamics;
-        Ok(EmoMdp::new(GaussianNet::from_file(d, &Device::Cpu)?, file.rules, usize::from(d.obs_dim), usize::from(d.act_dim), stochastic))
+        Ok(EmoMdp::new(
+            GaussianNet::from_file(d, &Device::Cpu)?,
+            file.rules,
+            usize::from(d.obs_dim),
+            usize::from(d.act_dim),
+            stochastic,
+        ))
+    }
+
+    /// The MDP of a `.emo` file's dynamics and rules with lambda set to `lambda` (the file's
+    /// own where `None`): what `emo-train policy --lambda` and the pipeline's variants learn in.
+    pub fn with_lambda(
+        file: &emo_core::format::EmoFile<'_>,
+        lambda: Option<f32>,
+        stochastic: bool,
+    ) -> Result<EmoMdp, PolicyError> {
+        let mut mdp = EmoMdp::from_file(file, stochastic)?;
+        if let Some(l) = lambda {
+            if !(l.is_finite() && l >= 0.0) {
+                return Err(PolicyError::Shapes(format!("--lambda {l}: must be finite and >= 0")));
+            }
+            mdp.rules.penalty.lambda = l;
+        }
+        Ok(mdp)
     }
 }
 
@@ -120,13 +166,22 @@ impl LearnedMdp for EmoMdp {
         &self.rules
     }
 
-    fn step(&self, obs: &[f32], act: &[f32], rng: &mut SplitMix64) -> candle_core::Result<Transitions> {
+    fn step(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<Transitions> {
         let (d, a) = (self.obs_dim, self.act_dim);
-        let (mut means, log_vars) = gaussian_rows(&self.net, obs, act, d, a, self.net.input_mean.device())?;
+        let (mut means, log_vars) =
+            gaussian_rows(&self.net, obs, act, d, a, self.net.input_mean.device())?;
         let mut out = Transitions::default();
         let mut next = vec![0.0f32; d];
         for i in 0..obs.len() / d {
-            let (mean, lv) = (&mut means[i * (d + 1)..(i + 1) * (d + 1)], &log_vars[i * (d + 1)..(i + 1) * (d + 1)]);
+            let (mean, lv) = (
+                &mut means[i * (d + 1)..(i + 1) * (d + 1)],
+                &log_vars[i * (d + 1)..(i + 1) * (d + 1)],
+            );
             if self.stochastic {
                 // As emo_core::Model::sample: every output, the reward's included, is drawn.
                 for (m, &l) in mean.iter_mut().zip(lv) {
@@ -136,12 +191,14 @@ impl LearnedMdp for EmoMdp {
             for k in 0..d {
                 next[k] = obs[i * d + k] + mean[k];
             }
-            out.push(&next, Step::from_prediction(&self.rules, mean[d], lv, &act[i * a..(i + 1) * a], &next));
+            out.push(
+                &next,
+                Step::from_prediction(&self.rules, mean[d], lv, &act[i * a..(i + 1) * a], &next),
+            );
         }
         Ok(out)
     }
 }
-
 
 /// The MOPO baseline: elites of an ensemble, each a Gaussian network.
 #[derive(Debug, Clone)]
@@ -158,7 +215,13 @@ pub struct EnsembleMdp {
 
 impl EnsembleMdp {
     /// The MDP of `members` (the elites) with `rules`.
-    pub fn new(members: Vec<GaussianNet>, rules: Rules, obs_dim: usize, act_dim: usize, trained_parameters: usize) -> EnsembleMdp {
+    pub fn new(
+        members: Vec<GaussianNet>,
+        rules: Rules,
+        obs_dim: usize,
+        act_dim: usize,
+        trained_parameters: usize,
+    ) -> EnsembleMdp {
         EnsembleMdp { members, rules, trained_parameters, obs_dim, act_dim }
     }
 }
@@ -177,7 +240,12 @@ impl LearnedMdp for EnsembleMdp {
         &self.rules
     }
 
-    fn step(&self, obs: &[f32], act: &[f32], rng: &mut SplitMix64) -> candle_core::Result<Transitions> {
+    fn step(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<Transitions> {
         let (d, a) = (self.obs_dim, self.act_dim);
         let outputs = self
             .members
@@ -195,9 +263,17 @@ impl LearnedMdp for EnsembleMdp {
             }
             let act_i = &act[i * a..(i + 1) * a];
             // MOPO's penalty: the largest member uncertainty, each u_k by emo-core's rule.
-            let u = outputs.iter().map(|(_, lv)| uncertainty(self.rules.penalty.kind, &lv[i * w..(i + 1) * w])).fold(f32::NEG_INFINITY, f32::max);
+            let u = outputs
+                .iter()
+                .map(|(_, lv)| uncertainty(self.rules.penalty.kind, &lv[i * w..(i + 1) * w]))
+                .fold(f32::NEG_INFINITY, f32::max);
             let r = reward(self.rules.reward, mean[d], act_i);
-            let step = Step { reward: r, uncertainty: u, penalised_reward: penalised_reward(r, self.rules.penalty.lambda, u), done: terminated(self.rules.termination, &next) };
+            let step = Step {
+                reward: r,
+                uncertainty: u,
+                penalised_reward: penalised_reward(r, self.rules.penalty.lambda, u),
+                done: terminated(self.rules.termination, &next),
+            };
             out.push(&next, step);
         }
         Ok(out)

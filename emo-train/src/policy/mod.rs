@@ -1,17 +1,19 @@
-//! Policy learning in the pessimistic MDP (section 3.3, algorithm 5), and the `policy` command.
+//! Policy learning in the pessimistic MDP (section 3.3, algorithm 5; algorithm 4).
 //!
 //! - [`mdp`]: the learned MDP, batched (EMO's single network; the MOPO ensemble);
-//! - [`learner`]: rollout rounds into the model buffer, SAC updates, evaluations;
+//! - [`learner`]: the [`learner::Learner`]: rollout rounds into the model buffer, SAC updates,
+//!   evaluations;
 //! - [`checkpoint`]: the learner's checkpoints;
 //! - [`export`]: the policy into the `.emo` file;
-//! - [`learn`]: one policy run with its outputs, as `policy` and `pipeline` run it.
+//! - [`run`]: one policy run with its outputs ([`learn_policy`]), as `emo-train policy` and the
+//!   pipeline run it;
+//! - [`informed`]: algorithm 4, the regularisation exploring with the current policy.
 
 pub mod checkpoint;
-pub mod command;
 pub mod export;
 pub mod informed;
-pub mod learn;
 pub mod learner;
 pub mod mdp;
+pub mod run;
 
-pub use learn::{learn, PolicyError, PolicyOutcome, PolicyReport};
+pub use run::{learn_policy, PolicyError, PolicyOutcome, PolicyReport, PolicyRun};

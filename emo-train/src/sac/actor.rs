@@ -8,7 +8,7 @@ use candle_core::{Device, Tensor, Var};
 use emo_core::rng::standard_normal;
 use emo_core::SplitMix64;
 
-use crate::model::network::{softplus, Dense};
+use crate::nn::{softplus, Activation, Dense, Init, Mlp};
 
 /// `ln(2 pi) / 2`.
 const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
@@ -17,7 +17,7 @@ const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
 #[derive(Debug, Clone)]
 pub struct Actor {
     /// Hidden layers, ReLU after each.
-    pub trunk: Vec<Dense>,
+    pub trunk: Mlp,
     /// `mu(s)`.
     pub mean_head: Dense,
     /// `log sigma(s)`, clamped to `[log_std_min, log_std_max]`.
@@ -53,14 +53,10 @@ impl Actor {
         dev: &Device,
     ) -> candle_core::Result<Actor> {
         let act_dim = low.len();
-        let mut trunk = Vec::new();
-        let mut width = obs_dim;
-        for &h in hidden {
-            trunk.push(Dense::uniform(width, h, rng, dev)?);
-            width = h;
-        }
-        let mean_head = Dense::uniform(width, act_dim, rng, dev)?;
-        let log_std_head = Dense::uniform(width, act_dim, rng, dev)?;
+        let trunk = Mlp::new(obs_dim, hidden, Activation::Relu, Init::TorchUniform, rng, dev)?;
+        let width = trunk.out_dim(obs_dim);
+        let mean_head = Dense::new(width, act_dim, Init::TorchUniform, rng, dev)?;
+        let log_std_head = Dense::new(width, act_dim, Init::TorchUniform, rng, dev)?;
         let mid: Vec<f32> = low.iter().zip(high).map(|(l, h)| 0.5 * (l + h)).collect();
         let half: Vec<f32> = low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect();
         Ok(Actor {
@@ -82,11 +78,7 @@ impl Actor {
     }
 
     fn hidden(&self, obs: &Tensor) -> candle_core::Result<Tensor> {
-        let mut h = obs.clone();
-        for l in &self.trunk {
-            h = l.forward(&h)?.relu()?;
-        }
-        Ok(h)
+        self.trunk.forward(obs)
     }
 
     /// `mid + half * tanh(mu(s))` for `obs`, `[B, D]`.
@@ -106,7 +98,8 @@ impl Actor {
         let gaussian = ((eps.sqr()? * -0.5)? - &log_std)?.affine(1.0, -HALF_LN_2PI)?;
         // log |d tanh(u) / du| = log(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2u)), stable for
         // large |u| where 1 - tanh^2 underflows.
-        let log_det = ((u.affine(-1.0, std::f64::consts::LN_2)? - softplus(&(&u * -2.0)?)?)? * 2.0)?;
+        let log_det =
+            ((u.affine(-1.0, std::f64::consts::LN_2)? - softplus(&(&u * -2.0)?)?)? * 2.0)?;
         let log_half = self.half.log()?.sum_all()?;
         let log_prob = (gaussian - log_det)?.sum(1)?.broadcast_sub(&log_half)?;
         let action = self.mid.broadcast_add(&u.tanh()?.broadcast_mul(&self.half)?)?;
@@ -115,7 +108,13 @@ impl Actor {
 
     /// Actions for `n` states (`obs` row-major): stochastic draws from `rng`, or the
     /// deterministic action. Runs without building a graph.
-    pub fn act(&self, obs: &[f32], n: usize, stochastic: bool, rng: &mut SplitMix64) -> candle_core::Result<Vec<f32>> {
+    pub fn act(
+        &self,
+        obs: &[f32],
+        n: usize,
+        stochastic: bool,
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<Vec<f32>> {
         let dev = self.mid.device();
         let x = Tensor::from_slice(obs, (n, obs.len() / n.max(1)), dev)?;
         let a = if stochastic {
@@ -129,12 +128,28 @@ impl Actor {
 
     /// Every trained variable.
     pub fn vars(&self) -> Vec<Var> {
-        self.trunk.iter().chain([&self.mean_head, &self.log_std_head]).flat_map(|l| [l.w.clone(), l.b.clone()]).collect()
+        self.trunk
+            .layers
+            .iter()
+            .chain([&self.mean_head, &self.log_std_head])
+            .flat_map(|l| [l.w.clone(), l.b.clone()])
+            .collect()
+    }
+
+    /// Weights and biases of what the `.emo` file carries: the trunk and the mean head (the
+    /// log-std head is only for learning).
+    pub fn deployed_parameter_count(&self) -> usize {
+        self.trunk.parameter_count() + self.mean_head.parameter_count()
     }
 }
 
 /// Standard normal noise `[n, a]` from `rng`.
-pub fn noise(n: usize, a: usize, rng: &mut SplitMix64, dev: &Device) -> candle_core::Result<Tensor> {
+pub fn noise(
+    n: usize,
+    a: usize,
+    rng: &mut SplitMix64,
+    dev: &Device,
+) -> candle_core::Result<Tensor> {
     let v: Vec<f32> = (0..n * a).map(|_| standard_normal(rng)).collect();
     Tensor::from_vec(v, (n, a), dev)
 }

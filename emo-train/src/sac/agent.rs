@@ -30,6 +30,29 @@ pub struct UpdateMetrics {
     pub q: f32,
 }
 
+/// SAC's optimisers, one per loss.
+#[derive(Debug)]
+pub struct Optimisers {
+    /// The actor's, on `alpha log pi - min Q`.
+    pub actor: Adam,
+    /// Both critics', on the sum of their TD errors.
+    pub critics: Adam,
+    /// `log alpha`'s, towards the target entropy.
+    pub alpha: Adam,
+}
+
+impl Optimisers {
+    /// The three in checkpoint order: checkpoints name them `adam0` (actor), `adam1`
+    /// (critics), `adam2` (alpha).
+    fn in_order(&self) -> [&Adam; 3] {
+        [&self.actor, &self.critics, &self.alpha]
+    }
+
+    fn in_order_mut(&mut self) -> [&mut Adam; 3] {
+        [&mut self.actor, &mut self.critics, &mut self.alpha]
+    }
+}
+
 /// The agent.
 #[derive(Debug)]
 pub struct Sac {
@@ -41,8 +64,8 @@ pub struct Sac {
     pub targets: [Critic; 2],
     /// `log alpha`, `[1]`.
     pub log_alpha: Var,
-    /// Optimisers: actor, critics (both), alpha.
-    pub optimisers: [Adam; 3],
+    /// The three optimisers.
+    pub optimisers: Optimisers,
     /// Updates done.
     pub updates: usize,
     target_entropy: f64,
@@ -51,20 +74,47 @@ pub struct Sac {
 
 impl Sac {
     /// A fresh agent for states of `obs_dim` and actions in `[low, high]`.
-    pub fn new(obs_dim: usize, low: &[f32], high: &[f32], cfg: &SacConfig, rng: &mut SplitMix64) -> candle_core::Result<Sac> {
+    pub fn new(
+        obs_dim: usize,
+        low: &[f32],
+        high: &[f32],
+        cfg: &SacConfig,
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<Sac> {
         let dev = Device::Cpu;
         let act_dim = low.len();
-        let actor = Actor::new(obs_dim, low, high, &cfg.hidden, (cfg.log_std_min, cfg.log_std_max), rng, &dev)?;
-        let critics = [Critic::new(obs_dim + act_dim, &cfg.hidden, rng, &dev)?, Critic::new(obs_dim + act_dim, &cfg.hidden, rng, &dev)?];
-        let targets = [critics[0].deep_copy()?, critics[1].deep_copy()?];
-        let log_alpha = Var::from_tensor(&Tensor::from_vec(vec![cfg.initial_alpha.ln() as f32], 1, &dev)?)?;
-        let critic_vars = critics.iter().flat_map(Critic::vars).collect();
-        let optimisers = [
-            Adam::new(actor.vars(), cfg.actor_lr)?,
-            Adam::new(critic_vars, cfg.critic_lr)?,
-            Adam::new(vec![log_alpha.clone()], cfg.alpha_lr)?,
+        let actor = Actor::new(
+            obs_dim,
+            low,
+            high,
+            &cfg.hidden,
+            (cfg.log_std_min, cfg.log_std_max),
+            rng,
+            &dev,
+        )?;
+        let critics = [
+            Critic::new(obs_dim + act_dim, &cfg.hidden, rng, &dev)?,
+            Critic::new(obs_dim + act_dim, &cfg.hidden, rng, &dev)?,
         ];
-        Ok(Sac { actor, critics, targets, log_alpha, optimisers, updates: 0, target_entropy: -cfg.target_entropy_scale * act_dim as f64, cfg: cfg.clone() })
+        let targets = [critics[0].deep_copy()?, critics[1].deep_copy()?];
+        let log_alpha =
+            Var::from_tensor(&Tensor::from_vec(vec![cfg.initial_alpha.ln() as f32], 1, &dev)?)?;
+        let critic_vars = critics.iter().flat_map(Critic::vars).collect();
+        let optimisers = Optimisers {
+            actor: Adam::new(actor.vars(), cfg.actor_lr)?,
+            critics: Adam::new(critic_vars, cfg.critic_lr)?,
+            alpha: Adam::new(vec![log_alpha.clone()], cfg.alpha_lr)?,
+        };
+        Ok(Sac {
+            actor,
+            critics,
+            targets,
+            log_alpha,
+            optimisers,
+            updates: 0,
+            target_entropy: -cfg.target_entropy_scale * act_dim as f64,
+            cfg: cfg.clone(),
+        })
     }
 
     /// The entropy weight alpha.
@@ -77,7 +127,11 @@ impl Sac {
     }
 
     /// One update on `batch`.
-    pub fn update(&mut self, batch: &Batch, rng: &mut SplitMix64) -> candle_core::Result<UpdateMetrics> {
+    pub fn update(
+        &mut self,
+        batch: &Batch,
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<UpdateMetrics> {
         let n = batch.reward.dims1()?;
         let a = self.actor.act_dim();
         let dev = batch.obs.device().clone();
@@ -86,14 +140,15 @@ impl Sac {
         // Critics.
         let next = self.actor.sample(&batch.next_obs, &noise(n, a, rng, &dev)?)?;
         let x_next = Tensor::cat(&[&batch.next_obs, &next.action], 1)?;
-        let soft_next = (Self::min_q(&self.targets, &x_next)? - next.log_prob.broadcast_mul(&alpha)?)?;
+        let soft_next =
+            (Self::min_q(&self.targets, &x_next)? - next.log_prob.broadcast_mul(&alpha)?)?;
         let not_done = batch.done.affine(-1.0, 1.0)?;
         let y = (&batch.reward + (soft_next * not_done)?.affine(self.cfg.gamma, 0.0)?)?.detach();
         let x = Tensor::cat(&[&batch.obs, &batch.act], 1)?;
         let q1 = self.critics[0].forward(&x)?;
         let q2 = self.critics[1].forward(&x)?;
         let critic_loss = ((&q1 - &y)?.sqr()?.mean_all()? + (&q2 - &y)?.sqr()?.mean_all()?)?;
-        self.optimisers[1].backward_step(&critic_loss)?;
+        self.optimisers.critics.backward_step(&critic_loss)?;
 
         // Actor: its gradient reaches the critics' weights too, but only the actor's optimiser
         // steps on it.
@@ -101,14 +156,14 @@ impl Sac {
         let q_new = Self::min_q(&self.critics, &Tensor::cat(&[&batch.obs, &new.action], 1)?)?;
         let actor_loss = (new.log_prob.broadcast_mul(&alpha)? - q_new)?.mean_all()?;
         let grads = actor_loss.backward()?;
-        self.optimisers[0].step(&grads)?;
+        self.optimisers.actor.step(&grads)?;
 
         // Alpha: minimise -log_alpha * (log pi + target entropy).
         let log_prob = new.log_prob.detach();
         if self.cfg.auto_alpha {
             let gap = log_prob.affine(1.0, self.target_entropy)?.mean_all()?;
             let alpha_loss = (self.log_alpha.as_tensor().squeeze(0)? * gap)?.neg()?;
-            self.optimisers[2].backward_step(&alpha_loss)?;
+            self.optimisers.alpha.backward_step(&alpha_loss)?;
         }
 
         // Targets.
@@ -143,10 +198,14 @@ impl Sac {
     pub fn named_tensors(&self) -> Vec<(String, Tensor)> {
         let mut out = Vec::new();
         for (name, vars) in self.groups() {
-            out.extend(vars.iter().enumerate().map(|(i, v)| (format!("{name}.{i}"), v.as_tensor().clone())));
+            out.extend(
+                vars.iter()
+                    .enumerate()
+                    .map(|(i, v)| (format!("{name}.{i}"), v.as_tensor().clone())),
+            );
         }
         out.push(("log_alpha".into(), self.log_alpha.as_tensor().clone()));
-        for (k, opt) in self.optimisers.iter().enumerate() {
+        for (k, opt) in self.optimisers.in_order().into_iter().enumerate() {
             let (m, v) = opt.moments();
             out.extend(m.iter().enumerate().map(|(i, t)| (format!("adam{k}.m.{i}"), t.clone())));
             out.extend(v.iter().enumerate().map(|(i, t)| (format!("adam{k}.v.{i}"), t.clone())));
@@ -156,22 +215,36 @@ impl Sac {
 
     /// Optimiser step counts, for a checkpoint.
     pub fn optimiser_steps(&self) -> [usize; 3] {
-        [self.optimisers[0].t, self.optimisers[1].t, self.optimisers[2].t]
+        self.optimisers.in_order().map(|o| o.t)
     }
 
     /// Restores what [`Sac::named_tensors`] and [`Sac::optimiser_steps`] saved.
-    pub fn restore(&mut self, tensors: &std::collections::HashMap<String, Tensor>, steps: [usize; 3], updates: usize) -> candle_core::Result<()> {
-        let get = |name: String| tensors.get(&name).cloned().ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {name}")));
+    pub fn restore(
+        &mut self,
+        tensors: &std::collections::HashMap<String, Tensor>,
+        steps: [usize; 3],
+        updates: usize,
+    ) -> candle_core::Result<()> {
+        let get = |name: String| {
+            tensors
+                .get(&name)
+                .cloned()
+                .ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {name}")))
+        };
         for (name, vars) in self.groups() {
             for (i, v) in vars.iter().enumerate() {
                 v.set(&get(format!("{name}.{i}"))?)?;
             }
         }
         self.log_alpha.set(&get("log_alpha".into())?)?;
-        for (k, opt) in self.optimisers.iter_mut().enumerate() {
+        for (k, opt) in self.optimisers.in_order_mut().into_iter().enumerate() {
             let count = opt.moments().0.len();
-            let m = (0..count).map(|i| get(format!("adam{k}.m.{i}"))).collect::<candle_core::Result<Vec<_>>>()?;
-            let v = (0..count).map(|i| get(format!("adam{k}.v.{i}"))).collect::<candle_core::Result<Vec<_>>>()?;
+            let m = (0..count)
+                .map(|i| get(format!("adam{k}.m.{i}")))
+                .collect::<candle_core::Result<Vec<_>>>()?;
+            let v = (0..count)
+                .map(|i| get(format!("adam{k}.v.{i}")))
+                .collect::<candle_core::Result<Vec<_>>>()?;
             opt.restore(m, v, steps[k])?;
         }
         self.updates = updates;

@@ -3,57 +3,44 @@
 use candle_core::{Device, Tensor, Var};
 use emo_core::SplitMix64;
 
-use crate::model::network::Dense;
+use crate::nn::{Activation, Dense, Init, Mlp};
 
 /// One critic.
 #[derive(Debug, Clone)]
 pub struct Critic {
-    /// Hidden layers (ReLU after each), then the output layer.
-    pub layers: Vec<Dense>,
+    /// Hidden layers, ReLU after each.
+    pub trunk: Mlp,
+    /// The output layer, `Q(s, a)`.
+    pub head: Dense,
 }
 
 impl Critic {
     /// A freshly initialised critic for `in_dim = obs_dim + act_dim`.
-    pub fn new(in_dim: usize, hidden: &[usize], rng: &mut SplitMix64, dev: &Device) -> candle_core::Result<Critic> {
-        let mut layers = Vec::new();
-        let mut width = in_dim;
-        for &h in hidden.iter().chain([&1]) {
-            layers.push(Dense::uniform(width, h, rng, dev)?);
-            width = h;
-        }
-        Ok(Critic { layers })
+    pub fn new(
+        in_dim: usize,
+        hidden: &[usize],
+        rng: &mut SplitMix64,
+        dev: &Device,
+    ) -> candle_core::Result<Critic> {
+        let trunk = Mlp::new(in_dim, hidden, Activation::Relu, Init::TorchUniform, rng, dev)?;
+        let head = Dense::new(trunk.out_dim(in_dim), 1, Init::TorchUniform, rng, dev)?;
+        Ok(Critic { trunk, head })
     }
 
     /// `Q(s, a)` for `x = [s, a]`, `[B, in]`: a `[B]` tensor.
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let mut h = x.clone();
-        let last = self.layers.len() - 1;
-        for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h)?;
-            if i < last {
-                h = h.relu()?;
-            }
-        }
-        h.squeeze(1)
+        self.head.forward(&self.trunk.forward(x)?)?.squeeze(1)
     }
 
     /// Weights and biases, in layer order.
     pub fn vars(&self) -> Vec<Var> {
-        self.layers.iter().flat_map(|l| [l.w.clone(), l.b.clone()]).collect()
+        let mut v = self.trunk.vars();
+        v.extend([self.head.w.clone(), self.head.b.clone()]);
+        v
     }
 
     /// A copy with its own variables (a target network).
     pub fn deep_copy(&self) -> candle_core::Result<Critic> {
-        let layers = self
-            .layers
-            .iter()
-            .map(|l| {
-                Ok(Dense {
-                    w: Var::from_tensor(&l.w.as_tensor().detach().copy()?)?,
-                    b: Var::from_tensor(&l.b.as_tensor().detach().copy()?)?,
-                })
-            })
-            .collect::<candle_core::Result<_>>()?;
-        Ok(Critic { layers })
+        Ok(Critic { trunk: self.trunk.deep_copy()?, head: self.head.deep_copy()? })
     }
 }

@@ -6,7 +6,7 @@
 //! - [`replay`]: the replay buffer (online data, model rollouts, dataset rows);
 //! - [`online`]: SAC on a real environment, for Pendulum and for `collect`.
 //!
-//! The settings are the MOPO family's (reference-facts.md section 6) and live in
+//! The settings are the MOPO family's (docs/reference.md section 6) and live in
 //! [`crate::config::SacConfig`]. Every draw comes from a caller's [`emo_core::SplitMix64`], so a
 //! run is reproducible from its seed.
 

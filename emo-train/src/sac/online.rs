@@ -75,33 +75,61 @@ pub enum OnlineError {
 }
 
 /// The hook's type: `(state, agent, buffer, recorded rows, event) -> Control`.
-pub type Hook<'h> = dyn FnMut(&OnlineState, &Sac, &ReplayBuffer, Option<&D4rlRows>, Event) -> Result<Control, OnlineError> + 'h;
+pub type Hook<'h> = dyn FnMut(
+        &OnlineState,
+        &Sac,
+        &ReplayBuffer,
+        Option<&D4rlRows>,
+        Event,
+    ) -> Result<Control, OnlineError>
+    + 'h;
 
-/// The deterministic policy of `sac` evaluated in `env`.
-pub fn evaluate(sac: &Sac, env: &mut dyn Env, episodes: usize, step: usize) -> Result<EvalPoint, OnlineError> {
+/// The deterministic policy of `sac` evaluated in `env`: one point of a learning curve.
+pub fn evaluate_sac(
+    sac: &Sac,
+    env: &mut dyn Env,
+    episodes: usize,
+    step: usize,
+) -> Result<EvalPoint, OnlineError> {
     let mut rng = SplitMix64::new(0);
     let report = run_episodes(env, episodes, EVAL_SEED, &mut |s, a| {
         a.copy_from_slice(&sac.actor.act(s, 1, false, &mut rng)?);
         Ok(())
     })?;
-    let score = task_of(env.name(), env.obs_dim(), env.act_dim()).map(|t| normalised_score(t, report.return_mean));
+    let score = task_of(env.name(), env.obs_dim(), env.act_dim())
+        .map(|t| normalised_score(t, report.return_mean));
     Ok(EvalPoint { step, return_mean: report.return_mean, return_std: report.return_std, score })
 }
 
-/// Runs (or continues, from `state`) online SAC until `cfg.steps` or the hook stops it.
-#[allow(clippy::too_many_arguments)]
+/// What an online run works on: the environments, the agent and its buffer, where it is.
+#[derive(Debug)]
+pub struct OnlineRun<'a> {
+    /// The environment the agent learns in.
+    pub env: &'a mut dyn Env,
+    /// A second one for the evaluations.
+    pub eval_env: &'a mut dyn Env,
+    /// The agent.
+    pub sac: &'a mut Sac,
+    /// Its replay buffer.
+    pub buffer: &'a mut ReplayBuffer,
+    /// The schedule.
+    pub cfg: &'a OnlineConfig,
+    /// Episode `k` resets with seed `seed + k`.
+    pub seed: u64,
+    /// Where the run is (a fresh state starts it).
+    pub state: &'a mut OnlineState,
+    /// Every step is also recorded here, with its simulator state, when given (`collect`'s
+    /// replay data).
+    pub record: Option<&'a mut D4rlRows>,
+}
+
+/// Runs (or continues, from `run.state`) online SAC until `run.cfg.steps` or the hook stops it.
 pub fn train_online(
-    env: &mut dyn Env,
-    eval_env: &mut dyn Env,
-    sac: &mut Sac,
-    buffer: &mut ReplayBuffer,
-    cfg: &OnlineConfig,
-    seed: u64,
-    state: &mut OnlineState,
+    run: OnlineRun<'_>,
     observer: &mut dyn Observer,
-    mut record: Option<&mut D4rlRows>,
     hook: &mut Hook<'_>,
 ) -> Result<(), OnlineError> {
+    let OnlineRun { env, eval_env, sac, buffer, cfg, seed, state, mut record } = run;
     let mut rng = SplitMix64::new(state.rng);
     let (low, high) = (sac.actor.low.clone(), sac.actor.high.clone());
     let dev = sac.device();
@@ -121,7 +149,16 @@ pub fn train_online(
         let next = to_f32(&step.obs);
         buffer.push(&obs, &action, step.reward as f32, &next, step.terminated);
         if let (Some(rows), Some((qpos, qvel))) = (record.as_deref_mut(), before) {
-            rows.push(Row { obs: &obs, act: &action, reward: step.reward as f32, next_obs: &next, terminal: step.terminated, timeout: step.truncated, qpos: &qpos, qvel: &qvel });
+            rows.push(Row {
+                obs: &obs,
+                act: &action,
+                reward: step.reward as f32,
+                next_obs: &next,
+                terminal: step.terminated,
+                timeout: step.truncated,
+                qpos: &qpos,
+                qvel: &qvel,
+            });
         }
         ret += step.reward;
         state.step += 1;
@@ -137,9 +174,12 @@ pub fn train_online(
         }
         let mut stop = false;
         if state.step.is_multiple_of(cfg.eval_every) {
-            let point = evaluate(sac, eval_env, cfg.eval_episodes, state.step)?;
+            let point = evaluate_sac(sac, eval_env, cfg.eval_episodes, state.step)?;
             observer.record(&serde_json::json!({"phase": "online-eval", "point": point}));
-            observer.message(&format!("step {}: return {:.1} +- {:.1}", state.step, point.return_mean, point.return_std));
+            observer.message(&format!(
+                "step {}: return {:.1} +- {:.1}",
+                state.step, point.return_mean, point.return_std
+            ));
             state.curve.push(point);
             state.rng = rng.state();
             stop = hook(state, sac, buffer, record.as_deref(), Event::Evaluated)? == Control::Stop;
@@ -148,7 +188,9 @@ pub fn train_online(
             state.episode_returns.push(ret);
             ret = 0.0;
             state.rng = rng.state();
-            if stop || hook(state, sac, buffer, record.as_deref(), Event::EpisodeEnd)? == Control::Stop {
+            if stop
+                || hook(state, sac, buffer, record.as_deref(), Event::EpisodeEnd)? == Control::Stop
+            {
                 return Ok(());
             }
             if state.step < cfg.steps {

@@ -56,7 +56,12 @@ pub struct Rows {
 
 impl Rows {
     /// The rows as a [`Batch`].
-    pub fn into_batch(self, obs_dim: usize, act_dim: usize, dev: &Device) -> candle_core::Result<Batch> {
+    pub fn into_batch(
+        self,
+        obs_dim: usize,
+        act_dim: usize,
+        dev: &Device,
+    ) -> candle_core::Result<Batch> {
         let n = self.reward.len();
         Ok(Batch {
             obs: Tensor::from_vec(self.obs, (n, obs_dim), dev)?,
@@ -144,7 +149,12 @@ impl ReplayBuffer {
     }
 
     /// `n` rows drawn uniformly, as a batch.
-    pub fn sample(&self, n: usize, rng: &mut SplitMix64, dev: &Device) -> candle_core::Result<Batch> {
+    pub fn sample(
+        &self,
+        n: usize,
+        rng: &mut SplitMix64,
+        dev: &Device,
+    ) -> candle_core::Result<Batch> {
         let mut rows = Rows::default();
         self.sample_into(n, rng, &mut rows);
         rows.into_batch(self.obs_dim, self.act_dim, dev)
@@ -155,12 +165,23 @@ impl ReplayBuffer {
         let (d, a) = (self.obs_dim, self.act_dim);
         let start = if self.len < self.capacity { 0 } else { self.head };
         let j = (start + i) % self.len.max(1);
-        (&self.obs[j * d..(j + 1) * d], &self.act[j * a..(j + 1) * a], self.reward[j], &self.next_obs[j * d..(j + 1) * d], self.done[j] != 0.0)
+        (
+            &self.obs[j * d..(j + 1) * d],
+            &self.act[j * a..(j + 1) * a],
+            self.reward[j],
+            &self.next_obs[j * d..(j + 1) * d],
+            self.done[j] != 0.0,
+        )
     }
 
     /// Puts the arrays into `tensors` as `PREFIX.obs`, `PREFIX.act`, ... for a checkpoint;
     /// returns the write position, which the checkpoint keeps beside them.
-    pub fn to_tensors(&self, prefix: &str, tensors: &mut std::collections::HashMap<String, Tensor>, dev: &Device) -> candle_core::Result<usize> {
+    pub fn to_tensors(
+        &self,
+        prefix: &str,
+        tensors: &mut std::collections::HashMap<String, Tensor>,
+        dev: &Device,
+    ) -> candle_core::Result<usize> {
         let (head, arrays) = self.arrays();
         for (name, a) in ARRAYS.iter().zip(arrays) {
             tensors.insert(format!("{prefix}.{name}"), Tensor::from_slice(a, a.len(), dev)?);
@@ -170,14 +191,26 @@ impl ReplayBuffer {
 
     /// Replaces the rows with those [`ReplayBuffer::to_tensors`] saved (same sizes and
     /// capacity); an error names what is missing or does not fit.
-    pub fn restore_tensors(&mut self, prefix: &str, tensors: &std::collections::HashMap<String, Tensor>, head: usize) -> candle_core::Result<()> {
+    pub fn restore_tensors(
+        &mut self,
+        prefix: &str,
+        tensors: &std::collections::HashMap<String, Tensor>,
+        head: usize,
+    ) -> candle_core::Result<()> {
         let mut arrays: [Vec<f32>; 5] = Default::default();
         for (slot, name) in arrays.iter_mut().zip(ARRAYS) {
-            let t = tensors.get(&format!("{prefix}.{name}")).ok_or_else(|| candle_core::Error::Msg(format!("checkpoint lacks {prefix}.{name}")))?;
+            let t = tensors.get(&format!("{prefix}.{name}")).ok_or_else(|| {
+                candle_core::Error::Msg(format!("checkpoint lacks {prefix}.{name}"))
+            })?;
             *slot = t.to_vec1::<f32>()?;
         }
         *self = ReplayBuffer::from_arrays(self.obs_dim, self.act_dim, self.capacity, head, arrays)
-            .ok_or_else(|| candle_core::Error::Msg(format!("the checkpoint's {prefix} does not fit a buffer of {} rows", self.capacity)))?;
+            .ok_or_else(|| {
+                candle_core::Error::Msg(format!(
+                    "the checkpoint's {prefix} does not fit a buffer of {} rows",
+                    self.capacity
+                ))
+            })?;
         Ok(())
     }
 
@@ -187,7 +220,13 @@ impl ReplayBuffer {
     }
 
     /// A buffer from checkpointed arrays; `None` when their lengths do not fit.
-    pub fn from_arrays(obs_dim: usize, act_dim: usize, capacity: usize, head: usize, arrays: [Vec<f32>; 5]) -> Option<ReplayBuffer> {
+    pub fn from_arrays(
+        obs_dim: usize,
+        act_dim: usize,
+        capacity: usize,
+        head: usize,
+        arrays: [Vec<f32>; 5],
+    ) -> Option<ReplayBuffer> {
         let [obs, act, reward, next_obs, done] = arrays;
         let len = reward.len();
         let fits = len <= capacity.max(1)
@@ -196,6 +235,17 @@ impl ReplayBuffer {
             && next_obs.len() == len * obs_dim
             && act.len() == len * act_dim
             && done.len() == len;
-        fits.then_some(ReplayBuffer { obs_dim, act_dim, capacity: capacity.max(1), head, len, obs, act, reward, next_obs, done })
+        fits.then_some(ReplayBuffer {
+            obs_dim,
+            act_dim,
+            capacity: capacity.max(1),
+            head,
+            len,
+            obs,
+            act,
+            reward,
+            next_obs,
+            done,
+        })
     }
 }

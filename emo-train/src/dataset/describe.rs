@@ -1,17 +1,19 @@
-//! `emo-train dataset-info FILE`: a dataset's size, episodes and returns, and the returns'
-//! normalised scores: the behaviour policy's level, to read a policy's score against.
+//! A dataset's size, episodes and returns, and the returns' normalised scores: the behaviour
+//! policy's level, to read a policy's score against (`emo-train dataset-info FILE`).
 
 use std::fmt::Write as _;
-use std::path::Path;
 
-use crate::dataset::{Dataset, DatasetError, LoadOptions};
+use crate::dataset::Dataset;
 use crate::score::{mean_std, normalised_score, task_of};
 
 /// The report, as printed.
 pub fn describe(ds: &Dataset) -> String {
     let mut s = String::new();
     let episodes = ds.episodes();
-    let returns: Vec<f64> = episodes.iter().map(|r| ds.rewards[r.clone()].iter().map(|&x| f64::from(x)).sum()).collect();
+    let returns: Vec<f64> = episodes
+        .iter()
+        .map(|r| ds.rewards[r.clone()].iter().map(|&x| f64::from(x)).sum())
+        .collect();
     let lengths: Vec<f64> = episodes.iter().map(|r| r.len() as f64).collect();
     let (mean, std) = mean_std(&returns);
     let (len_mean, _) = mean_std(&lengths);
@@ -45,20 +47,16 @@ pub fn describe(ds: &Dataset) -> String {
     s
 }
 
-/// Loads and prints.
-pub fn run(path: &Path, drop_nonfinite: bool) -> Result<(), DatasetError> {
-    let ds = Dataset::load(path, &LoadOptions { drop_nonfinite, ..LoadOptions::default() })?;
-    print!("{}", describe(&ds));
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dataset::LoadOptions;
+    use std::path::Path;
 
     #[test]
     fn hopper_fixture_report_has_its_episodes_and_scores() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/hopper-random-5k.hdf5");
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/hopper-random-5k.hdf5");
         let ds = Dataset::load(&path, &LoadOptions::default()).unwrap();
         let text = describe(&ds);
         assert!(text.contains("episodes: 231"), "{text}");

@@ -1,8 +1,9 @@
 //! One policy run: a [`Learner`] in a learned MDP for `policy.epochs` epochs, checkpointed,
 //! then the agent file (model + policy), the learning curve (CSV, PNG) and a JSON report,
-//! each written atomically beside `out`.
+//! each written atomically ([`AgentFiles`]). `emo-train policy` and the pipeline's policy stage
+//! are [`learn_policy`].
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use emo_core::format::{EmoFile, Rules};
@@ -13,13 +14,14 @@ use super::export::{with_policy, PolicyExportError};
 use super::learner::{Learner, RoundStats};
 use super::mdp::LearnedMdp;
 use crate::config::{ConfigError, ModelConfig};
-use crate::curve::{final_score, plot, write_csv, CurveError, EvalPoint};
+use crate::curve::{final_score, plot_curves, write_csv, CurveError, EvalPoint};
 use crate::dataset::{Dataset, DatasetError};
+use crate::files::{AgentFiles, EmoFileError};
 use crate::model::checkpoint::Checkpointer;
 use crate::model::train::Observer;
 use crate::model::TrainError;
-use crate::model_command::beside;
-use crate::output::{write_atomic, WriteError};
+use crate::output::{write_atomic, write_json, WriteError};
+use crate::pipeline::Method;
 use crate::sac::online::OnlineError;
 
 /// What policy learning can fail on.
@@ -31,10 +33,10 @@ pub enum PolicyError {
     /// Bad dataset.
     #[error(transparent)]
     Dataset(#[from] DatasetError),
-    /// The model file cannot be read.
-    #[error("cannot read {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
-    /// The model file is not a valid `.emo` file.
+    /// The model file cannot be read, or is not a valid `.emo` file.
+    #[error(transparent)]
+    File(#[from] EmoFileError),
+    /// A model file made by a stage of this run is not valid.
     #[error("{path}: {source}")]
     Model { path: PathBuf, source: emo_core::Error },
     /// Shapes do not agree.
@@ -71,8 +73,9 @@ impl From<candle_core::Error> for PolicyError {
 pub struct PolicyReport {
     /// The environment evaluated in.
     pub env: String,
-    /// The method's name (`emo`, `nll`, ...).
-    pub method: String,
+    /// The method whose MDP the policy learned in; none for `emo-train policy`, which learns in
+    /// whatever MDP its model file carries.
+    pub method: Option<Method>,
     /// lambda of the MDP the policy learned in.
     pub lambda: f32,
     /// SAC updates.
@@ -108,8 +111,13 @@ pub struct PolicyOutcome {
 }
 
 /// Checks that the dataset, the model and the environment have one shape.
-pub fn check_shapes(ds: &Dataset, mdp: &dyn LearnedMdp, env: &dyn emo_env::Env) -> Result<(), PolicyError> {
-    let shapes = [(ds.obs_dim, ds.act_dim), (mdp.obs_dim(), mdp.act_dim()), (env.obs_dim(), env.act_dim())];
+pub fn check_shapes(
+    ds: &Dataset,
+    mdp: &dyn LearnedMdp,
+    env: &dyn emo_env::Env,
+) -> Result<(), PolicyError> {
+    let shapes =
+        [(ds.obs_dim, ds.act_dim), (mdp.obs_dim(), mdp.act_dim()), (env.obs_dim(), env.act_dim())];
     if shapes.iter().any(|s| *s != shapes[0]) {
         return Err(PolicyError::Shapes(format!(
             "shapes differ: dataset {} obs {} act {}, model obs {} act {}, {} obs {} act {}",
@@ -127,80 +135,125 @@ pub fn check_shapes(ds: &Dataset, mdp: &dyn LearnedMdp, env: &dyn emo_env::Env) 
 }
 
 /// A fresh learner for `ds` and `env`'s action box.
-pub fn new_learner(ds: &Dataset, env: &dyn emo_env::Env, cfg: &ModelConfig) -> candle_core::Result<Learner> {
+pub fn new_learner(
+    ds: &Dataset,
+    env: &dyn emo_env::Env,
+    cfg: &ModelConfig,
+) -> candle_core::Result<Learner> {
     let (low, high) = env.action_bounds();
-    let (low, high): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
+    let (low, high): (Vec<f32>, Vec<f32>) =
+        (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
     Learner::new(ds, &low, &high, &cfg.sac, &cfg.policy, cfg.seed)
 }
 
-/// Learns a policy in `mdp` (whose rules are `rules`; `model` is the file whose dynamics the
-/// agent file carries) and writes the agent to `out` with its curve and report beside it.
-#[allow(clippy::too_many_arguments)]
-pub fn learn(
-    mdp: &dyn LearnedMdp,
-    model: &EmoFile<'_>,
-    rules: Rules,
-    ds: &Dataset,
-    env_name: &str,
-    cfg: &ModelConfig,
-    method: &str,
-    out: &Path,
-    resume: bool,
+/// One policy run: everything it learns in and writes to.
+#[derive(Clone, Copy)]
+pub struct PolicyRun<'a> {
+    /// The pessimistic MDP the policy learns in.
+    pub mdp: &'a dyn LearnedMdp,
+    /// The file whose dynamics the agent file carries.
+    pub model: &'a EmoFile<'a>,
+    /// The MDP's rules (lambda, reward, termination), written into the agent file.
+    pub rules: Rules,
+    /// The dataset: rollout start states and the real-data share of each batch.
+    pub dataset: &'a Dataset,
+    /// The environment the policy is evaluated in.
+    pub env: &'a str,
+    /// SAC, algorithm 5, the seed.
+    pub config: &'a ModelConfig,
+    /// The method whose MDP this is (none for `emo-train policy`).
+    pub method: Option<Method>,
+    /// Where the agent and its curve and report go.
+    pub files: &'a AgentFiles,
+    /// Continue from the checkpoint a killed run of the same method, config and dataset left.
+    pub resume: bool,
+}
+
+impl std::fmt::Debug for PolicyRun<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PolicyRun")
+            .field("method", &Method::label(self.method))
+            .field("lambda", &self.rules.penalty.lambda)
+            .field("dataset", &self.dataset.path)
+            .field("env", &self.env)
+            .field("files", &self.files)
+            .field("resume", &self.resume)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PolicyRun<'_> {
+    /// What the run's checkpoint must match ([`checkpoint_identity`]).
+    pub fn identity(&self) -> String {
+        checkpoint_identity(self.method, self.env, self.config)
+    }
+}
+
+/// What a policy checkpoint must match to be resumed: the method, the environment and the
+/// whole config.
+pub fn checkpoint_identity(method: Option<Method>, env: &str, cfg: &ModelConfig) -> String {
+    format!("policy {} {env}\n{}", Method::label(method), cfg.to_toml())
+}
+
+/// Learns a policy in `run.mdp` and writes the agent to `run.files` with its curve and report.
+pub fn learn_policy(
+    run: &PolicyRun<'_>,
     observer: &mut dyn Observer,
 ) -> Result<PolicyOutcome, PolicyError> {
     let started = Instant::now();
-    let mut env = emo_env::make(env_name)?;
-    check_shapes(ds, mdp, env.as_ref())?;
-    let mut learner = new_learner(ds, env.as_ref(), cfg)?;
-    let identity = format!("policy {method} {env_name}\n{}", cfg.to_toml());
-    let mut ckpt = Checkpointer::new(out, &identity, &ds.sha256);
-    if resume && checkpoint::restore(&mut ckpt, &mut learner)?.is_some() {
+    let cfg = run.config;
+    let mut env = emo_env::make(run.env)?;
+    check_shapes(run.dataset, run.mdp, env.as_ref())?;
+    let mut learner = new_learner(run.dataset, env.as_ref(), cfg)?;
+    let mut ckpt = Checkpointer::new(&run.files.agent, &run.identity(), &run.dataset.sha256);
+    if run.resume && checkpoint::restore(&mut ckpt, &mut learner)?.is_some() {
         observer.message(&format!("resumed policy learning after epoch {}", learner.state.epoch));
     }
     let p = &cfg.policy;
     observer.message(&format!(
-        "SAC in the pessimistic MDP ({method}, lambda {}): {} epochs x {} updates, rollouts b = {} h = {} every {} updates",
-        rules.penalty.lambda, p.epochs, p.steps_per_epoch, p.rollout_starts, p.horizon, p.rollout_every
+        "SAC in the pessimistic MDP ({}, lambda {}): {} epochs x {} updates, rollouts b = {} h = {} every {} updates",
+        Method::label(run.method),
+        run.rules.penalty.lambda,
+        p.epochs,
+        p.steps_per_epoch,
+        p.rollout_starts,
+        p.horizon,
+        p.rollout_every
     ));
     observer.phase("policy (SAC updates)", (p.epochs * p.steps_per_epoch) as u64);
     observer.advance((learner.state.epoch * p.steps_per_epoch) as u64);
     let every = p.checkpoint_every;
-    learner.run_epochs(p.epochs, mdp, env.as_mut(), observer, &mut |l| {
+    learner.run_epochs(p.epochs, run.mdp, env.as_mut(), observer, &mut |l| {
         if l.state.epoch % every == 0 && l.state.epoch < cfg.policy.epochs {
             checkpoint::save(&mut ckpt, l, &[]).map_err(|e| OnlineError::Hook(e.to_string()))?;
         }
         Ok(())
     })?;
-    finish(&learner, mdp, model, rules, env_name, cfg, method, out, started, &mut ckpt)
+    finish(run, &learner, started, &mut ckpt)
 }
 
 /// Writes the agent, curve and report of a finished learner and removes its checkpoint.
-#[allow(clippy::too_many_arguments)]
 pub fn finish(
+    run: &PolicyRun<'_>,
     learner: &Learner,
-    mdp: &dyn LearnedMdp,
-    model: &EmoFile<'_>,
-    rules: Rules,
-    env_name: &str,
-    cfg: &ModelConfig,
-    method: &str,
-    out: &Path,
     started: Instant,
     ckpt: &mut Checkpointer,
 ) -> Result<PolicyOutcome, PolicyError> {
-    let agent = with_policy(model, rules, Some(&learner.sac.actor), &cfg.to_toml())?;
+    let cfg = run.config;
+    let agent = with_policy(run.model, run.rules, Some(&learner.sac.actor), &cfg.to_toml())?;
     let curve = learner.state.curve.clone();
-    let score_name = if curve.iter().any(|p| p.score.is_some()) { "D4RL normalised score" } else { "return" };
-    write_csv(&curve, &beside(out, ".curve.csv"))?;
-    plot(&[(method.to_string(), curve.clone())], score_name, &beside(out, ".curve.png"))?;
-    let actor_parameters = learner.sac.actor.vars().iter().map(|v| v.elem_count()).sum::<usize>() - {
-        let (i, o) = learner.sac.actor.log_std_head.dims();
-        i * o + o
-    };
+    let score_name =
+        if curve.iter().any(|p| p.score.is_some()) { "D4RL normalised score" } else { "return" };
+    write_csv(&curve, &run.files.curve_csv())?;
+    plot_curves(
+        &[(Method::label(run.method).to_string(), curve.clone())],
+        score_name,
+        &run.files.curve_png(),
+    )?;
     let report = PolicyReport {
-        env: env_name.into(),
-        method: method.into(),
-        lambda: rules.penalty.lambda,
+        env: run.env.into(),
+        method: run.method,
+        lambda: run.rules.penalty.lambda,
         updates: learner.sac.updates,
         epochs: learner.state.epoch,
         rounds: learner.state.rounds,
@@ -208,12 +261,12 @@ pub fn finish(
         score_last: cfg.policy.score_last,
         curve,
         last_round: learner.state.last_round,
-        model_parameters: mdp.parameter_count(),
-        actor_parameters,
+        model_parameters: run.mdp.parameter_count(),
+        actor_parameters: learner.sac.actor.deployed_parameter_count(),
         wall_seconds: started.elapsed().as_secs_f64(),
     };
-    write_atomic(out, &agent)?;
-    write_atomic(&beside(out, ".policy.json"), serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
+    write_atomic(&run.files.agent, &agent)?;
+    write_json(&run.files.report(), &report)?;
     ckpt.remove();
     Ok(PolicyOutcome { agent, report })
 }

@@ -1,0 +1,197 @@
+//! The names of a run's files, in one place: a stage is given one of these types and never
+//! builds a path of its own, so every command writes the same names for the same things.
+//!
+//! - [`ModelFiles`]: `emo-train model --out NAME.emo` and the pipeline's `model.*`;
+//! - [`AgentFiles`]: `emo-train policy --out NAME.emo` and the pipeline's `agent.*`;
+//! - [`RunFolder`]: the pipeline's folder, holding both and the run's own files.
+
+use std::path::{Path, PathBuf};
+
+/// What reading a `.emo` file can fail on.
+#[derive(Debug, thiserror::Error)]
+pub enum EmoFileError {
+    /// The file cannot be read.
+    #[error("cannot read {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    /// The file is not a valid `.emo` file.
+    #[error("{path}: {source}")]
+    Invalid { path: PathBuf, source: emo_core::Error },
+}
+
+/// The bytes of the `.emo` file at `path`.
+pub fn read_emo(path: &Path) -> Result<Vec<u8>, EmoFileError> {
+    std::fs::read(path).map_err(|source| EmoFileError::Read { path: path.into(), source })
+}
+
+/// `bytes` (read from `path`) as a validated model.
+pub fn load_emo<'b>(bytes: &'b [u8], path: &Path) -> Result<emo_core::Model<'b>, EmoFileError> {
+    emo_core::Model::load(bytes)
+        .map_err(|source| EmoFileError::Invalid { path: path.into(), source })
+}
+
+/// `out` with its extension replaced by `suffix` (`runs/x.emo`, `.report.json` ->
+/// `runs/x.report.json`).
+pub fn beside(out: &Path, suffix: &str) -> PathBuf {
+    let stem =
+        out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+    out.with_file_name(format!("{stem}{suffix}"))
+}
+
+/// The files of one dynamics-model run (algorithm 2), named after the model file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ModelFiles {
+    /// The EMO model, `NAME.emo`.
+    pub model: PathBuf,
+}
+
+impl ModelFiles {
+    /// The files of a run writing `model`.
+    pub fn new(model: impl Into<PathBuf>) -> ModelFiles {
+        ModelFiles { model: model.into() }
+    }
+
+    /// The NLL model after phase 1, `NAME.warm-up.emo`.
+    pub fn warm_up(&self) -> PathBuf {
+        beside(&self.model, ".warm-up.emo")
+    }
+
+    /// The run's [`TrainReport`](crate::model::train::TrainReport), `NAME.report.json`.
+    pub fn report(&self) -> PathBuf {
+        beside(&self.model, ".report.json")
+    }
+
+    /// The resolved config, `NAME.config.toml`.
+    pub fn config(&self) -> PathBuf {
+        beside(&self.model, ".config.toml")
+    }
+
+    /// The metrics log, `NAME.metrics.jsonl`.
+    pub fn metrics(&self) -> PathBuf {
+        beside(&self.model, ".metrics.jsonl")
+    }
+
+    /// Whether a finished run's outputs are all there.
+    pub fn finished(&self) -> bool {
+        self.model.exists() && self.warm_up().exists()
+    }
+}
+
+/// The files of one policy run (algorithm 5), named after the agent file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AgentFiles {
+    /// The agent, `NAME.emo`: the model with the policy in it.
+    pub agent: PathBuf,
+}
+
+impl AgentFiles {
+    /// The files of a run writing `agent`.
+    pub fn new(agent: impl Into<PathBuf>) -> AgentFiles {
+        AgentFiles { agent: agent.into() }
+    }
+
+    /// The learning curve as CSV, `NAME.curve.csv`.
+    pub fn curve_csv(&self) -> PathBuf {
+        beside(&self.agent, ".curve.csv")
+    }
+
+    /// The learning curve as a plot, `NAME.curve.png`.
+    pub fn curve_png(&self) -> PathBuf {
+        beside(&self.agent, ".curve.png")
+    }
+
+    /// The run's [`PolicyReport`](crate::policy::PolicyReport), `NAME.policy.json`.
+    pub fn report(&self) -> PathBuf {
+        beside(&self.agent, ".policy.json")
+    }
+
+    /// The resolved config, `NAME.config.toml`.
+    pub fn config(&self) -> PathBuf {
+        beside(&self.agent, ".config.toml")
+    }
+
+    /// The metrics log, `NAME.metrics.jsonl`.
+    pub fn metrics(&self) -> PathBuf {
+        beside(&self.agent, ".metrics.jsonl")
+    }
+
+    /// The final evaluation, `NAME.eval.json` (what `emo-train eval` writes by default).
+    pub fn eval(&self) -> PathBuf {
+        beside(&self.agent, ".eval.json")
+    }
+
+    /// Whether a finished run's outputs are all there.
+    pub fn finished(&self) -> bool {
+        self.agent.exists() && self.report().exists()
+    }
+}
+
+/// A pipeline's output folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunFolder {
+    /// The folder.
+    pub dir: PathBuf,
+}
+
+impl RunFolder {
+    /// The folder `dir`.
+    pub fn new(dir: impl Into<PathBuf>) -> RunFolder {
+        RunFolder { dir: dir.into() }
+    }
+
+    /// The model stage's files: `model.emo`, `model.warm-up.emo`, `model.report.json`.
+    pub fn model(&self) -> ModelFiles {
+        ModelFiles::new(self.dir.join("model.emo"))
+    }
+
+    /// The MOPO ensemble's members, `ensemble/`.
+    pub fn ensemble(&self) -> PathBuf {
+        self.dir.join("ensemble")
+    }
+
+    /// Algorithm 4's final model, `model.informed.emo`.
+    pub fn informed_model(&self) -> PathBuf {
+        self.dir.join("model.informed.emo")
+    }
+
+    /// The policy stage's files: `agent.emo`, `agent.curve.csv`, `agent.policy.json`, ...
+    pub fn agent(&self) -> AgentFiles {
+        AgentFiles::new(self.dir.join("agent.emo"))
+    }
+
+    /// The resolved config of the run, `config.toml`.
+    pub fn config(&self) -> PathBuf {
+        self.dir.join("config.toml")
+    }
+
+    /// The metrics log of every stage, `metrics.jsonl`.
+    pub fn metrics(&self) -> PathBuf {
+        self.dir.join("metrics.jsonl")
+    }
+
+    /// The report, `report.json`.
+    pub fn report_json(&self) -> PathBuf {
+        self.dir.join("report.json")
+    }
+
+    /// The report for people, `report.md`.
+    pub fn report_md(&self) -> PathBuf {
+        self.dir.join("report.md")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_derived_from_the_main_file() {
+        let m = ModelFiles::new("runs/x/hopper.emo");
+        assert_eq!(m.warm_up(), Path::new("runs/x/hopper.warm-up.emo"));
+        assert_eq!(m.report(), Path::new("runs/x/hopper.report.json"));
+        let run = RunFolder::new("runs/r");
+        assert_eq!(run.model().model, Path::new("runs/r/model.emo"));
+        assert_eq!(run.agent().report(), Path::new("runs/r/agent.policy.json"));
+        assert_eq!(run.agent().eval(), Path::new("runs/r/agent.eval.json"));
+        assert_eq!(beside(Path::new("a.emo"), ""), Path::new("a"));
+    }
+}
