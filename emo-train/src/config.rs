@@ -61,6 +61,11 @@ pub struct NetworkConfig {
     pub log_var_min: f32,
     /// Learn the lower bound as MOPO does (loss term `bound_loss_weight * -sum(min)`).
     pub learn_log_var_min: bool,
+    /// Learn the upper bound too (loss term `bound_loss_weight * sum(max)`), starting from
+    /// `log_var_max`: MOPO's and OfflineRL-Kit's ensemble members do; EMO's `Sigma_max` is a
+    /// fixed bound (appendix A.3), so off by default.
+    #[serde(default)]
+    pub learn_log_var_max: bool,
     /// Weight of the bound term.
     pub bound_loss_weight: f32,
     /// Weight decay `wd * 0.5 * sum W^2` of each layer: one per hidden layer, then the heads'.
@@ -166,6 +171,38 @@ pub struct SacConfig {
     pub log_std_min: f32,
     /// ... and high end.
     pub log_std_max: f32,
+    /// The entropy weight used in the losses is `min(alpha, max_alpha)` (OfflineRL-Kit clamps
+    /// it to 1); none: unclamped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_alpha: Option<f64>,
+    /// The actor's learning rate over the policy epochs.
+    #[serde(default)]
+    pub actor_lr_schedule: LrSchedule,
+}
+
+/// How a learning rate changes over the epochs of policy learning.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LrSchedule {
+    /// The configured rate throughout.
+    #[default]
+    Constant,
+    /// `lr * (1 + cos(pi * epoch / epochs)) / 2` after each epoch, down to 0 at the last
+    /// (PyTorch's `CosineAnnealingLR(optimiser, epochs)`, as OfflineRL-Kit's MOPO runs).
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The rate for epoch `epoch` (0-based: the rate the epoch's updates use) of `epochs`.
+    pub fn rate(self, base: f64, epoch: usize, epochs: usize) -> f64 {
+        match self {
+            LrSchedule::Constant => base,
+            LrSchedule::Cosine => {
+                let t = epoch.min(epochs) as f64 / epochs.max(1) as f64;
+                base * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
+    }
 }
 
 /// Algorithm 5: SAC in the pessimistic MDP.
@@ -221,6 +258,24 @@ pub struct EnsembleConfig {
     pub elites: usize,
     /// lambda of MOPO's penalty `max_k ||sigma_k||`.
     pub lambda: f32,
+    /// Which members the penalty's `max_k` runs over.
+    #[serde(default)]
+    pub penalty_members: PenaltyMembers,
+    /// h of the `mopo` policy stage, where it differs from `policy.horizon` (the MOPO family's
+    /// per-dataset rollout length).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<usize>,
+}
+
+/// The members of MOPO's `max_k u_k`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PenaltyMembers {
+    /// The elites (the members the next state is drawn from).
+    #[default]
+    Elites,
+    /// Every trained member (OfflineRL-Kit: `np.amax` over the whole ensemble's outputs).
+    All,
 }
 
 /// Online SAC on a real environment (the Pendulum check, and `collect`).
@@ -306,6 +361,12 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("walker2d-medium-expert", include_str!("../presets/walker2d-medium-expert.toml")),
 ];
 
+/// The method presets in `emo-train/presets/methods/`: what a method of the pipeline does
+/// differently from the dataset's preset, layered over it (and under the user's `--config`).
+/// `mopo` is OfflineRL-Kit's MOPO recipe.
+pub const METHOD_PRESETS: &[(&str, &str)] =
+    &[("mopo", include_str!("../presets/methods/mopo.toml"))];
+
 impl ModelConfig {
     /// The `default` preset: the MOPO-family recipe on the paper's network.
     pub fn default_preset() -> ModelConfig {
@@ -337,13 +398,26 @@ impl ModelConfig {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path)
             .map_err(|source| ConfigError::Read { path: shown.clone(), source })?;
+        self.with_toml(&shown, &text)
+    }
+
+    /// `self` with the keys of `text` (named `source` in errors) layered over it.
+    pub fn with_toml(self, source: &str, text: &str) -> Result<ModelConfig, ConfigError> {
         let mut merged = toml::Table::try_from(&self).map_err(|e| ConfigError::Invalid {
             key: "config",
             value: e.to_string(),
             reason: "cannot be represented as TOML",
         })?;
-        merge(&mut merged, parse_table(&shown, &text)?);
-        from_table(&shown, merged)
+        merge(&mut merged, parse_table(source, text)?);
+        from_table(source, merged)
+    }
+
+    /// `self` with the method preset `name` layered over it (see [`METHOD_PRESETS`]).
+    pub fn with_method_preset(self, name: &str) -> Result<ModelConfig, ConfigError> {
+        match METHOD_PRESETS.iter().find(|(n, _)| *n == name) {
+            Some((_, text)) => self.with_toml(&format!("method preset {name}"), text),
+            None => Ok(self),
+        }
     }
 
     /// The config as TOML, as saved beside a run's outputs.
@@ -468,6 +542,12 @@ impl ModelConfig {
                 "needs 1 <= elites <= members and lambda >= 0",
             );
         }
+        if self.ensemble.horizon == Some(0) {
+            return invalid("ensemble.horizon", "0".into(), "must be >= 1");
+        }
+        if s.max_alpha.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+            return invalid("sac.max_alpha", format!("{:?}", s.max_alpha), "must be > 0");
+        }
         if self.threads == 0 {
             return invalid("threads", "0".into(), "must be >= 1");
         }
@@ -549,8 +629,21 @@ impl ConfigChoice {
     /// The resolved config of a run on `dataset`: the preset (given, or [`preset_for`] the
     /// dataset's file name), the file over it, the seed over both.
     pub fn resolve(&self, dataset: &Path) -> Result<ModelConfig, ConfigError> {
+        self.resolve_for(dataset, None)
+    }
+
+    /// As [`ConfigChoice::resolve`], with the method preset `method` (where there is one)
+    /// between the preset and the file.
+    pub fn resolve_for(
+        &self,
+        dataset: &Path,
+        method: Option<&str>,
+    ) -> Result<ModelConfig, ConfigError> {
         let preset = self.preset.clone().unwrap_or_else(|| preset_for(dataset).to_string());
         let mut cfg = ModelConfig::preset(&preset)?;
+        if let Some(method) = method {
+            cfg = cfg.with_method_preset(method)?;
+        }
         if let Some(path) = &self.file {
             cfg = cfg.with_file(path)?;
         }
@@ -601,6 +694,13 @@ mod tests {
 
     #[test]
     fn every_preset_parses_and_validates() {
+        for (method, _) in METHOD_PRESETS {
+            for (name, _) in PRESETS {
+                ModelConfig::preset(name)
+                    .and_then(|c| c.with_method_preset(method))
+                    .unwrap_or_else(|e| panic!("{name} + {method}: {e}"));
+            }
+        }
         for (name, _) in PRESETS {
             let cfg = ModelConfig::preset(name).unwrap_or_else(|e| panic!("{name}: {e}"));
             if name.contains('-') {
@@ -629,6 +729,41 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("halfcheetah-medium"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_cosine_schedule_runs_from_the_rate_to_zero() {
+        let c = LrSchedule::Cosine;
+        assert_eq!(c.rate(1e-4, 0, 50), 1e-4);
+        assert!((c.rate(1e-4, 25, 50) - 0.5e-4).abs() < 1e-18);
+        assert!(c.rate(1e-4, 50, 50).abs() < 1e-18);
+        assert!(c.rate(1e-4, 10, 50) > c.rate(1e-4, 11, 50));
+        assert_eq!(LrSchedule::Constant.rate(3e-4, 49, 50), 3e-4);
+    }
+
+    #[test]
+    fn the_mopo_method_preset_is_the_kit_recipe_and_a_file_still_wins() {
+        let dir = std::env::temp_dir().join(format!("emo-config-mopo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let data = dir.join("walker2d-medium-replay-s1.hdf5");
+        let cfg = ConfigChoice::default().resolve_for(&data, Some("mopo")).unwrap();
+        assert_eq!((cfg.ensemble.members, cfg.ensemble.elites), (7, 5));
+        assert_eq!(cfg.ensemble.penalty_members, PenaltyMembers::All);
+        assert_eq!((cfg.policy.real_ratio, cfg.policy.stochastic_model), (0.05, true));
+        assert_eq!((cfg.sac.max_alpha, cfg.sac.actor_lr_schedule), (Some(1.0), LrSchedule::Cosine));
+        assert_eq!(cfg.mdp.reward, RewardMode::Learned);
+        assert!(cfg.network.learn_log_var_max);
+        // The dataset preset's MOPO values: walker2d-medium-replay is h 1, lambda 2.5.
+        assert_eq!((cfg.ensemble.horizon, cfg.ensemble.lambda), (Some(1), 2.5));
+        // Without the method, the dataset preset alone (EMO's recipe).
+        let emo = ConfigChoice::default().resolve(&data).unwrap();
+        assert_eq!((emo.policy.real_ratio, emo.sac.max_alpha), (0.0, None));
+        // A --config file goes over the method preset.
+        let f = dir.join("c.toml");
+        std::fs::write(&f, "[policy]\nreal_ratio = 0.0\n").unwrap();
+        let choice = ConfigChoice { file: Some(f), ..ConfigChoice::default() };
+        assert_eq!(choice.resolve_for(&data, Some("mopo")).unwrap().policy.real_ratio, 0.0);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

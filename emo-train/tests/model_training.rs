@@ -269,3 +269,20 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_learned_upper_bound_moves_and_a_fixed_one_does_not() {
+    // The MOPO baseline's members learn log_var_max (OfflineRL-Kit's recipe); EMO's is the
+    // fixed ln(Sigma_max) of appendix A.3.
+    let ds = load("hopper-random-5k.hdf5");
+    for learn in [false, true] {
+        let mut cfg = quick("hopper-random");
+        (cfg.warm_up.max_epochs, cfg.regularise.iterations) = (3, 0);
+        cfg.network.learn_log_var_max = learn;
+        let out = train(&ds, &cfg, &mut Quiet).unwrap();
+        let model = emo_core::Model::load(&out.warm_up_model).unwrap();
+        let max: Vec<f32> = model.file().dynamics.log_var_max.iter().collect();
+        let moved = max.iter().any(|&m| (m - cfg.network.log_var_max).abs() > 1e-6);
+        assert_eq!(moved, learn, "learn_log_var_max = {learn}: {max:?}");
+    }
+}

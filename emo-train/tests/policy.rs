@@ -150,6 +150,49 @@ fn the_ensemble_penalty_is_the_largest_member_uncertainty() {
 }
 
 #[test]
+fn the_kit_variant_of_the_ensemble_penalises_over_every_member_and_samples() {
+    // Elites 0 and 1 make the steps; the penalty runs over members 0, 1 and 2 (OfflineRL-Kit's
+    // np.amax over the whole ensemble), and with `stochastic` the step is a draw around the
+    // picked elite's mean.
+    let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
+    let files: Vec<Vec<u8>> = (0..3).map(|s| encoded(&spec, 60 + s)).collect();
+    let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
+    let nets: Vec<GaussianNet> = models
+        .iter()
+        .map(|m| GaussianNet::from_file(&m.file().dynamics, &candle_core::Device::Cpu).unwrap())
+        .collect();
+    let rules = models[0].file().rules;
+    let mut mdp = EnsembleMdp::new(nets[..2].to_vec(), rules, 17, 6, 0);
+    mdp.penalty_members = Some(nets.clone());
+    let n = 300;
+    let (obs, act) = inputs(n, 17, 6, &mut SplitMix64::new(8));
+    let mean_step = mdp.step(&obs, &act, &mut SplitMix64::new(2)).unwrap();
+    mdp.stochastic = true;
+    let drawn = mdp.step(&obs, &act, &mut SplitMix64::new(2)).unwrap();
+    let (mut next, mut var) = (vec![0.0f32; 17], vec![0.0f32; 18]);
+    let mut third_was_largest = 0;
+    for i in 0..n {
+        let us: Vec<f32> = models
+            .iter()
+            .map(|m| {
+                let (o, a) = (&obs[i * 17..(i + 1) * 17], &act[i * 6..(i + 1) * 6]);
+                m.predict(o, a, &mut next, &mut var).unwrap().uncertainty
+            })
+            .collect();
+        let u_all = us.iter().copied().fold(f32::MIN, f32::max);
+        close(mean_step.uncertainty[i], u_all, &format!("row {i} u over all members"));
+        close(drawn.uncertainty[i], u_all, &format!("row {i} u, sampled step"));
+        third_was_largest += usize::from(us[2] > us[0].max(us[1]));
+        assert_ne!(
+            &mean_step.next_obs[i * 17..(i + 1) * 17],
+            &drawn.next_obs[i * 17..(i + 1) * 17],
+            "row {i}: a sampled step is not the mean"
+        );
+    }
+    assert!(third_was_largest > 0, "the non-elite member decides some penalties");
+}
+
+#[test]
 fn the_exported_policy_acts_as_the_actor() {
     std::env::set_var("RAYON_NUM_THREADS", "1");
     let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };

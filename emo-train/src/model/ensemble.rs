@@ -56,6 +56,8 @@ pub struct Ensemble {
     pub elites: Vec<GaussianNet>,
     /// The elites' files (same order).
     pub elite_files: Vec<Vec<u8>>,
+    /// Every member's network, in member order (MOPO's penalty may run over all of them).
+    pub all: Vec<GaussianNet>,
     /// Every member.
     pub members: Vec<MemberReport>,
     /// Weights and biases of all members together.
@@ -144,9 +146,9 @@ pub fn train_ensemble(
     order.sort_by(|&a, &b| members[a].holdout_mse.total_cmp(&members[b].holdout_mse));
     order.truncate(e.elites);
     let elite_files: Vec<Vec<u8>> = order.iter().map(|&i| files[i].clone()).collect();
-    let elites = elite_files
-        .iter()
-        .map(|b| Ok(GaussianNet::from_file(&emo_core::Model::load(b)?.file().dynamics, &dev)?))
-        .collect::<Result<Vec<_>, TrainError>>()?;
-    Ok(Ensemble { elites, elite_files, members, parameter_count })
+    let net =
+        |b: &Vec<u8>| Ok(GaussianNet::from_file(&emo_core::Model::load(b)?.file().dynamics, &dev)?);
+    let elites = elite_files.iter().map(net).collect::<Result<Vec<_>, TrainError>>()?;
+    let all = files.iter().map(net).collect::<Result<Vec<_>, TrainError>>()?;
+    Ok(Ensemble { elites, elite_files, all, members, parameter_count })
 }

@@ -110,7 +110,7 @@ pub fn export(
     let log_var_head = LayerBytes::of(&net.log_var_head)?;
     let (in_mean, in_std) = (tensor_bytes(&net.input_mean)?, tensor_bytes(&net.input_std)?);
     let (lv_min, lv_max) =
-        (tensor_bytes(net.log_var_min.as_tensor())?, tensor_bytes(&net.log_var_max)?);
+        (tensor_bytes(net.log_var_min.as_tensor())?, tensor_bytes(net.log_var_max.as_tensor())?);
     let obs_dim = mean_head.fan_out as usize - 1;
     let act_dim = in_mean.len() / 4 - obs_dim;
     let mut layers = heapless::Vec::new();

@@ -31,10 +31,10 @@ pub fn weight_decay(net: &GaussianNet, wd: &[f32]) -> candle_core::Result<Tensor
     Ok(total)
 }
 
-/// MOPO's bound term `weight * (sum max - sum min)`: keeps a learned lower bound from sinking
-/// further than the data needs (the upper bound is fixed, so only `-sum min` has a gradient).
+/// MOPO's bound term `weight * (sum max - sum min)`: keeps learned bounds from drifting further
+/// apart than the data needs (where a bound is fixed, its part has no gradient in the optimiser).
 pub fn bounds(net: &GaussianNet, weight: f32) -> candle_core::Result<Tensor> {
-    let span = (net.log_var_max.sum_all()? - net.log_var_min.as_tensor().sum_all()?)?;
+    let span = (net.log_var_max.as_tensor().sum_all()? - net.log_var_min.as_tensor().sum_all()?)?;
     span * f64::from(weight)
 }
 

@@ -24,14 +24,17 @@ pub struct GaussianNet {
     pub log_var_head: Dense,
     /// Lower soft bound, `[1, d + 1]`; trained when the config says so.
     pub log_var_min: Var,
-    /// Upper soft bound `ln(Sigma_max)`, `[1, d + 1]`; fixed.
-    pub log_var_max: Tensor,
+    /// Upper soft bound `ln(Sigma_max)`, `[1, d + 1]`; fixed unless the config says to learn
+    /// it (the MOPO baseline's members).
+    pub log_var_max: Var,
     /// Input mean, `[1, in]`.
     pub input_mean: Tensor,
     /// Input std, `[1, in]`.
     pub input_std: Tensor,
     /// Whether `log_var_min` is trained.
     pub learn_log_var_min: bool,
+    /// Whether `log_var_max` is trained.
+    pub learn_log_var_max: bool,
 }
 
 impl GaussianNet {
@@ -51,10 +54,11 @@ impl GaussianNet {
             mean_head: Dense::new(width, n_out, Init::TruncatedNormal, rng, dev)?,
             log_var_head: Dense::new(width, n_out, Init::TruncatedNormal, rng, dev)?,
             log_var_min: Var::from_tensor(&Tensor::full(cfg.log_var_min, (1, n_out), dev)?)?,
-            log_var_max: Tensor::full(cfg.log_var_max, (1, n_out), dev)?,
+            log_var_max: Var::from_tensor(&Tensor::full(cfg.log_var_max, (1, n_out), dev)?)?,
             input_mean: Tensor::from_slice(&data.input_mean, (1, n_in), dev)?,
             input_std: Tensor::from_slice(&data.input_std, (1, n_in), dev)?,
             learn_log_var_min: cfg.learn_log_var_min,
+            learn_log_var_max: cfg.learn_log_var_max,
         })
     }
 
@@ -91,10 +95,11 @@ impl GaussianNet {
             mean_head: layer(&d.mean_head)?,
             log_var_head: layer(&d.log_var_head)?,
             log_var_min: Var::from_tensor(&Tensor::from_vec(v(&d.log_var_min), (1, n_out), dev)?)?,
-            log_var_max: Tensor::from_vec(v(&d.log_var_max), (1, n_out), dev)?,
+            log_var_max: Var::from_tensor(&Tensor::from_vec(v(&d.log_var_max), (1, n_out), dev)?)?,
             input_mean: Tensor::from_vec(v(&d.input_norm.mean), (1, n_in), dev)?,
             input_std: Tensor::from_vec(v(&d.input_norm.std), (1, n_in), dev)?,
             learn_log_var_min: false,
+            learn_log_var_max: false,
         })
     }
 
@@ -112,8 +117,8 @@ impl GaussianNet {
     /// The bounded log-variance from a hidden activation.
     pub fn log_var(&self, h: &Tensor) -> candle_core::Result<Tensor> {
         let raw = self.log_var_head.forward(h)?;
-        let lv =
-            self.log_var_max.broadcast_sub(&softplus(&self.log_var_max.broadcast_sub(&raw)?)?)?;
+        let max = self.log_var_max.as_tensor();
+        let lv = max.broadcast_sub(&softplus(&max.broadcast_sub(&raw)?)?)?;
         let min = self.log_var_min.as_tensor();
         min.broadcast_add(&softplus(&lv.broadcast_sub(min)?)?)
     }
@@ -133,6 +138,9 @@ impl GaussianNet {
         if self.learn_log_var_min {
             v.push(self.log_var_min.clone());
         }
+        if self.learn_log_var_max {
+            v.push(self.log_var_max.clone());
+        }
         v
     }
 
@@ -141,6 +149,9 @@ impl GaussianNet {
         let mut v = vec![self.log_var_head.w.clone(), self.log_var_head.b.clone()];
         if self.learn_log_var_min {
             v.push(self.log_var_min.clone());
+        }
+        if self.learn_log_var_max {
+            v.push(self.log_var_max.clone());
         }
         v
     }
@@ -175,6 +186,9 @@ impl GaussianNet {
             v.push(l.b.clone());
         }
         v.push(self.log_var_min.clone());
+        if self.learn_log_var_max {
+            v.push(self.log_var_max.clone());
+        }
         v
     }
 }

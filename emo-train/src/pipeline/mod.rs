@@ -24,7 +24,7 @@ use std::time::Instant;
 pub use method::Method;
 pub use report::PipelineReport;
 
-use crate::config::{ConfigChoice, ConfigError, ModelConfig};
+use crate::config::{ConfigChoice, ConfigError, ModelConfig, PenaltyMembers};
 use crate::dataset::{Dataset, DatasetError, LoadOptions};
 use crate::eval::{evaluate, EvalError, EvalReport};
 use crate::files::{load_emo, read_emo, EmoFileError, RunFolder};
@@ -108,9 +108,12 @@ impl PipelineRun {
         folder: RunFolder,
         resume: bool,
     ) -> Result<PipelineRun, PipelineError> {
-        let mut cfg = config.resolve(dataset)?;
+        let mut cfg = config.resolve_for(dataset, Some(method.name()))?;
         if method.warm_up_only() {
             cfg.regularise.iterations = 0;
+        }
+        if let (Method::Mopo, Some(h)) = (method, cfg.ensemble.horizon) {
+            cfg.policy.horizon = h;
         }
         cfg.apply_threads();
         std::fs::create_dir_all(&folder.dir)
@@ -243,13 +246,17 @@ pub fn policy_stage(
             let best = load_emo(&e.elite_files[0], &run.folder.ensemble())?;
             let mut rules = best.file().rules;
             rules.penalty.lambda = cfg.ensemble.lambda;
-            let mdp = EnsembleMdp::new(
+            let mut mdp = EnsembleMdp::new(
                 e.elites.clone(),
                 rules,
                 ds.obs_dim,
                 ds.act_dim,
                 e.parameter_count,
             );
+            mdp.stochastic = cfg.policy.stochastic_model;
+            if cfg.ensemble.penalty_members == PenaltyMembers::All {
+                mdp.penalty_members = Some(e.all.clone());
+            }
             learn_policy(&policy_run(&mdp, best.file(), rules), observer)?
         }
         (Method::Mopo, ModelStage::Single(_)) => {

@@ -186,6 +186,7 @@ impl Learner {
     ) -> Result<(), OnlineError> {
         let mut rng = SplitMix64::new(self.state.rng);
         while self.state.epoch < until.min(self.cfg.epochs) {
+            self.sac.schedule_actor_lr(self.state.epoch, self.cfg.epochs);
             let mut last = UpdateMetrics::default();
             for _ in 0..self.cfg.steps_per_epoch {
                 if self.sac.updates.is_multiple_of(self.cfg.rollout_every)

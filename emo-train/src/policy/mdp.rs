@@ -203,10 +203,15 @@ impl LearnedMdp for EmoMdp {
 /// The MOPO baseline: elites of an ensemble, each a Gaussian network.
 #[derive(Debug, Clone)]
 pub struct EnsembleMdp {
-    /// The elites.
+    /// The elites: each step's next state and reward come from one, drawn uniformly.
     pub members: Vec<GaussianNet>,
+    /// The members the penalty `max_k u_k` runs over (none: the elites).
+    pub penalty_members: Option<Vec<GaussianNet>>,
     /// Rules: the reward and termination rules, and lambda of `max_k u_k`.
     pub rules: Rules,
+    /// Sample the next state and reward from the drawn elite's Gaussian instead of taking its
+    /// mean (OfflineRL-Kit's MOPO samples).
+    pub stochastic: bool,
     /// Parameters of every trained member (elites and the rest), for the comparison.
     pub trained_parameters: usize,
     obs_dim: usize,
@@ -214,7 +219,8 @@ pub struct EnsembleMdp {
 }
 
 impl EnsembleMdp {
-    /// The MDP of `members` (the elites) with `rules`.
+    /// The MDP of `members` (the elites) with `rules`: the mean of a drawn elite, the penalty
+    /// over the elites.
     pub fn new(
         members: Vec<GaussianNet>,
         rules: Rules,
@@ -222,7 +228,15 @@ impl EnsembleMdp {
         act_dim: usize,
         trained_parameters: usize,
     ) -> EnsembleMdp {
-        EnsembleMdp { members, rules, trained_parameters, obs_dim, act_dim }
+        EnsembleMdp {
+            members,
+            penalty_members: None,
+            rules,
+            stochastic: false,
+            trained_parameters,
+            obs_dim,
+            act_dim,
+        }
     }
 }
 
@@ -247,23 +261,37 @@ impl LearnedMdp for EnsembleMdp {
         rng: &mut SplitMix64,
     ) -> candle_core::Result<Transitions> {
         let (d, a) = (self.obs_dim, self.act_dim);
-        let outputs = self
-            .members
-            .iter()
-            .map(|m| gaussian_rows(m, obs, act, d, a, m.input_mean.device()))
-            .collect::<candle_core::Result<Vec<_>>>()?;
+        let rows = |nets: &[GaussianNet]| {
+            nets.iter()
+                .map(|m| gaussian_rows(m, obs, act, d, a, m.input_mean.device()))
+                .collect::<candle_core::Result<Vec<_>>>()
+        };
+        let outputs = rows(&self.members)?;
+        let penalty_outputs = match &self.penalty_members {
+            Some(nets) => rows(nets)?,
+            None => Vec::new(),
+        };
+        let penalty_outputs =
+            if self.penalty_members.is_some() { &penalty_outputs } else { &outputs };
         let mut out = Transitions::default();
         let mut next = vec![0.0f32; d];
+        let mut mean = vec![0.0f32; d + 1];
         let w = d + 1;
         for i in 0..obs.len() / d {
             let pick = (rng.next_u64() % outputs.len() as u64) as usize;
-            let mean = &outputs[pick].0[i * w..(i + 1) * w];
+            mean.copy_from_slice(&outputs[pick].0[i * w..(i + 1) * w]);
+            if self.stochastic {
+                // As OfflineRL-Kit's EnsembleDynamics.step: every output, the reward's included.
+                for (m, &l) in mean.iter_mut().zip(&outputs[pick].1[i * w..(i + 1) * w]) {
+                    *m += (0.5 * l).exp() * standard_normal(rng);
+                }
+            }
             for k in 0..d {
                 next[k] = obs[i * d + k] + mean[k];
             }
             let act_i = &act[i * a..(i + 1) * a];
             // MOPO's penalty: the largest member uncertainty, each u_k by emo-core's rule.
-            let u = outputs
+            let u = penalty_outputs
                 .iter()
                 .map(|(_, lv)| uncertainty(self.rules.penalty.kind, &lv[i * w..(i + 1) * w]))
                 .fold(f32::NEG_INFINITY, f32::max);

@@ -117,9 +117,25 @@ impl Sac {
         })
     }
 
-    /// The entropy weight alpha.
+    /// The entropy weight alpha, as the losses use it (`min(e^log_alpha, max_alpha)`).
     pub fn alpha(&self) -> candle_core::Result<f32> {
-        self.log_alpha.as_tensor().exp()?.squeeze(0)?.to_scalar::<f32>()
+        self.used_alpha()?.squeeze(0)?.to_scalar::<f32>()
+    }
+
+    /// `e^log_alpha`, clamped to `max_alpha` where the config sets one, detached: `[1]`.
+    fn used_alpha(&self) -> candle_core::Result<Tensor> {
+        let alpha = self.log_alpha.as_tensor().exp()?.detach();
+        match self.cfg.max_alpha {
+            Some(max) => alpha.clamp(0.0, max),
+            None => Ok(alpha),
+        }
+    }
+
+    /// Sets the actor's learning rate for policy epoch `epoch` of `epochs` by the config's
+    /// schedule (a resumed run computes the same rate from the epoch count).
+    pub fn schedule_actor_lr(&mut self, epoch: usize, epochs: usize) {
+        self.optimisers.actor.lr =
+            self.cfg.actor_lr_schedule.rate(self.cfg.actor_lr, epoch, epochs);
     }
 
     fn min_q(critics: &[Critic; 2], x: &Tensor) -> candle_core::Result<Tensor> {
@@ -135,7 +151,7 @@ impl Sac {
         let n = batch.reward.dims1()?;
         let a = self.actor.act_dim();
         let dev = batch.obs.device().clone();
-        let alpha = self.log_alpha.as_tensor().exp()?.detach();
+        let alpha = self.used_alpha()?;
 
         // Critics.
         let next = self.actor.sample(&batch.next_obs, &noise(n, a, rng, &dev)?)?;
@@ -259,5 +275,34 @@ impl Sac {
     /// The configured batch size.
     pub fn batch_size(&self) -> usize {
         self.cfg.batch_size
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ModelConfig;
+
+    #[test]
+    fn max_alpha_clamps_the_alpha_the_losses_use() {
+        let mut cfg = ModelConfig::default_preset().sac;
+        cfg.initial_alpha = 3.0;
+        let (low, high) = ([-1.0f32; 2], [1.0f32; 2]);
+        let sac = Sac::new(4, &low, &high, &cfg, &mut SplitMix64::new(1)).unwrap();
+        assert!((sac.alpha().unwrap() - 3.0).abs() < 1e-5, "unclamped by default");
+        cfg.max_alpha = Some(1.0);
+        let sac = Sac::new(4, &low, &high, &cfg, &mut SplitMix64::new(1)).unwrap();
+        assert!((sac.alpha().unwrap() - 1.0).abs() < 1e-6, "clamped to max_alpha");
+    }
+
+    #[test]
+    fn the_actor_rate_follows_the_schedule() {
+        let mut cfg = ModelConfig::default_preset().sac;
+        cfg.actor_lr_schedule = crate::config::LrSchedule::Cosine;
+        let (low, high) = ([-1.0f32; 2], [1.0f32; 2]);
+        let mut sac = Sac::new(4, &low, &high, &cfg, &mut SplitMix64::new(1)).unwrap();
+        sac.schedule_actor_lr(5, 10);
+        assert!((sac.optimisers.actor.lr - cfg.actor_lr / 2.0).abs() < 1e-15);
+        assert_eq!(sac.optimisers.critics.lr, cfg.critic_lr, "only the actor's rate moves");
     }
 }
