@@ -613,3 +613,86 @@ fn minari_episode_without_an_end_flag_is_truncated() {
         d.warnings
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// Decompression bombs: a small archive whose member inflates far beyond what it stores
+
+/// An NPZ whose `observations.npy` declares `rows x 17` float32 and inflates to that many zero
+/// bytes (deflate stores long runs of zeros about 1000 to 1), with small valid other members.
+fn bomb_npz(name: &str, rows: usize) -> PathBuf {
+    use zip::write::SimpleFileOptions;
+    let opts = SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .large_file(rows * 17 * 4 > u32::MAX as usize);
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    zip.start_file("observations.npy", opts).unwrap();
+    let header = npy("<f4", &[rows, 17], &[]);
+    zip.write_all(&header).unwrap();
+    let zeros = vec![0u8; 1 << 20];
+    let mut left = rows * 17 * 4;
+    while left > 0 {
+        let n = left.min(zeros.len());
+        zip.write_all(&zeros[..n]).unwrap();
+        left -= n;
+    }
+    for (key, bytes) in [
+        ("actions", f32s(&[2, 2], &[0.0; 4])),
+        ("rewards", f32s(&[2], &[0.0; 2])),
+        ("terminals", bools(&[false, false])),
+    ] {
+        zip.start_file(format!("{key}.npy"), opts).unwrap();
+        zip.write_all(&bytes).unwrap();
+    }
+    let path = temp_path(name);
+    std::fs::write(&path, zip.finish().unwrap().into_inner()).unwrap();
+    path
+}
+
+#[test]
+fn an_npz_member_that_inflates_past_the_memory_budget_is_refused_before_it_is_read() {
+    // 4 MB of observations from an archive of a few KB, against a 1 MB budget.
+    let path = bomb_npz("bomb-small.npz", 60_000);
+    assert!(std::fs::metadata(&path).unwrap().len() < 64 * 1024);
+    let options = LoadOptions { max_memory: Some(1 << 20), ..LoadOptions::default() };
+    let e = Dataset::load(&path, &options).unwrap_err();
+    assert!(matches!(e, DatasetError::TooLarge { ref key, .. } if key == "observations"), "{e}");
+    assert!(e.to_string().contains("bomb-small.npz"), "{e}");
+    // With room for it, the same file reads (it is a valid file, only large).
+    let roomy = LoadOptions { max_memory: Some(1 << 30), ..LoadOptions::default() };
+    let e = Dataset::load(&path, &roomy).unwrap_err().to_string();
+    assert!(e.contains("rows"), "only the row counts disagree now: {e}");
+}
+
+#[test]
+fn a_gigabyte_bomb_under_a_memory_limit_is_a_typed_error_not_an_abort() {
+    // The case at a smaller scale: an archive of about 1 MB whose observations inflate to
+    // 1 GiB, read by `emo-train dataset-info` with its address space limited to 768 MB (a
+    // limit the reader finds in /proc/self/limits). Before the budget the read grew a buffer
+    // until the allocator failed and the process aborted.
+    let path = bomb_npz("bomb-1g.npz", (1 << 30) / 68);
+    assert!(std::fs::metadata(&path).unwrap().len() < 4 << 20);
+    let out = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v 786432 && exec '{}' dataset-info '{}'",
+            env!("CARGO_BIN_EXE_emo-train"),
+            path.display()
+        ))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "a clean error exit, not a signal: {err}");
+    assert!(err.contains("'observations' holds") && err.contains("bomb-1g.npz"), "{err}");
+}
+
+#[test]
+fn an_hdf5_dataset_past_the_memory_budget_is_refused_by_its_declared_size() {
+    // HDF5 datasets declare their shape; a gzip-chunked one can inflate as an NPZ member can,
+    // so the declared size is claimed before the chunks are read.
+    let shared =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/hopper-random-5k.hdf5");
+    let options = LoadOptions { max_memory: Some(100_000), ..LoadOptions::default() };
+    let e = Dataset::load(&shared, &options).unwrap_err();
+    assert!(matches!(e, DatasetError::TooLarge { .. }), "{e}");
+    assert!(Dataset::load(&shared, &LoadOptions::default()).is_ok());
+}

@@ -41,6 +41,14 @@ pub enum DatasetError {
     #[error("{}: '{key}' is not a valid NPY array: {reason}", file.display())]
     Npy { file: PathBuf, key: String, reason: String },
 
+    /// An array is larger than this process can hold (its declared or inflated size is
+    /// checked before it is read: a small compressed file can stand for gigabytes).
+    #[error(
+        "{}: '{key}' holds {bytes} bytes once read, more than a dataset may take here ({limit} bytes{}; LoadOptions::max_memory sets it)",
+        file.display(), if *limit == 0 { ": the allocator refused" } else { "" }
+    )]
+    TooLarge { file: PathBuf, key: String, bytes: u64, limit: u64 },
+
     /// A key the layout needs is not in the file.
     #[error("{}: missing key '{key}'", file.display())]
     MissingKey { file: PathBuf, key: String },
@@ -108,6 +116,7 @@ impl DatasetError {
             | DatasetError::Hdf5 { file, .. }
             | DatasetError::Zip { file, .. }
             | DatasetError::Npy { file, .. }
+            | DatasetError::TooLarge { file, .. }
             | DatasetError::MissingKey { file, .. }
             | DatasetError::Shape { file, .. }
             | DatasetError::Length { file, .. }

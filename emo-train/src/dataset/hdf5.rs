@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use hdf5_reader::{Datatype, Hdf5File};
 
 use super::array::{decode, dtype_error, Endian, KeySource, Numeric, RawArray};
+use super::budget::Budget;
 use super::DatasetError;
 
 /// An open HDF5 file, with the member listings of the groups visited so far.
@@ -26,6 +27,8 @@ pub(super) struct Hdf5Source {
     /// group path ("" for the root) -> (child groups, child datasets). Minari files have one
     /// group per episode; listing each once keeps lookups from re-walking the root.
     listings: HashMap<String, (Vec<String>, Vec<String>)>,
+    /// What the arrays read may take.
+    budget: Budget,
 }
 
 /// What a name in a group is.
@@ -38,9 +41,9 @@ enum Member {
 
 impl Hdf5Source {
     /// Opens the file from its bytes (already read for the checksum; no second read).
-    pub fn open(file: &Path, bytes: Vec<u8>) -> Result<Self, DatasetError> {
+    pub fn open(file: &Path, bytes: Vec<u8>, budget: Budget) -> Result<Self, DatasetError> {
         let h5 = Hdf5File::from_vec(bytes).map_err(|e| hdf5_error(file, None, e))?;
-        Ok(Hdf5Source { file: file.into(), h5, listings: HashMap::new() })
+        Ok(Hdf5Source { file: file.into(), h5, listings: HashMap::new(), budget })
     }
 
     pub fn file(&self) -> &Path {
@@ -110,14 +113,19 @@ impl KeySource for Hdf5Source {
             }),
             Member::Dataset => {
                 let ds = self.h5.dataset(key).map_err(|e| hdf5_error(&self.file, Some(key.into()), e))?;
-                read_array(&self.file, key, &ds).map(Some)
+                read_array(&self.file, key, &ds, &mut self.budget).map(Some)
             }
         }
     }
 }
 
 /// Reads a whole dataset and decodes it by its datatype.
-fn read_array(file: &Path, key: &str, ds: &hdf5_reader::Dataset) -> Result<RawArray, DatasetError> {
+fn read_array(
+    file: &Path,
+    key: &str,
+    ds: &hdf5_reader::Dataset,
+    budget: &mut Budget,
+) -> Result<RawArray, DatasetError> {
     let dtype = ds.dtype();
     let (numeric, endian, width) = numeric_of(dtype)
         .ok_or_else(|| dtype_error(file, key.into(), "numbers or bools", describe(dtype)))?;
@@ -129,6 +137,9 @@ fn read_array(file: &Path, key: &str, ds: &hdf5_reader::Dataset) -> Result<RawAr
                 reason: format!("shape {:?} does not fit in memory", ds.shape()),
             },
         )?;
+    // The declared size is claimed before the (possibly gzip-compressed) chunks are inflated.
+    let stored = shape.iter().try_fold(width as u64, |acc, &d| acc.checked_mul(d as u64));
+    budget.claim(file, key, stored.unwrap_or(u64::MAX))?;
     let count: usize = shape.iter().product();
     let raw = ds.read_raw_bytes().map_err(|e| hdf5_error(file, Some(key.into()), e))?;
     if Some(raw.len()) != count.checked_mul(width) {

@@ -21,6 +21,7 @@
 
 mod array;
 mod boundaries;
+mod budget;
 mod d4rl;
 mod describe;
 mod detect;
@@ -71,6 +72,10 @@ pub struct LoadOptions {
     /// The episode limit used to place timeouts in a D4RL file that has neither `timeouts` nor
     /// `next_observations`; `None` is [`D4RL_MAX_EPISODE_STEPS`] (1000). Ignored otherwise.
     pub max_episode_steps: Option<usize>,
+    /// The most memory reading the file's arrays may take (about four times what they hold);
+    /// `None`: what this process may use (the memory the system has available, within its
+    /// address-space limit). An array is checked against it before it is inflated or copied.
+    pub max_memory: Option<u64>,
 }
 
 /// One offline dataset of transitions, row-major, in memory.
@@ -113,15 +118,30 @@ impl Dataset {
     pub fn load(path: &Path, options: &LoadOptions) -> Result<Dataset, DatasetError> {
         let bytes =
             std::fs::read(path).map_err(|source| DatasetError::Io { file: path.into(), source })?;
+        Dataset::read(path, bytes, options)
+    }
+
+    /// As [`Dataset::load`], from the bytes of a file already in memory; `file_name` names it
+    /// in errors and in [`Dataset::path`].
+    pub fn from_bytes(
+        file_name: &str,
+        bytes: Vec<u8>,
+        options: &LoadOptions,
+    ) -> Result<Dataset, DatasetError> {
+        Dataset::read(Path::new(file_name), bytes, options)
+    }
+
+    fn read(path: &Path, bytes: Vec<u8>, options: &LoadOptions) -> Result<Dataset, DatasetError> {
         let sha256 = sha256_hex(&bytes);
+        let budget = budget::Budget::new(options.max_memory);
         let (format, transitions) = match detect::sniff(path, &bytes)? {
             detect::Container::Zip => {
-                let mut source = npz::NpzSource::open(path, &bytes)?;
+                let mut source = npz::NpzSource::open(path, &bytes, budget)?;
                 (Format::Npz, d4rl::assemble(path, &mut source, options)?)
             }
             detect::Container::Hdf5 => {
                 // The bytes move into the decoder: no second copy of a large file.
-                let mut source = hdf5::Hdf5Source::open(path, bytes)?;
+                let mut source = hdf5::Hdf5Source::open(path, bytes, budget)?;
                 if !source.root_has_dataset("observations")?
                     && minari::is_minari(&source.root_groups()?)
                 {

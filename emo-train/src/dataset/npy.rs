@@ -10,6 +10,59 @@ use super::DatasetError;
 
 const MAGIC: &[u8] = b"\x93NUMPY";
 
+/// The longest NPY header read: numpy writes well under 1 KB (its format allows 4 GB, which
+/// a reader that trusted it would have to allocate).
+const MAX_HEADER: usize = 1 << 16;
+
+/// How much of an NPY member a reader needs, from the bytes it has so far.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Need {
+    /// At least this many bytes, to read the header.
+    More(usize),
+    /// The whole member is this many bytes (header and data), by its header's shape.
+    Total(usize),
+}
+
+/// What [`parse`] will need of a member that starts with `prefix`: so that a reader can claim
+/// the array's size before it inflates or copies it. Errors are [`parse`]'s, early.
+pub(super) fn needed(file: &Path, key: &str, prefix: &[u8]) -> Result<Need, DatasetError> {
+    let bad = |reason: String| DatasetError::Npy { file: file.into(), key: key.into(), reason };
+    if prefix.len() < 12 {
+        return Ok(Need::More(12));
+    }
+    if &prefix[..6] != MAGIC {
+        return Err(bad("no NPY magic (\\x93NUMPY) at the start".into()));
+    }
+    let (header_len, header_start) = match prefix[6] {
+        1 => (usize::from(u16::from_le_bytes([prefix[8], prefix[9]])), 10),
+        2 | 3 => {
+            let n = u32::from_le_bytes([prefix[8], prefix[9], prefix[10], prefix[11]]);
+            (usize::try_from(n).unwrap_or(usize::MAX), 12)
+        }
+        v => return Err(bad(format!("unsupported NPY version {v}"))),
+    };
+    if header_len > MAX_HEADER {
+        return Err(bad(format!("header of {header_len} bytes (at most {MAX_HEADER} are read)")));
+    }
+    let data_start = header_start + header_len;
+    if prefix.len() < data_start {
+        return Ok(Need::More(data_start));
+    }
+    let header = std::str::from_utf8(&prefix[header_start..data_start])
+        .map_err(|_| bad("header is not text".into()))?;
+    let Header { descr, shape, .. } = Header::parse(header).map_err(bad)?;
+    let width = parse_descr(&descr).map_or(1, |(numeric, _)| match numeric {
+        Numeric::Float(w) | Numeric::Int(w) | Numeric::UInt(w) => w,
+        Numeric::Bool => 1,
+    });
+    let data = shape
+        .iter()
+        .try_fold(width, |acc, &d| acc.checked_mul(d))
+        .and_then(|n| n.checked_add(data_start))
+        .ok_or_else(|| bad(format!("shape {shape:?} overflows")))?;
+    Ok(Need::Total(data))
+}
+
 /// Parses one NPY file held in `bytes`, naming it `key` in errors.
 pub(super) fn parse(file: &Path, key: &str, bytes: &[u8]) -> Result<RawArray, DatasetError> {
     let bad = |reason: String| DatasetError::Npy { file: file.into(), key: key.into(), reason };
