@@ -420,6 +420,31 @@ impl ModelConfig {
         }
     }
 
+    /// The part of the config the dynamics model depends on (seed, network, warm-up,
+    /// regularisation, the MDP written into the file, diagnostics), as TOML: what a kept model
+    /// stage must match. SAC and policy settings may change without retraining the model.
+    pub fn model_identity(&self) -> String {
+        #[derive(Serialize)]
+        struct ModelPart<'a> {
+            seed: u64,
+            network: &'a NetworkConfig,
+            warm_up: &'a WarmUpConfig,
+            regularise: &'a RegulariseConfig,
+            mdp: &'a MdpConfig,
+            diagnostics: &'a DiagnosticsConfig,
+        }
+        let part = ModelPart {
+            seed: self.seed,
+            network: &self.network,
+            warm_up: &self.warm_up,
+            regularise: &self.regularise,
+            mdp: &self.mdp,
+            diagnostics: &self.diagnostics,
+        };
+        // Plain TOML values, as `to_toml`.
+        toml::to_string(&part).unwrap_or_else(|e| format!("# not serialisable: {e}\n"))
+    }
+
     /// The config as TOML, as saved beside a run's outputs.
     pub fn to_toml(&self) -> String {
         // Every field is a plain TOML value, so serialisation cannot fail.

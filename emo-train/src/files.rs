@@ -29,6 +29,50 @@ pub fn load_emo<'b>(bytes: &'b [u8], path: &Path) -> Result<emo_core::Model<'b>,
         .map_err(|source| EmoFileError::Invalid { path: path.into(), source })
 }
 
+/// What made a finished stage, written beside its main file (`NAME.stamp.json`): a resumed run
+/// keeps the stage only when what it is asked now is the same, and otherwise says what differs.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Stamp(pub std::collections::BTreeMap<String, String>);
+
+impl Stamp {
+    /// A stamp of `fields` (name, value).
+    pub fn of<'a>(fields: impl IntoIterator<Item = (&'a str, String)>) -> Stamp {
+        Stamp(fields.into_iter().map(|(k, v)| (k.to_string(), v)).collect())
+    }
+
+    /// Where the stamp of the stage whose main file is `main` goes.
+    pub fn path(main: &Path) -> PathBuf {
+        beside(main, ".stamp.json")
+    }
+
+    /// Writes the stamp of `main`'s stage.
+    pub fn write(&self, main: &Path) -> Result<(), crate::output::WriteError> {
+        crate::output::write_json(&Stamp::path(main), self)
+    }
+
+    /// `Ok` when `main`'s stage was made as this stamp says; else the names of what differs
+    /// (or why the stamp cannot be read).
+    pub fn check(&self, main: &Path) -> Result<(), String> {
+        let path = Stamp::path(main);
+        let text = std::fs::read(&path)
+            .map_err(|e| format!("{}: {e} (a stage from an older emo-train?)", path.display()))?;
+        let then: Stamp =
+            serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        let keys: std::collections::BTreeSet<&String> =
+            then.0.keys().chain(self.0.keys()).collect();
+        let differ: Vec<&str> = keys
+            .into_iter()
+            .filter(|k| then.0.get(*k) != self.0.get(*k))
+            .map(String::as_str)
+            .collect();
+        if differ.is_empty() {
+            Ok(())
+        } else {
+            Err(differ.join(", "))
+        }
+    }
+}
+
 /// `out` with its extension replaced by `suffix` (`runs/x.emo`, `.report.json` ->
 /// `runs/x.report.json`).
 pub fn beside(out: &Path, suffix: &str) -> PathBuf {
@@ -72,7 +116,7 @@ impl ModelFiles {
 
     /// Whether a finished run's outputs are all there.
     pub fn finished(&self) -> bool {
-        self.model.exists() && self.warm_up().exists()
+        self.model.exists() && self.warm_up().exists() && self.report().exists()
     }
 }
 

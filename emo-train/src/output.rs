@@ -15,7 +15,9 @@ pub struct WriteError {
     pub source: std::io::Error,
 }
 
-/// Writes `bytes` to `path` atomically.
+/// Writes `bytes` to `path` atomically: a temp file of an unpredictable name created anew in
+/// the same folder (never following a link someone left there), flushed to disk, renamed over
+/// the target, then the folder itself flushed so that the rename survives a crash.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     let err = |source| WriteError { path: path.to_path_buf(), source };
     let dir = match path.parent() {
@@ -23,17 +25,54 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         _ => Path::new("."),
     };
     let name = path.file_name().ok_or_else(|| err(std::io::Error::other("not a file path")))?;
-    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+    let (tmp, mut f) = create_temp(dir, &name.to_string_lossy()).map_err(err)?;
     let result = (|| {
-        let mut f = fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
-        fs::rename(&tmp, path)
+        drop(f);
+        fs::rename(&tmp, path)?;
+        sync_dir(dir)
     })();
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
     }
     result.map_err(err)
+}
+
+/// A new file `.NAME.tmp-<pid>-<n>` in `dir`, opened with `create_new` (so an existing file or
+/// link of that name is never opened); `n` comes from the clock and a counter.
+fn create_temp(dir: &Path, name: &str) -> std::io::Result<(PathBuf, fs::File)> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::from(d.subsec_nanos()) ^ d.as_secs().rotate_left(32));
+    for attempt in 0..16u64 {
+        let n = nanos
+            ^ COUNTER.fetch_add(1, Ordering::Relaxed).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            ^ attempt;
+        let tmp = dir.join(format!(".{name}.tmp-{}-{n:016x}", std::process::id()));
+        match fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
+            Ok(f) => return Ok((tmp, f)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    }
+    Err(std::io::Error::other("no free temp file name after 16 tries"))
+}
+
+/// Flushes a folder's entries (a rename in it) to disk. Where folders cannot be opened for
+/// that (not Unix), it does nothing.
+pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        fs::File::open(dir)?.sync_all()
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = dir;
+        Ok(())
+    }
 }
 
 /// Writes `value` as pretty JSON to `path` atomically. A value that cannot be serialised is an
@@ -69,6 +108,20 @@ mod tests {
         write_atomic(&path, b"second").unwrap();
         assert_eq!(fs::read(&path).unwrap(), b"second");
         assert_eq!(fs::read_dir(&dir).unwrap().count(), 1, "only the target remains");
+        // A link planted where a predictable temp name would be (`.x.bin.tmp-<pid>`, what an
+        // earlier version used) is never followed: the temp file is created new, elsewhere.
+        #[cfg(unix)]
+        {
+            let victim = dir.join("victim");
+            fs::write(&victim, b"keep").unwrap();
+            let planted = dir.join(format!(".x.bin.tmp-{}", std::process::id()));
+            std::os::unix::fs::symlink(&victim, &planted).unwrap();
+            write_atomic(&path, b"third").unwrap();
+            assert_eq!(fs::read(&victim).unwrap(), b"keep");
+            assert_eq!(fs::read(&path).unwrap(), b"third");
+            fs::remove_file(&planted).unwrap();
+            fs::remove_file(&victim).unwrap();
+        }
         let missing = dir.join("no-such-dir").join("y.bin");
         let e = write_atomic(&missing, b"z").unwrap_err();
         assert!(e.to_string().contains("no-such-dir"), "{e}");

@@ -311,7 +311,17 @@ fn a_killed_policy_run_resumes_to_the_same_agent() {
         "\"epoch\":2",
         &out,
     );
-    run(&mut policy(&out, true));
+    // Resumed in another MDP (another lambda over the same model file): refused, with what
+    // differs, and the checkpoint left for the right resume.
+    let other = policy(&out, true).args(["--lambda", "0.3"]).output().unwrap();
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success() && err.contains("belongs to another run"), "{err}");
+    assert!(err.contains("rules"), "the refusal names the MDP's rules: {err}");
+    let text = run(&mut policy(&out, true));
+    assert!(
+        text.contains("resumed policy learning after epoch 2"),
+        "it resumed, and there: {text}"
+    );
     assert_eq!(
         std::fs::read(&out).unwrap(),
         std::fs::read(&reference).unwrap(),
@@ -399,7 +409,7 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
     for f in ["ensemble/member-2.emo", "ensemble/member-2.json", "agent.emo", "agent.policy.json"] {
         std::fs::remove_file(out.join(f)).unwrap();
     }
-    let text = run(&mut pipeline(&["--resume"]));
+    let text = run(&mut pipeline(&["--resume", "--seed", "3"]));
     assert!(
         text.contains("member 0: kept")
             && text.contains("member 1: kept")
@@ -427,4 +437,68 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
         (&before["score"], &before["curve"], &before["final_eval"]),
         (&after["score"], &after["curve"], &after["final_eval"])
     );
+}
+
+#[test]
+fn a_finished_stage_made_for_another_run_is_not_kept() {
+    let d = dir("stale");
+    let cfg = tiny_config(&d);
+    let data = pendulum_random();
+    let out = d.join("run");
+    let pipeline = |extra: &[&str]| {
+        let mut c = emo_train();
+        c.args(["pipeline", "--quiet", "--env", "Pendulum-v1", "--config"])
+            .arg(&cfg)
+            .arg("--dataset")
+            .arg(data)
+            .arg("--out")
+            .arg(&out)
+            .args(extra);
+        c
+    };
+    run(&mut pipeline(&["--seed", "3"]));
+    let refused = |extra: &[&str], stage: &str, what: &str| {
+        let o = pipeline(extra).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{extra:?} was accepted: {err}");
+        assert!(
+            err.contains(&format!("the {stage} stage there was made with another"))
+                && err.contains(what),
+            "{extra:?}: {err}"
+        );
+    };
+    // Another seed, or another method, needs another model: refused, not kept.
+    refused(&["--resume", "--seed", "4"], "model", "model config");
+    refused(&["--resume", "--seed", "3", "--method", "nll"], "model", "model config");
+    // Another SAC setting keeps the model but not the policy.
+    let sac = d.join("sac.toml");
+    std::fs::write(
+        &sac,
+        std::fs::read_to_string(&cfg).unwrap().replace("epochs = 4", "epochs = 3"),
+    )
+    .unwrap();
+    let o = emo_train()
+        .args([
+            "pipeline",
+            "--quiet",
+            "--env",
+            "Pendulum-v1",
+            "--seed",
+            "3",
+            "--resume",
+            "--config",
+        ])
+        .arg(&sac)
+        .arg("--dataset")
+        .arg(data)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("model stage: kept from the earlier run"), "{err}");
+    assert!(err.contains("the policy stage there was made with another config"), "{err}");
+    // The same run resumed keeps both stages.
+    let text = run(&mut pipeline(&["--resume", "--seed", "3"]));
+    assert!(text.contains("model stage: kept") && text.contains("policy stage: kept"), "{text}");
 }

@@ -55,6 +55,7 @@ pub fn run(args: &PolicyArgs) -> Result<(), CliError> {
         env: &args.env,
         config: &cfg,
         method: None,
+        model_sha256: &emo_train::dataset::sha256_hex(&bytes),
         files: &files,
         resume: args.flags.resume,
     };

@@ -5,9 +5,12 @@
 //! moments, the counters and the random stream: the pool is regenerated from those). It is two
 //! files beside the output: `name.checkpoint-<generation>.safetensors` (tensors) and
 //! `name.checkpoint.json` (counters, random state, and which tensor file is current). The
-//! tensor file is written first, then the JSON atomically, then the previous tensor file is
-//! removed: a kill at any point leaves a consistent pair. A checkpoint of another config or
-//! dataset is refused, not silently resumed.
+//! tensor file is written first and flushed to disk, then the JSON (which holds the tensor
+//! file's SHA-256) atomically, then the previous tensor file is removed: a kill at any point
+//! leaves a consistent pair, and a tensor file that is not the one the JSON names (damaged,
+//! cut short, swapped) is refused. The JSON may name only a file of this run beside it. A
+//! checkpoint of another config or dataset is refused, with the first difference, not silently
+//! resumed.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -65,6 +68,7 @@ struct Meta {
     dataset_sha256: String,
     generation: u64,
     tensors: String,
+    tensors_sha256: String,
     saved: serde_json::Value,
 }
 
@@ -90,8 +94,16 @@ pub struct Restored {
     tensors: HashMap<String, Tensor>,
 }
 
-fn list(tensors: &HashMap<String, Tensor>, prefix: &str) -> Vec<Tensor> {
-    (0..).map_while(|i| tensors.get(&format!("{prefix}.{i}")).cloned()).collect()
+/// The tensors `prefix.0`, `prefix.1`, ... of a checkpoint: exactly `count` of them, else an
+/// error (a list cut short must not restore a prefix).
+pub fn list_of(tensors: &Tensors, prefix: &str, count: usize) -> Result<Vec<Tensor>, TrainError> {
+    let found = (0..).take_while(|i| tensors.contains_key(&format!("{prefix}.{i}"))).count();
+    if found != count {
+        return Err(TrainError::Checkpoint(format!(
+            "the checkpoint holds {found} tensors {prefix}.*, the run needs {count}"
+        )));
+    }
+    Ok((0..count).filter_map(|i| tensors.get(&format!("{prefix}.{i}")).cloned()).collect())
 }
 
 impl Restored {
@@ -102,13 +114,19 @@ impl Restored {
         adam: &mut Adam,
         adam_t: usize,
     ) -> Result<Vec<Tensor>, TrainError> {
-        let vars = list(&self.tensors, "net");
-        if vars.len() != net.snapshot()?.len() {
-            return Err(TrainError::Checkpoint("checkpoint does not match the network".into()));
+        let n = net.snapshot()?.len();
+        net.restore(&list_of(&self.tensors, "net", n)?)?;
+        let moments = adam.moments().0.len();
+        adam.restore(
+            list_of(&self.tensors, "adam.m", moments)?,
+            list_of(&self.tensors, "adam.v", moments)?,
+            adam_t,
+        )?;
+        // The warm-up saves its best snapshot with every checkpoint; the regularisation none.
+        match self.saved {
+            Saved::WarmUp { .. } => list_of(&self.tensors, "best", n),
+            Saved::Regularise { .. } => Ok(Vec::new()),
         }
-        net.restore(&vars)?;
-        adam.restore(list(&self.tensors, "adam.m"), list(&self.tensors, "adam.v"), adam_t)?;
-        Ok(list(&self.tensors, "best"))
     }
 }
 
@@ -170,11 +188,16 @@ impl Checkpointer {
         self.generation += 1;
         let file = self.base.with_extension(format!("checkpoint-{}.safetensors", self.generation));
         candle_core::safetensors::save(tensors, &file)?;
+        // On disk before the JSON names it; hashed as written, so a load can tell it is that.
+        let io = |e: std::io::Error| TrainError::Checkpoint(format!("{}: {e}", file.display()));
+        std::fs::File::open(&file).and_then(|f| f.sync_all()).map_err(io)?;
+        let bytes = std::fs::read(&file).map_err(io)?;
         let meta = Meta {
             config: self.config.clone(),
             dataset_sha256: self.dataset_sha256.clone(),
             generation: self.generation,
             tensors: file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            tensors_sha256: crate::dataset::sha256_hex(&bytes),
             saved: serde_json::to_value(saved)
                 .map_err(|e| TrainError::Checkpoint(e.to_string()))?,
         };
@@ -205,19 +228,56 @@ impl Checkpointer {
         };
         let meta: Meta = serde_json::from_slice(&text)
             .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
-        if meta.config != self.config || meta.dataset_sha256 != self.dataset_sha256 {
-            return Err(TrainError::Checkpoint(format!(
-                "{} belongs to a run with another config or dataset; remove it or run without --resume",
+        let refuse = |what: String| {
+            TrainError::Checkpoint(format!(
+                "{} belongs to another run ({what}); remove it or run without --resume",
                 path.display()
+            ))
+        };
+        if meta.dataset_sha256 != self.dataset_sha256 {
+            return Err(refuse(format!(
+                "dataset {} there, {} now",
+                short(&meta.dataset_sha256),
+                short(&self.dataset_sha256)
             )));
+        }
+        if meta.config != self.config {
+            return Err(refuse(first_difference(&meta.config, &self.config)));
         }
         let saved: S = serde_json::from_value(meta.saved)
             .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
+        // Only a tensor file of this run, beside the JSON: a name with a folder in it, or of
+        // another stem, is refused rather than followed.
+        let stem =
+            self.base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let plain =
+            Path::new(&meta.tensors).file_name().is_some_and(|n| n == meta.tensors.as_str());
+        if !plain || !meta.tensors.starts_with(&format!("{stem}-")) {
+            return Err(TrainError::Checkpoint(format!(
+                "{}: names the tensor file {:?}, not one of this run's",
+                path.display(),
+                meta.tensors
+            )));
+        }
         let file = self.base.with_file_name(&meta.tensors);
-        let tensors = candle_core::safetensors::load(&file, dev)?;
+        let bytes = std::fs::read(&file)
+            .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", file.display())))?;
+        if crate::dataset::sha256_hex(&bytes) != meta.tensors_sha256 {
+            return Err(TrainError::Checkpoint(format!(
+                "{}: not the tensor file {} was written with (damaged or replaced); remove the checkpoint or run without --resume",
+                file.display(),
+                path.display()
+            )));
+        }
+        let tensors = candle_core::safetensors::load_buffer(&bytes, dev)?;
         self.generation = meta.generation;
         self.previous = Some(file);
         Ok(Some((saved, tensors)))
+    }
+
+    /// The config identity this checkpointer was made with (what a resume must match).
+    pub fn identity(&self) -> &str {
+        &self.config
     }
 
     /// Removes the checkpoint files once the run is complete.
@@ -227,5 +287,93 @@ impl Checkpointer {
         if let Some(old) = self.previous.take() {
             let _ = std::fs::remove_file(old);
         }
+    }
+}
+
+/// The first 12 hex digits of a hash, for messages.
+fn short(sha: &str) -> &str {
+    sha.get(..12).unwrap_or(sha)
+}
+
+/// The first line where two identities differ, for a refusal that says what changed.
+pub fn first_difference(then: &str, now: &str) -> String {
+    let (a, b): (Vec<&str>, Vec<&str>) = (then.lines().collect(), now.lines().collect());
+    let i = a.iter().zip(&b).position(|(x, y)| x != y).unwrap_or(a.len().min(b.len()));
+    let at = |v: &[&str]| v.get(i).map_or("(nothing)".to_string(), |l| format!("{l:?}"));
+    format!("line {} of its identity: {} there, {} now", i + 1, at(&a), at(&b))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn setup(name: &str) -> (PathBuf, Checkpointer, Tensors) {
+        let dir = std::env::temp_dir().join(format!("emo-ckpt-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("run.emo");
+        let mut c = Checkpointer::new(&out, "identity\nseed = 1\n", "abc");
+        let dev = Device::Cpu;
+        let tensors: Tensors = (0..3)
+            .map(|i| (format!("net.{i}"), Tensor::full(i as f32, (2, 2), &dev).unwrap()))
+            .collect();
+        c.save_tensors(&tensors, &7u32).unwrap();
+        (dir, Checkpointer::new(&out, "identity\nseed = 1\n", "abc"), tensors)
+    }
+
+    fn meta(dir: &Path) -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.join("run.checkpoint.json")).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn a_checkpoint_round_trips_and_its_lists_are_exact() {
+        let (dir, mut c, _) = setup("round-trip");
+        let (saved, tensors) = c.load_tensors::<u32>(&Device::Cpu).unwrap().unwrap();
+        assert_eq!(saved, 7);
+        assert_eq!(list_of(&tensors, "net", 3).unwrap().len(), 3);
+        // A list shorter or longer than the run needs is refused, never restored in part.
+        let e = list_of(&tensors, "net", 4).unwrap_err().to_string();
+        assert!(e.contains("3 tensors net.*") && e.contains("needs 4"), "{e}");
+        assert!(list_of(&tensors, "net", 2).is_err());
+        assert!(list_of(&tensors, "best", 3).is_err(), "a missing list is noticed");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_damaged_or_swapped_tensor_file_is_refused() {
+        let (dir, mut c, _) = setup("damaged");
+        let file = dir.join(meta(&dir)["tensors"].as_str().unwrap());
+        let mut bytes = std::fs::read(&file).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 0x40; // a flipped bit in the last tensor's data: still parses
+        std::fs::write(&file, &bytes).unwrap();
+        let e = c.load_tensors::<u32>(&Device::Cpu).unwrap_err().to_string();
+        assert!(e.contains("damaged or replaced"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_json_may_name_only_a_tensor_file_of_this_run_beside_it() {
+        let (dir, mut c, _) = setup("confined");
+        for name in ["../elsewhere.safetensors", "/etc/passwd", "other.checkpoint-1.safetensors"] {
+            let mut m = meta(&dir);
+            m["tensors"] = serde_json::Value::String(name.into());
+            std::fs::write(dir.join("run.checkpoint.json"), m.to_string()).unwrap();
+            let e = c.load_tensors::<u32>(&Device::Cpu).unwrap_err().to_string();
+            assert!(e.contains("not one of this run's"), "{name}: {e}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn another_runs_checkpoint_is_refused_with_what_differs() {
+        let (dir, _, _) = setup("other");
+        let mut c = Checkpointer::new(&dir.join("run.emo"), "identity\nseed = 2\n", "abc");
+        let e = c.load_tensors::<u32>(&Device::Cpu).unwrap_err().to_string();
+        assert!(e.contains("line 2") && e.contains("seed = 1") && e.contains("seed = 2"), "{e}");
+        let mut c = Checkpointer::new(&dir.join("run.emo"), "identity\nseed = 1\n", "abd");
+        let e = c.load_tensors::<u32>(&Device::Cpu).unwrap_err().to_string();
+        assert!(e.contains("dataset abc there, abd now"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

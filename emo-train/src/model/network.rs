@@ -171,9 +171,25 @@ impl GaussianNet {
         self.all_vars().iter().map(|v| Ok(v.as_tensor().detach().copy()?.detach())).collect()
     }
 
-    /// Sets every variable to a [`GaussianNet::snapshot`].
+    /// Sets every variable to a [`GaussianNet::snapshot`]: one of another length or shape (a
+    /// checkpoint cut short, or of another network) is an error, never a partial restore.
     pub fn restore(&self, snapshot: &[Tensor]) -> candle_core::Result<()> {
-        for (v, t) in self.all_vars().iter().zip(snapshot) {
+        let vars = self.all_vars();
+        if snapshot.len() != vars.len() {
+            return Err(candle_core::Error::Msg(format!(
+                "a snapshot of {} tensors for a network of {}",
+                snapshot.len(),
+                vars.len()
+            )));
+        }
+        if let Some((v, t)) = vars.iter().zip(snapshot).find(|(v, t)| v.dims() != t.dims()) {
+            return Err(candle_core::Error::Msg(format!(
+                "a snapshot tensor of shape {:?} for a variable of shape {:?}",
+                t.dims(),
+                v.dims()
+            )));
+        }
+        for (v, t) in vars.iter().zip(snapshot) {
             v.set(t)?;
         }
         Ok(())

@@ -27,7 +27,7 @@ pub use report::PipelineReport;
 use crate::config::{ConfigChoice, ConfigError, ModelConfig, PenaltyMembers};
 use crate::dataset::{Dataset, DatasetError, LoadOptions};
 use crate::eval::{evaluate, EvalError, EvalReport};
-use crate::files::{load_emo, read_emo, EmoFileError, RunFolder};
+use crate::files::{load_emo, read_emo, EmoFileError, RunFolder, Stamp};
 use crate::model::ensemble::{train_ensemble, Ensemble};
 use crate::model::run::{train_model, ModelRunError};
 use crate::model::train::{Observer, TrainReport};
@@ -72,6 +72,13 @@ pub enum PipelineError {
     /// A stage's output cannot be read back.
     #[error(transparent)]
     File(#[from] EmoFileError),
+    /// `--resume` found a finished stage made for another run: it is not kept, and not
+    /// silently redone over the old outputs either.
+    #[error(
+        "{}: the {stage} stage there was made with another {what}; run without --resume, or into another --out folder",
+        file.display()
+    )]
+    Stale { stage: &'static str, file: PathBuf, what: String },
     /// A kept stage's report cannot be read back.
     #[error("{path}: {reason}")]
     Report { path: PathBuf, reason: String },
@@ -178,7 +185,9 @@ pub fn run_pipeline(
 }
 
 /// Stage 1: algorithm 2's model (the warm-up only for the NLL variants and algorithm 4), or the
-/// MOPO ensemble. A finished model is kept on resume.
+/// MOPO ensemble (whose members check their own recipe). A finished model is kept on resume
+/// when its stamp says it was made of this dataset and this model config; otherwise the run is
+/// refused, naming what differs.
 pub fn model_stage(
     run: &PipelineRun,
     observer: &mut dyn Observer,
@@ -195,7 +204,13 @@ pub fn model_stage(
         return Ok(ModelStage::Ensemble(e));
     }
     let files = run.folder.model();
+    let stamp = Stamp::of([
+        ("stage", "model".to_string()),
+        ("dataset", ds.sha256.clone()),
+        ("model config", cfg.model_identity()),
+    ]);
     if run.resume && files.finished() {
+        stamp.check(&files.model).map_err(|what| stale("model", &files.model, what))?;
         observer.message("model stage: kept from the earlier run");
         let path = files.report();
         let text = std::fs::read(&path)
@@ -204,18 +219,48 @@ pub fn model_stage(
             .map_err(|e| PipelineError::Report { path, reason: e.to_string() })?;
         return Ok(ModelStage::Single(report));
     }
-    Ok(ModelStage::Single(train_model(ds, cfg, &files, run.resume, observer)?.report))
+    let trained = train_model(ds, cfg, &files, run.resume, observer)?;
+    stamp.write(&files.model)?;
+    Ok(ModelStage::Single(trained.report))
+}
+
+/// The refusal of a kept stage made for another run.
+fn stale(stage: &'static str, main: &Path, what: String) -> PipelineError {
+    PipelineError::Stale { stage, file: main.into(), what }
+}
+
+/// The model file(s) the method's MDP is made of, and their SHA-256.
+fn mdp_source(run: &PipelineRun, model: &ModelStage) -> Result<(Vec<u8>, String), PipelineError> {
+    let files = run.folder.model();
+    let bytes = match (run.method, model) {
+        (Method::Mopo, ModelStage::Ensemble(e)) => e.elite_files.concat(),
+        (Method::Emo, _) => read_emo(&files.model)?,
+        _ => read_emo(&files.warm_up())?,
+    };
+    let sha = crate::dataset::sha256_hex(&bytes);
+    Ok((bytes, sha))
 }
 
 /// Stage 2: SAC in the method's pessimistic MDP (algorithm 5; algorithm 4 for `emo-informed`).
-/// A finished policy is kept on resume.
+/// A finished policy is kept on resume when its stamp says it was learned for this dataset,
+/// method, environment, config and model; otherwise the run is refused, naming what differs.
 pub fn policy_stage(
     run: &PipelineRun,
     model: &ModelStage,
     observer: &mut dyn Observer,
 ) -> Result<PolicyReport, PipelineError> {
     let (ds, cfg, files) = (&run.dataset, &run.config, run.folder.agent());
+    let (source, model_sha) = mdp_source(run, model)?;
+    let stamp = Stamp::of([
+        ("stage", "policy".to_string()),
+        ("dataset", ds.sha256.clone()),
+        ("method", run.method.name().to_string()),
+        ("env", run.env.clone()),
+        ("config", cfg.to_toml()),
+        ("model", model_sha.clone()),
+    ]);
     if run.resume && files.finished() {
+        stamp.check(&files.agent).map_err(|what| stale("policy", &files.agent, what))?;
         observer.message("policy stage: kept from the earlier run");
         let path = files.report();
         let text = std::fs::read(&path)
@@ -231,14 +276,14 @@ pub fn policy_stage(
         env: &run.env,
         config: cfg,
         method: Some(run.method),
+        model_sha256: &model_sha,
         files: &files,
         resume: run.resume,
     };
     let outcome = match (run.method, model) {
         (Method::EmoInformed, _) => {
-            let warm = read_emo(&run.folder.model().warm_up())?;
             let (outcome, model) =
-                learn_informed(&warm, ds, &run.env, cfg, &files, run.resume, observer)?;
+                learn_informed(&source, ds, &run.env, cfg, &files, run.resume, observer)?;
             write_atomic(&run.folder.informed_model(), &model)?;
             outcome
         }
@@ -266,18 +311,18 @@ pub fn policy_stage(
             });
         }
         (method, _) => {
-            let source = if method == Method::Emo {
+            let path = if method == Method::Emo {
                 run.folder.model().model
             } else {
                 run.folder.model().warm_up()
             };
-            let bytes = read_emo(&source)?;
-            let model = load_emo(&bytes, &source)?;
+            let model = load_emo(&source, &path)?;
             let lambda = if method == Method::Nll { 0.0 } else { cfg.mdp.lambda };
             let mdp = EmoMdp::with_lambda(model.file(), Some(lambda), cfg.policy.stochastic_model)?;
             learn_policy(&policy_run(&mdp, model.file(), mdp.rules), observer)?
         }
     };
+    stamp.write(&files.agent)?;
     Ok(outcome.report)
 }
 

@@ -63,7 +63,8 @@ pub fn learn_informed(
     check_shapes(ds, &mdp, env.as_ref())?;
     let mut learner = new_learner(ds, env.as_ref(), cfg)?;
     let mut reg = Regulariser::new(&net, cfg)?;
-    let identity = checkpoint_identity(Some(Method::EmoInformed), env_name, cfg);
+    let warm_sha = crate::dataset::sha256_hex(warm_up_model);
+    let identity = checkpoint_identity(Some(Method::EmoInformed), env_name, cfg, &warm_sha, rules);
     let mut ckpt = Checkpointer::new(&files.agent, &identity, &ds.sha256);
     if resume {
         if let Some(tensors) = checkpoint::restore(&mut ckpt, &mut learner)? {
@@ -164,6 +165,7 @@ pub fn learn_informed(
             env: env_name,
             config: cfg,
             method: Some(Method::EmoInformed),
+            model_sha256: &warm_sha,
             files,
             resume,
         };

@@ -163,6 +163,9 @@ pub struct PolicyRun<'a> {
     pub config: &'a ModelConfig,
     /// The method whose MDP this is (none for `emo-train policy`).
     pub method: Option<Method>,
+    /// The SHA-256 of the model file(s) the MDP was made from: a checkpoint of another model
+    /// is not resumed.
+    pub model_sha256: &'a str,
     /// Where the agent and its curve and report go.
     pub files: &'a AgentFiles,
     /// Continue from the checkpoint a killed run of the same method, config and dataset left.
@@ -175,6 +178,7 @@ impl std::fmt::Debug for PolicyRun<'_> {
             .field("method", &Method::label(self.method))
             .field("lambda", &self.rules.penalty.lambda)
             .field("dataset", &self.dataset.path)
+            .field("model_sha256", &self.model_sha256)
             .field("env", &self.env)
             .field("files", &self.files)
             .field("resume", &self.resume)
@@ -185,14 +189,25 @@ impl std::fmt::Debug for PolicyRun<'_> {
 impl PolicyRun<'_> {
     /// What the run's checkpoint must match ([`checkpoint_identity`]).
     pub fn identity(&self) -> String {
-        checkpoint_identity(self.method, self.env, self.config)
+        checkpoint_identity(self.method, self.env, self.config, self.model_sha256, self.rules)
     }
 }
 
-/// What a policy checkpoint must match to be resumed: the method, the environment and the
-/// whole config.
-pub fn checkpoint_identity(method: Option<Method>, env: &str, cfg: &ModelConfig) -> String {
-    format!("policy {} {env}\n{}", Method::label(method), cfg.to_toml())
+/// What a policy checkpoint must match to be resumed: the method, the environment, the model
+/// the MDP is made of, the MDP's rules (lambda: `--lambda` changes the MDP, not the model
+/// file), and the whole config.
+pub fn checkpoint_identity(
+    method: Option<Method>,
+    env: &str,
+    cfg: &ModelConfig,
+    model_sha256: &str,
+    rules: Rules,
+) -> String {
+    format!(
+        "policy {} {env}\nmodel {model_sha256}\nrules {rules:?}\n{}",
+        Method::label(method),
+        cfg.to_toml()
+    )
 }
 
 /// Learns a policy in `run.mdp` and writes the agent to `run.files` with its curve and report.
