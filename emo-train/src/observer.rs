@@ -14,6 +14,7 @@ use crate::model::train::Observer;
 pub struct Console {
     bar: Option<ProgressBar>,
     metrics: Option<BufWriter<File>>,
+    path: std::path::PathBuf,
     quiet: bool,
 }
 
@@ -21,13 +22,21 @@ impl Console {
     /// Writes metrics to `metrics_path` (appending when `append`, as a resumed run does, else
     /// truncating it); `quiet` hides the bars.
     pub fn new(metrics_path: &Path, quiet: bool, append: bool) -> std::io::Result<Console> {
+        if append {
+            drop_partial_line(metrics_path)?;
+        }
         let file = std::fs::OpenOptions::new()
             .create(true)
             .write(true)
             .append(append)
             .truncate(!append)
             .open(metrics_path)?;
-        Ok(Console { bar: None, metrics: Some(BufWriter::new(file)), quiet })
+        Ok(Console {
+            bar: None,
+            metrics: Some(BufWriter::new(file)),
+            path: metrics_path.into(),
+            quiet,
+        })
     }
 
     fn finish_bar(&mut self) {
@@ -70,6 +79,10 @@ impl Observer for Console {
         }
     }
 
+    fn metrics_file(&self) -> Option<&Path> {
+        self.metrics.is_some().then_some(self.path.as_path())
+    }
+
     fn message(&mut self, text: &str) {
         // A bar draws nothing when stderr is not a terminal, and prints nothing either.
         match &self.bar {
@@ -82,5 +95,53 @@ impl Observer for Console {
 impl Drop for Console {
     fn drop(&mut self) {
         self.finish_bar();
+    }
+}
+
+/// Cuts a metrics file back to its last complete line: a run killed mid-write leaves half a
+/// JSON record, which a resumed run must not append after.
+fn drop_partial_line(path: &Path) -> std::io::Result<()> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e),
+    };
+    let keep = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    if keep < bytes.len() {
+        std::fs::OpenOptions::new().write(true).open(path)?.set_len(keep as u64)?;
+    }
+    Ok(())
+}
+
+/// Cuts a metrics file back to `len` bytes (where a checkpoint was taken), if it is longer.
+pub fn truncate_metrics(path: &Path, len: u64) -> std::io::Result<()> {
+    let f = std::fs::OpenOptions::new().write(true).open(path)?;
+    if f.metadata()?.len() > len {
+        f.set_len(len)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::train::Observer;
+
+    #[test]
+    fn a_resumed_console_drops_a_cut_line_and_a_checkpoint_cuts_what_came_after() {
+        let dir = std::env::temp_dir().join(format!("emo-console-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("m.jsonl");
+        std::fs::write(&path, "{\"a\":1}\n{\"a\":2}\n{\"a\":").unwrap();
+        let mut c = Console::new(&path, true, true).unwrap();
+        c.record(&serde_json::json!({"a": 3}));
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text, "{\"a\":1}\n{\"a\":2}\n{\"a\":3}\n");
+        assert_eq!(c.metrics_file(), Some(path.as_path()));
+        // Back to where a checkpoint had the file: appends go on from there.
+        truncate_metrics(&path, 8).unwrap();
+        c.record(&serde_json::json!({"a": 4}));
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "{\"a\":1}\n{\"a\":4}\n");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -329,6 +329,9 @@ fn a_killed_policy_run_resumes_to_the_same_agent() {
     );
     let curve = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
     assert_eq!(curve("killed.curve.csv"), curve("ref.curve.csv"));
+    // The metrics log too: what the killed run logged after its checkpoint was cut off, not
+    // logged twice.
+    assert_eq!(curve("killed.metrics.jsonl"), curve("ref.metrics.jsonl"));
 }
 
 #[test]

@@ -69,6 +69,8 @@ struct Meta {
     generation: u64,
     tensors: String,
     tensors_sha256: String,
+    /// The length of the run's metrics file when this was saved.
+    metrics_len: Option<u64>,
     saved: serde_json::Value,
 }
 
@@ -83,6 +85,7 @@ pub struct Checkpointer {
     dataset_sha256: String,
     generation: u64,
     previous: Option<PathBuf>,
+    metrics: Option<PathBuf>,
 }
 
 /// A loaded checkpoint.
@@ -143,6 +146,7 @@ impl Checkpointer {
             dataset_sha256: dataset_sha256.into(),
             generation: 0,
             previous: None,
+            metrics: None,
         }
     }
 
@@ -198,6 +202,11 @@ impl Checkpointer {
             generation: self.generation,
             tensors: file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
             tensors_sha256: crate::dataset::sha256_hex(&bytes),
+            metrics_len: self
+                .metrics
+                .as_ref()
+                .and_then(|p| std::fs::metadata(p).ok())
+                .map(|m| m.len()),
             saved: serde_json::to_value(saved)
                 .map_err(|e| TrainError::Checkpoint(e.to_string()))?,
         };
@@ -270,9 +279,22 @@ impl Checkpointer {
             )));
         }
         let tensors = candle_core::safetensors::load_buffer(&bytes, dev)?;
+        // What the killed run logged after this checkpoint is logged again by the resumed one.
+        if let (Some(path), Some(len)) = (&self.metrics, meta.metrics_len) {
+            crate::observer::truncate_metrics(path, len)
+                .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
+        }
         self.generation = meta.generation;
         self.previous = Some(file);
         Ok(Some((saved, tensors)))
+    }
+
+    /// Notes the run's metrics file (an observer's [`Observer::metrics_file`]): each checkpoint
+    /// records its length, and a resume cuts it back to that.
+    ///
+    /// [`Observer::metrics_file`]: super::train::Observer::metrics_file
+    pub fn track_metrics(&mut self, path: Option<&Path>) {
+        self.metrics = path.map(Path::to_path_buf);
     }
 
     /// The config identity this checkpointer was made with (what a resume must match).

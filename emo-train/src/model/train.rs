@@ -32,6 +32,11 @@ pub trait Observer {
     fn record(&mut self, _record: &serde_json::Value) {}
     /// A line for the user.
     fn message(&mut self, _text: &str) {}
+    /// The metrics file the records go to, if any: checkpoints note its length, so that a
+    /// resumed run cuts off what the killed run logged after its last checkpoint.
+    fn metrics_file(&self) -> Option<&std::path::Path> {
+        None
+    }
 }
 
 /// An observer that ignores everything.
