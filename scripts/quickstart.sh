@@ -11,7 +11,7 @@ out=runs/quickstart
 data=$out/halfcheetah-random-50k.hdf5
 
 ./scripts/setup-mujoco.sh
-cargo build --release -p emo-train --features mujoco
+cargo build --release -p emo-train
 bin=target/release/emo-train
 mkdir -p "$out"
 [ -f "$data" ] || "$bin" collect --env HalfCheetah-v4 --kind random --size 50000 --out "$data"

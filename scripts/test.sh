@@ -23,16 +23,18 @@ if [ "${#missing[@]}" -gt 0 ]; then
     exit 2
 fi
 
-echo "== unit, integration and doc tests (all crates, all targets)"
-cargo test --workspace --all-targets
-cargo test --workspace --doc
-
 echo "== MuJoCo 3.17.0 and the Gymnasium task files into third_party/mujoco (fast when done)"
 ./scripts/setup-mujoco.sh
 
+echo "== unit, integration and doc tests (all crates, all targets; emo-train has MuJoCo on)"
+cargo test --workspace --all-targets
+cargo test --workspace --doc
+
 echo "== emo-env on MuJoCo: Gymnasium v4 parity, the tasks' tests"
 cargo test -p emo-env --features mujoco
-cargo test -p emo-train --features mujoco --test eval --test calibrate --test pipeline_mujoco
+
+echo "== emo-train without MuJoCo (--no-default-features) still builds"
+cargo check -p emo-train --no-default-features --all-targets
 
 echo "== C ABI: C11/C++17 tests against include/emo.h, ASan + UBSan, valgrind, MuJoCo plugins"
 ./tests/c/run.sh
@@ -51,7 +53,8 @@ fi
 echo "== lints"
 cargo fmt --all --check
 cargo clippy --workspace --all-targets -- -D warnings
-cargo clippy -p emo-env -p emo-train --all-targets --features emo-env/mujoco,emo-train/mujoco -- -D warnings
+cargo clippy -p emo-env --all-targets --features mujoco -- -D warnings
+cargo clippy -p emo-train --all-targets --no-default-features -- -D warnings
 cargo clippy --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary -- -D warnings
 
 echo "== all tests passed"

@@ -122,3 +122,27 @@ fn a_policy_runs_in_mujoco_with_the_d4rl_score() {
     let scores: Vec<f64> = r.returns.iter().map(|x| 100.0 * (x - lo) / (hi - lo)).collect();
     assert!((r.score_mean.unwrap() - (scores[0] + scores[1]) / 2.0).abs() < 1e-9);
 }
+
+/// The build a user gets (`cargo build`, `cargo install`: default features) runs the MuJoCo
+/// tasks: one binary, one behaviour, whichever command built it. Not gated on the feature, so a
+/// default build without MuJoCo fails here.
+#[test]
+fn the_default_build_runs_the_mujoco_tasks() {
+    let dir = std::env::temp_dir().join(format!("emo-eval-default-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let agent = dir.join("cheetah.emo");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["random-model", "--out"])
+        .arg(&agent)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["eval", "--env", "HalfCheetah-v4", "--episodes", "1", "--agent"])
+        .arg(&agent)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "HalfCheetah-v4 in the default build: {text}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,4 +1,4 @@
-//! The SAC issue's commands on MuJoCo's HalfCheetah-v4 (built with `--features mujoco`, after
+//! The SAC issue's commands on MuJoCo's HalfCheetah-v4 (MuJoCo is on in emo-train's default build, after
 //! `scripts/setup-mujoco.sh`): a collected dataset's `infos/qpos`, `infos/qvel` replay in the
 //! simulator to the recorded steps; the pipeline, on it, trains a model and a policy in the
 //! halfcheetah pessimistic MDP (known reward, the task's termination), evaluates `agent.emo`

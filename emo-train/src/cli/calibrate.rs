@@ -14,7 +14,7 @@ pub struct CalibrateArgs {
     /// The .emo model.
     #[arg(long)]
     model: PathBuf,
-    /// HalfCheetah-v4, Hopper-v4, Walker2d-v4 (built with --features mujoco).
+    /// HalfCheetah-v4, Hopper-v4, Walker2d-v4.
     #[arg(long)]
     env: String,
     /// A dataset with infos/qpos and infos/qvel.

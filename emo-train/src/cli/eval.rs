@@ -13,7 +13,7 @@ pub struct EvalArgs {
     /// The .emo file with a policy.
     #[arg(long)]
     agent: PathBuf,
-    /// HalfCheetah-v4, Hopper-v4, Walker2d-v4 (built with --features mujoco), Pendulum-v1.
+    /// HalfCheetah-v4, Hopper-v4, Walker2d-v4, Pendulum-v1.
     #[arg(long)]
     env: String,
     /// Episodes.

@@ -62,7 +62,7 @@ impl Kind {
 /// SAC config file and the run flags).
 #[derive(Debug, Clone, PartialEq, clap::Args)]
 pub struct CollectSpec {
-    /// HalfCheetah-v4, Hopper-v4, Walker2d-v4 (built with --features mujoco), Pendulum-v1.
+    /// HalfCheetah-v4, Hopper-v4, Walker2d-v4, Pendulum-v1.
     #[arg(long)]
     pub env: String,
     /// random, medium, medium-replay, expert, medium-expert.
