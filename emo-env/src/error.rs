@@ -30,6 +30,12 @@ pub enum EnvError {
     /// MuJoCo refused to load the model file.
     #[error("MuJoCo could not load {path}: {message}")]
     Load { path: String, message: String },
+    /// MuJoCo raised a fatal error in a simulation call (its default handler would have ended
+    /// the process).
+    #[error(
+        "MuJoCo failed in {call}: {message} (the episode is over: reset before stepping again)"
+    )]
+    Simulation { call: &'static str, message: String },
     /// The libmujoco found at run time is not the one the crate was built against.
     #[error("libmujoco is version {found}, emo-env was built for {expected}")]
     Version { expected: i32, found: i32 },

@@ -157,3 +157,32 @@ fn bad_model_files_are_errors() {
     ));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A fatal MuJoCo error (here: a model whose arena is too small for a step's stack) is an
+/// `EnvError`, and the process goes on: MuJoCo's default handler would call `exit()`, ending
+/// this test binary and any training run. The env can be reset and used again afterwards.
+#[test]
+fn a_fatal_mujoco_error_is_an_error_value_not_an_exit() {
+    let xml =
+        std::fs::read_to_string(emo_env::mujoco::assets_dir().join("half_cheetah.xml")).unwrap();
+    let tiny = xml.replacen("<compiler", "<size memory=\"6K\"/>\n  <compiler", 1);
+    assert_ne!(tiny, xml, "the size element went in");
+    let path = std::env::temp_dir().join(format!("emo-tiny-arena-{}.xml", std::process::id()));
+    std::fs::write(&path, &tiny).unwrap();
+    let result = MujocoEnv::from_xml(Task::HalfCheetah, &path).and_then(|mut env| {
+        env.reset(Some(0))?;
+        for _ in 0..10 {
+            env.step(&[1.0; 6])?;
+        }
+        Ok(())
+    });
+    let e = result.expect_err("a 6 KB arena cannot hold a half_cheetah step");
+    eprintln!("the error: {e}");
+    assert!(matches!(e, EnvError::Simulation { .. } | EnvError::Load { .. }), "a typed error: {e}");
+    assert!(e.to_string().to_lowercase().contains("mem") || e.to_string().contains("stack"), "{e}");
+    std::fs::remove_file(&path).unwrap();
+    // MuJoCo still works in this process.
+    let mut env = make("HalfCheetah-v4").unwrap();
+    env.reset(Some(1)).unwrap();
+    env.step(&[0.0; 6]).unwrap();
+}

@@ -114,14 +114,15 @@ impl MujocoEnv {
     }
 
     /// Gymnasium's `reset`: `mj_resetData`, then (in `set_state`) qpos and qvel, `mj_forward`.
-    fn start_at(&mut self, qpos: &[f64], qvel: &[f64]) -> Vec<f64> {
-        self.sim.reset_data();
+    fn start_at(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        self.running = false;
+        self.sim.reset_data()?;
         self.sim.qpos_mut().copy_from_slice(qpos);
         self.sim.qvel_mut().copy_from_slice(qvel);
-        self.sim.forward();
+        self.sim.forward()?;
         self.elapsed = 0;
         self.running = true;
-        self.observe()
+        Ok(self.observe())
     }
 }
 
@@ -167,7 +168,7 @@ impl Env for MujocoEnv {
                 self.init_qvel.iter().map(|v| v + rng.random_range(-s..s)).collect(),
             ),
         };
-        Ok(self.start_at(&qpos, &qvel))
+        self.start_at(&qpos, &qvel)
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
@@ -180,7 +181,9 @@ impl Env for MujocoEnv {
         // Unclipped, as Gymnasium passes it: MuJoCo clamps ctrl to ctrlrange itself, while the
         // control cost below sees the action as given.
         self.sim.ctrl_mut().copy_from_slice(action);
-        self.sim.step(self.task.frame_skip());
+        // A fatal MuJoCo error ends the episode: the data is only usable again after a reset.
+        self.running = false;
+        self.sim.step(self.task.frame_skip())?;
         let x_velocity = (self.sim.qpos()[0] - x_before) / self.dt;
         self.last_x_velocity = x_velocity;
         let ctrl_cost = self.task.ctrl_cost_weight() * action.iter().map(|a| a * a).sum::<f64>();
@@ -207,6 +210,6 @@ impl Env for MujocoEnv {
         let name = self.task.name();
         check_state(name, "qpos", self.sim.nq(), qpos)?;
         check_state(name, "qvel", self.sim.nv(), qvel)?;
-        Ok(self.start_at(qpos, qvel))
+        self.start_at(qpos, qvel)
     }
 }

@@ -63,7 +63,7 @@ impl Sim {
             return Err(load_error(text.to_string_lossy().into_owned()));
         };
         // SAFETY: model is a valid model just returned by mj_loadXML.
-        let data = unsafe { ffi::mj_makeData(model.as_ptr()) };
+        let data = unsafe { ffi::emo_mj_make_data(model.as_ptr()) };
         let Some(data) = NonNull::new(data) else {
             // SAFETY: model is valid and owned here; nothing else refers to it.
             unsafe { ffi::mj_deleteModel(model.as_ptr()) };
@@ -120,28 +120,41 @@ impl Sim {
     }
 
     /// `mj_resetData`: every data field back to the model's defaults (qpos0, zero velocity,
-    /// zero warm start, time 0).
-    pub fn reset_data(&mut self) {
+    /// zero warm start, time 0). Also what makes the data usable again after a fatal error.
+    pub fn reset_data(&mut self) -> Result<(), EnvError> {
         // SAFETY: model and data are valid, belong together, and &mut self excludes other use.
-        unsafe { ffi::mj_resetData(self.model.as_ptr(), self.data.as_ptr()) }
+        let failed = unsafe { ffi::emo_mj_reset(self.model.as_ptr(), self.data.as_ptr()) };
+        self.check(failed, "mj_resetData")
     }
 
     /// `mj_forward`: recompute everything derived from the state without advancing time.
-    pub fn forward(&mut self) {
+    pub fn forward(&mut self) -> Result<(), EnvError> {
         // SAFETY: as for reset_data.
-        unsafe { ffi::mj_forward(self.model.as_ptr(), self.data.as_ptr()) }
+        let failed = unsafe { ffi::emo_mj_forward(self.model.as_ptr(), self.data.as_ptr()) };
+        self.check(failed, "mj_forward")
     }
 
     /// Gymnasium's `_step_mujoco_simulation`: `n` calls of `mj_step` with the ctrl already set,
     /// then `mj_rnePostConstraint` (the contact and constraint forces that `cfrc_ext` reads;
-    /// these tasks' observations do not use them, but the simulator state then matches).
-    pub fn step(&mut self, n: usize) {
-        for _ in 0..n {
-            // SAFETY: as for reset_data.
-            unsafe { ffi::mj_step(self.model.as_ptr(), self.data.as_ptr()) }
-        }
+    /// these tasks' observations do not use them, but the simulator state then matches). A
+    /// fatal MuJoCo error is an `EnvError::Simulation`, not the end of the process; the data
+    /// must then be reset before the next step.
+    pub fn step(&mut self, n: usize) -> Result<(), EnvError> {
+        let n = i32::try_from(n).unwrap_or(i32::MAX);
         // SAFETY: as for reset_data.
-        unsafe { ffi::mj_rnePostConstraint(self.model.as_ptr(), self.data.as_ptr()) }
+        let failed = unsafe { ffi::emo_mj_step(self.model.as_ptr(), self.data.as_ptr(), n) };
+        self.check(failed, "mj_step")
+    }
+
+    /// The error of a guarded call that failed.
+    fn check(&self, failed: i32, call: &'static str) -> Result<(), EnvError> {
+        if failed == 0 {
+            return Ok(());
+        }
+        // SAFETY: the shim's thread-local buffer, NUL-terminated by snprintf, written by the
+        // failed call on this thread.
+        let text = unsafe { CStr::from_ptr(ffi::emo_mj_last_error()) };
+        Err(EnvError::Simulation { call, message: text.to_string_lossy().into_owned() })
     }
 }
 
