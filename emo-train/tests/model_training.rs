@@ -224,7 +224,10 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
     assert!(!dir.join("ref.checkpoint.json").exists(), "a finished run removes its checkpoint");
 
     // Kill (SIGKILL) once a checkpoint of the phase shows, then resume.
-    for (name, marker) in [("warm", "\"WarmUp\""), ("reg", "\"step\":90")] {
+    for (name, marker, resumed) in [
+        ("warm", "\"WarmUp\"", "resumed the warm-up after epoch"),
+        ("reg", "\"step\":90", "resumed the regularisation at step 90"),
+    ] {
         let out = dir.join(format!("{name}.emo"));
         let ckpt = dir.join(format!("{name}.checkpoint.json"));
         let mut child = model_command(&cfg, &out, false).spawn().unwrap();
@@ -243,10 +246,13 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
         child.kill().unwrap();
         child.wait().unwrap();
         assert!(!out.exists(), "{name}: killed before the model was written");
-        assert!(
-            model_command(&cfg, &out, true).status().unwrap().success(),
-            "{name}: resume failed"
-        );
+        let resume =
+            model_command(&cfg, &out, true).stderr(std::process::Stdio::piped()).output().unwrap();
+        let text = String::from_utf8_lossy(&resume.stderr);
+        assert!(resume.status.success(), "{name}: resume failed: {text}");
+        // It resumed, and from the checkpoint it was killed after (a run that ignored the
+        // checkpoint and started over would give the same bytes too).
+        assert!(text.contains(resumed), "{name}: {text}");
         assert_eq!(std::fs::read(&out).unwrap(), want, "{name}: the resumed run's model differs");
     }
     // A checkpoint of another config is refused, not resumed.

@@ -376,7 +376,8 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
         "\"episode\":10",
         &out,
     );
-    run(&mut collect(&out, true));
+    let text = run(&mut collect(&out, true));
+    assert!(text.contains("resumed at step 2000 (episode 10)"), "it resumed, and there: {text}");
     let (a, b) = (
         Dataset::load(&reference, &LoadOptions::default()).unwrap(),
         Dataset::load(&out, &LoadOptions::default()).unwrap(),
@@ -412,7 +413,7 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
     for f in ["ensemble/member-2.emo", "ensemble/member-2.json", "agent.emo", "agent.policy.json"] {
         std::fs::remove_file(out.join(f)).unwrap();
     }
-    let text = run(&mut pipeline(&["--resume", "--seed", "3"]));
+    let text = run(&mut pipeline(&["--resume"]));
     assert!(
         text.contains("member 0: kept")
             && text.contains("member 1: kept")

@@ -245,13 +245,16 @@ impl Checkpointer {
         };
         if meta.dataset_sha256 != self.dataset_sha256 {
             return Err(refuse(format!(
-                "dataset {} there, {} now",
+                "another dataset: {} there, {} now",
                 short(&meta.dataset_sha256),
                 short(&self.dataset_sha256)
             )));
         }
         if meta.config != self.config {
-            return Err(refuse(first_difference(&meta.config, &self.config)));
+            return Err(refuse(format!(
+                "another config: {}",
+                first_difference(&meta.config, &self.config)
+            )));
         }
         let saved: S = serde_json::from_value(meta.saved)
             .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
@@ -395,7 +398,7 @@ mod tests {
         assert!(e.contains("line 2") && e.contains("seed = 1") && e.contains("seed = 2"), "{e}");
         let mut c = Checkpointer::new(&dir.join("run.emo"), "identity\nseed = 1\n", "abd");
         let e = c.load_tensors::<u32>(&Device::Cpu).unwrap_err().to_string();
-        assert!(e.contains("dataset abc there, abd now"), "{e}");
+        assert!(e.contains("another dataset: abc there, abd now"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
