@@ -36,6 +36,9 @@ cargo test -p emo-env --features mujoco
 echo "== emo-train without MuJoCo (--no-default-features) still builds"
 cargo check -p emo-train --no-default-features --all-targets
 
+echo "== pipeline killed with SIGKILL at 10 moments and resumed: the same bytes 10 of 10"
+./scripts/kill-resume.sh 10
+
 echo "== C ABI: C11/C++17 tests against include/emo.h, ASan + UBSan, valgrind, MuJoCo plugins"
 ./tests/c/run.sh
 

@@ -374,7 +374,7 @@ fn collect_with_sac(
         toml::to_string(&cfg.sac).unwrap_or_default()
     );
     let mut checkpoint = Checkpointer::new(&args.out, &identity, "");
-    checkpoint.track_metrics(console.metrics_file());
+    checkpoint.track_metrics(console.metrics_file(), resume);
     if resume {
         if let Some((saved, tensors)) = checkpoint.load_tensors::<Progress>(&dev)? {
             sac.restore(&tensors, saved.sac_steps, saved.sac_updates)?;

@@ -232,7 +232,15 @@ impl Checkpointer {
         let path = self.meta_path();
         let text = match std::fs::read(&path) {
             Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                // No checkpoint: the stage starts over, so what its killed attempt logged goes.
+                let mark = std::fs::read_to_string(self.start_mark_path()).ok();
+                if let (Some(path), Some(len)) = (&self.metrics, mark.and_then(|m| m.parse().ok())) {
+                    crate::observer::truncate_metrics(path, len)
+                        .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
+                }
+                return Ok(None);
+            }
             Err(e) => return Err(TrainError::Checkpoint(format!("{}: {e}", path.display()))),
         };
         let meta: Meta = serde_json::from_slice(&text)
@@ -292,12 +300,27 @@ impl Checkpointer {
         Ok(Some((saved, tensors)))
     }
 
-    /// Notes the run's metrics file (an observer's [`Observer::metrics_file`]): each checkpoint
-    /// records its length, and a resume cuts it back to that.
+    /// Notes the run's metrics file (an observer's [`Observer::metrics_file`]), at the start of
+    /// the stage: each checkpoint records its length, and a resume cuts it back to that. The
+    /// length at the start of the stage is kept too (`NAME.checkpoint.start`, unless a resumed
+    /// stage already has one), for a stage killed before its first checkpoint: resumed, it
+    /// starts over, and cuts the log back to where the stage began.
     ///
     /// [`Observer::metrics_file`]: super::train::Observer::metrics_file
-    pub fn track_metrics(&mut self, path: Option<&Path>) {
+    pub fn track_metrics(&mut self, path: Option<&Path>, resume: bool) {
         self.metrics = path.map(Path::to_path_buf);
+        let Some(len) = self.metrics.as_ref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len())
+        else {
+            return;
+        };
+        if !(resume && self.start_mark_path().exists()) {
+            // A lost mark only means a resumed log may repeat lines; not worth failing a run.
+            let _ = write_atomic(&self.start_mark_path(), len.to_string().as_bytes());
+        }
+    }
+
+    fn start_mark_path(&self) -> PathBuf {
+        self.base.with_extension("checkpoint.start")
     }
 
     /// The config identity this checkpointer was made with (what a resume must match).
@@ -308,6 +331,7 @@ impl Checkpointer {
     /// Removes the checkpoint files once the run is complete.
     pub fn remove(&mut self) {
         let _ = std::fs::remove_file(self.meta_path());
+        let _ = std::fs::remove_file(self.start_mark_path());
         let _ = std::fs::remove_file(self.warm_up_model_path());
         if let Some(old) = self.previous.take() {
             let _ = std::fs::remove_file(old);

@@ -66,7 +66,7 @@ pub fn learn_informed(
     let warm_sha = crate::dataset::sha256_hex(warm_up_model);
     let identity = checkpoint_identity(Some(Method::EmoInformed), env_name, cfg, &warm_sha, rules);
     let mut ckpt = Checkpointer::new(&files.agent, &identity, &ds.sha256);
-    ckpt.track_metrics(observer.metrics_file());
+    ckpt.track_metrics(observer.metrics_file(), resume);
     if resume {
         if let Some(tensors) = checkpoint::restore(&mut ckpt, &mut learner)? {
             let list = |p: &str| {

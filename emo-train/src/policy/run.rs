@@ -221,7 +221,7 @@ pub fn learn_policy(
     check_shapes(run.dataset, run.mdp, env.as_ref())?;
     let mut learner = new_learner(run.dataset, env.as_ref(), cfg)?;
     let mut ckpt = Checkpointer::new(&run.files.agent, &run.identity(), &run.dataset.sha256);
-    ckpt.track_metrics(observer.metrics_file());
+    ckpt.track_metrics(observer.metrics_file(), run.resume);
     if run.resume && checkpoint::restore(&mut ckpt, &mut learner)?.is_some() {
         observer.message(&format!("resumed policy learning after epoch {}", learner.state.epoch));
     }

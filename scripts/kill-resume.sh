@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# Kills `emo-train pipeline` with SIGKILL at N random moments (default 10: in the model stage,
+# in the policy stage, during checkpoint writes, which this config makes frequent) and resumes
+# each killed run with --resume. Every resumed run must end with the same bytes as a run never
+# killed: the model, the warm-up model, the agent, the learning curve, the metrics log.
+#   scripts/kill-resume.sh [N] [SEED]      (scripts/test.sh runs it with the defaults)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+n=${1:-10}
+seed=${2:-1}
+bin=${EMO_TRAIN:-target/debug/emo-train}
+[ -x "$bin" ] || cargo build -q -p emo-train
+work=target/kill-resume
+rm -rf "$work"
+mkdir -p "$work"
+export RAYON_NUM_THREADS=1
+cat > "$work/c.toml" <<'TOML'
+[warm_up]
+max_epochs = 6
+patience = 100
+[regularise]
+iterations = 120
+rollout_starts = 200
+refresh_every = 10
+log_every = 10
+[sac]
+hidden = [32, 32]
+batch_size = 64
+[policy]
+epochs = 8
+steps_per_epoch = 60
+rollout_every = 60
+rollout_starts = 200
+eval_episodes = 1
+score_last = 2
+checkpoint_every = 1
+[diagnostics]
+samples = 100
+TOML
+data="$work/pendulum-random.hdf5"
+"$bin" collect --quiet --env Pendulum-v1 --kind random --size 2000 --seed 3 --out "$data" >/dev/null
+pipeline() { "$bin" pipeline --quiet --env Pendulum-v1 --dataset "$data" --config "$work/c.toml" --out "$1" "${@:2}"; }
+outputs=(model.emo model.warm-up.emo agent.emo agent.curve.csv metrics.jsonl)
+digest() { (cd "$1" && sha256sum "${outputs[@]}"); }
+
+pipeline "$work/reference" >/dev/null 2>&1
+want=$(digest "$work/reference")
+
+# Moments: a random checkpoint of the run (a warm-up epoch or a regularisation step of the model
+# stage for odd runs, a policy epoch for even runs) is waited for, then a random 0-80 ms more;
+# every third run is killed instead at the first checkpoint file write after that point.
+RANDOM=$seed
+same=0
+for i in $(seq 1 "$n"); do
+    out="$work/killed-$i"
+    if [ $((i % 2)) -eq 1 ]; then
+        file="$out/model.checkpoint.json"
+        if [ $((RANDOM % 2)) -eq 0 ]; then
+            marker="\"epochs\":$((1 + RANDOM % 5)),"
+        else
+            marker="\"step\":$((10 * (1 + RANDOM % 11))),"
+        fi
+    else
+        file="$out/agent.checkpoint.json"
+        marker="\"epoch\":$((1 + RANDOM % 7)),"
+    fi
+    jitter=$((RANDOM % 80))
+    # The binary itself in the background (not a function: $! must be the process killed).
+    "$bin" pipeline --quiet --env Pendulum-v1 --dataset "$data" --config "$work/c.toml" \
+        --out "$out" >/dev/null 2>&1 &
+    pid=$!
+    until grep -qF "$marker" "$file" 2>/dev/null || ! kill -0 "$pid" 2>/dev/null; do sleep 0.002; done
+    sleep "0.$(printf '%03d' "$jitter")"
+    how="${jitter} ms after the checkpoint ${marker%,}"
+    if [ $((i % 3)) -eq 0 ]; then
+        until compgen -G "$out/.*checkpoint*.tmp-*" >/dev/null || ! kill -0 "$pid" 2>/dev/null; do :; done
+        how="during the first checkpoint write after ${marker%,}"
+    fi
+    if ! kill -9 "$pid" 2>/dev/null; then
+        wait "$pid" || true
+        echo "run $i: finished before the kill (marker $marker never seen?)"
+        exit 1
+    fi
+    wait "$pid" 2>/dev/null || true
+    stage=model; [ -f "$out/model.emo" ] && stage=policy
+    pipeline "$out" --resume >/dev/null 2>"$out.resume.log" \
+        || { echo "run $i: resume failed"; cat "$out.resume.log"; exit 1; }
+    resumed=$(grep -o 'resumed [a-z -]*\(at\|after\) [a-z]* [0-9]*' "$out.resume.log" | head -1 || true)
+    note="killed $how, in the $stage stage; ${resumed:-started the stage over}"
+    if [ "$(digest "$out")" = "$want" ]; then
+        same=$((same + 1))
+        echo "run $i: $note: identical"
+    else
+        echo "run $i: $note: DIFFERENT"
+        diff <(echo "$want") <(digest "$out") || true
+    fi
+done
+echo "$same of $n killed and resumed runs end with the uninterrupted run's bytes"
+[ "$same" -eq "$n" ]
