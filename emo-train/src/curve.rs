@@ -139,21 +139,49 @@ pub fn plot_curves(
     std::fs::rename(&tmp, path).map_err(|e| err(&e))
 }
 
-/// `emo-train curves`: the learning curves of pipeline runs (their `report.json` files), one
-/// line each, named by the report's folder, into one PNG.
+/// The summary JSON of the OfflineRL-Kit MOPO runner (the reference this project measures its
+/// `mopo` against): the D4RL score (x 100) after each epoch of `step_per_epoch` updates.
+#[derive(Debug, Deserialize)]
+struct KitSummary {
+    per_epoch_normalized_score_x100: Vec<f64>,
+    step_per_epoch: usize,
+}
+
+/// `emo-train curves`: learning curves side by side in one PNG, one line per file: a pipeline
+/// run's `report.json` (named by its folder), or an OfflineRL-Kit MOPO runner's summary JSON
+/// (named by its file), so that the reference and this project's runs share one figure.
 pub fn plot_runs(reports: &[std::path::PathBuf], out: &Path) -> Result<(), CurveError> {
     let mut curves = Vec::new();
     for path in reports {
         let bad = |reason: String| CurveError::Plot { path: path.display().to_string(), reason };
         let text = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
-        let report: crate::pipeline::PipelineReport = serde_json::from_slice(&text)
-            .map_err(|e| bad(format!("not a pipeline report.json: {e}")))?;
-        let name = path
-            .parent()
-            .and_then(|p| p.file_name())
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| path.display().to_string());
-        curves.push((name, report.policy.curve));
+        let name = |p: Option<&Path>| {
+            p.and_then(|p| p.file_name())
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| path.display().to_string())
+        };
+        let points = match serde_json::from_slice::<crate::pipeline::PipelineReport>(&text) {
+            Ok(report) => {
+                curves.push((name(path.parent()), report.policy.curve));
+                continue;
+            }
+            Err(e) => serde_json::from_slice::<KitSummary>(&text).map_err(|_| {
+                bad(format!("neither a pipeline report.json ({e}) nor an OfflineRL-Kit summary"))
+            })?,
+        };
+        let curve = points
+            .per_epoch_normalized_score_x100
+            .iter()
+            .enumerate()
+            .map(|(k, &score)| EvalPoint {
+                step: (k + 1) * points.step_per_epoch,
+                return_mean: f64::NAN,
+                return_std: f64::NAN,
+                score: Some(score),
+            })
+            .collect();
+        curves
+            .push((format!("OfflineRL-Kit {}", name(Some(path)).trim_end_matches(".json")), curve));
     }
     let label = if curves.iter().flat_map(|(_, p)| p).any(|p| p.score.is_some()) {
         "D4RL normalised score"

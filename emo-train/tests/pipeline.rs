@@ -212,6 +212,17 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
         ["emo", "nll", "mopo"].iter().map(|m| d.join(m).join("report.json")).collect();
     run(emo_train().arg("curves").args(&reports).arg("--out").arg(&png));
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    // The OfflineRL-Kit MOPO runner's summary goes in the same figure (the fields its JSON
+    // has: a score after each epoch).
+    let kit = d.join("halfcheetah-medium_seed1.json");
+    std::fs::write(
+        &kit,
+        r#"{"complete": true, "step_per_epoch": 150, "per_epoch_normalized_score_x100": [1.5, 2.5, 3.0, 2.0]}"#,
+    )
+    .unwrap();
+    std::fs::remove_file(&png).unwrap();
+    run(emo_train().arg("curves").args(&reports).arg(&kit).arg("--out").arg(&png));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
     let out = emo_train()
         .arg("curves")
         .arg(d.join("emo/config.toml"))

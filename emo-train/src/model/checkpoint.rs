@@ -235,7 +235,8 @@ impl Checkpointer {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 // No checkpoint: the stage starts over, so what its killed attempt logged goes.
                 let mark = std::fs::read_to_string(self.start_mark_path()).ok();
-                if let (Some(path), Some(len)) = (&self.metrics, mark.and_then(|m| m.parse().ok())) {
+                if let (Some(path), Some(len)) = (&self.metrics, mark.and_then(|m| m.parse().ok()))
+                {
                     crate::observer::truncate_metrics(path, len)
                         .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
                 }
@@ -309,7 +310,8 @@ impl Checkpointer {
     /// [`Observer::metrics_file`]: super::train::Observer::metrics_file
     pub fn track_metrics(&mut self, path: Option<&Path>, resume: bool) {
         self.metrics = path.map(Path::to_path_buf);
-        let Some(len) = self.metrics.as_ref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len())
+        let Some(len) =
+            self.metrics.as_ref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len())
         else {
             return;
         };
