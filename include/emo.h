@@ -17,6 +17,12 @@
 // host can refuse a library it was not built against (compare with `emo_abi_version()`).
 #define EMO_ABI_VERSION 1
 
+// The length in bytes of the largest valid `.emo` file: both networks at every size limit of
+// this library, every optional part present, the provenance strings at their limit
+// (`emo_core::limits::MAX_FILE_LEN`). `emo_model_load_file` refuses a longer file with
+// `EMO_STATUS_TOO_LARGE` without reading it, and `emo_model_load` a longer buffer.
+#define EMO_MAX_FILE_LEN 16098819
+
 // What a call of the C ABI returns. `EMO_STATUS_OK` is 0; every other value is a failure, and
 // then no out-parameter was written.
 enum emo_status
@@ -32,7 +38,8 @@ enum emo_status
   EMO_STATUS_ARG_LENGTH = 2,
   // An input (obs or act) holds a NaN or an infinity.
   EMO_STATUS_NON_FINITE_INPUT = 3,
-  // The network's output overflowed for this input: far outside the training data.
+  // An answer (the network's output, or the next observation, reward or penalised reward
+  // computed from it) overflowed for this finite input: far outside the training data.
   EMO_STATUS_NON_FINITE_OUTPUT = 4,
   // `emo_model_act` on a file that holds no policy.
   EMO_STATUS_NO_POLICY = 5,
@@ -50,7 +57,8 @@ enum emo_status
   EMO_STATUS_MALFORMED = 11,
   // The file decodes but its parts do not fit together, or hold a NaN or a forbidden value.
   EMO_STATUS_INVALID_MODEL = 12,
-  // A dimension of the file exceeds what this library's fixed buffers hold.
+  // A dimension of the file exceeds what this library's fixed buffers hold, or the file is
+  // longer than `EMO_MAX_FILE_LEN`.
   EMO_STATUS_TOO_LARGE = 13,
   // A bug in emo: a panic was caught at the C boundary. Please report it.
   EMO_STATUS_INTERNAL = 14,
@@ -122,7 +130,9 @@ emo_status emo_model_load(const uint8_t *bytes, size_t len, emo_model **out);
 // Loads a `.emo` file from the NUL-terminated `path` and writes a new handle to `*out`.
 //
 // On failure `*out` is left unchanged: `EMO_STATUS_IO` when the file cannot be read (the
-// detail, `emo_last_error`, says why), the codes of `emo_model_load` when it is not a model.
+// detail, `emo_last_error`, says why), `EMO_STATUS_TOO_LARGE` when it is longer than
+// `EMO_MAX_FILE_LEN` (checked before reading, and the read stops there if the file grows or is
+// a device that never ends), the codes of `emo_model_load` when it is not a model.
 //
 // # Safety
 //
@@ -172,7 +182,7 @@ emo_status emo_model_predict(const emo_model *model,
 //
 // Every input of every row is checked before the first row is written, so a NaN in row 9 fails
 // the call with nothing written. The one failure that can stop a batch part-way is
-// `EMO_STATUS_NON_FINITE_OUTPUT` (the network overflowing on a finite input): then the rows
+// `EMO_STATUS_NON_FINITE_OUTPUT` (an answer overflowing on a finite input): then the rows
 // before the failing one are written and the rest untouched; `emo_last_error` names the row.
 //
 // # Safety

@@ -31,6 +31,10 @@ pub enum Part {
     PolicyHead,
     /// The action bounds of the policy.
     ActionBounds,
+    /// The provenance strings.
+    Provenance,
+    /// The file as a whole (its length).
+    File,
 }
 
 impl fmt::Display for Part {
@@ -47,6 +51,8 @@ impl fmt::Display for Part {
             Part::PolicyTrunk(n) => write!(f, "policy trunk layer {n}"),
             Part::PolicyHead => f.write_str("policy mean head"),
             Part::ActionBounds => f.write_str("policy action bounds"),
+            Part::Provenance => f.write_str("provenance"),
+            Part::File => f.write_str(".emo file"),
         }
     }
 }
@@ -174,8 +180,9 @@ pub enum Error {
         /// The first bad index.
         index: usize,
     },
-    /// The network's output overflowed for this input: the input lies far outside anything
-    /// the model was trained on.
+    /// An answer overflowed f32 for this finite input: the network's output, or the step's
+    /// arithmetic on it (`s + delta s`, a velocity reward of a huge action, `lambda * u`). The
+    /// input lies far outside anything the model was trained on.
     NonFiniteOutput,
     /// `act` was called on a file that holds no policy.
     NoPolicy,
@@ -219,7 +226,7 @@ impl fmt::Display for Error {
             }
             Error::NonFiniteInput { arg, index } => write!(f, "{arg}[{index}] is not finite"),
             Error::NonFiniteOutput => {
-                f.write_str("the network's output is not finite for this input (far out of distribution)")
+                f.write_str("an answer overflowed f32 for this input (far out of distribution)")
             }
             Error::NoPolicy => f.write_str("this .emo file holds no policy"),
             Error::BufferTooSmall { needed, found } => {

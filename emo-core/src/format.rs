@@ -21,8 +21,8 @@
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use crate::error::Error;
-use crate::limits::MAX_LAYERS;
+use crate::error::{Error, Part};
+use crate::limits::{MAX_FILE_LEN, MAX_LAYERS};
 use crate::task::Task;
 
 /// The first eight bytes of every `.emo` file (PNG-style: non-ASCII first byte, CR-LF, EOF).
@@ -328,8 +328,9 @@ impl<'a> EmoFile<'a> {
         Ok(&mut buf[..end + CHECKSUM_LEN])
     }
 
-    /// Parses a file, borrowing its weights from `bytes`. Checks magic, version, checksum and
-    /// the encoding, not whether the parts fit together: use [`crate::Model::load`] for that.
+    /// Parses a file, borrowing its weights from `bytes`. Checks magic, version, length (at most
+    /// [`MAX_FILE_LEN`]), checksum and the encoding, not whether the parts fit together: use
+    /// [`crate::Model::load`] for that.
     pub fn decode(bytes: &'a [u8]) -> Result<Self, Error> {
         let min = HEADER_LEN + CHECKSUM_LEN;
         if bytes.len() < MAGIC.len() || bytes[..MAGIC.len()] != MAGIC {
@@ -347,6 +348,15 @@ impl<'a> EmoFile<'a> {
         let version = u16::from_le_bytes([bytes[MAGIC.len()], bytes[MAGIC.len() + 1]]);
         if version != FORMAT_VERSION {
             return Err(Error::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
+        }
+        // No valid file is longer: refuse before the checksum walks over gigabytes.
+        if bytes.len() > MAX_FILE_LEN {
+            return Err(Error::TooLarge {
+                part: Part::File,
+                what: "length in bytes",
+                max: MAX_FILE_LEN,
+                found: bytes.len(),
+            });
         }
         let (covered, stored) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
         let stored = u32::from_le_bytes([stored[0], stored[1], stored[2], stored[3]]);

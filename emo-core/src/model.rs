@@ -2,12 +2,15 @@
 //!
 //! [`Model`] can only be made by validating a file, so a query only checks its own arguments:
 //! lengths (a wrong-sized buffer is an [`Error::ArgLength`], never a panic) and finiteness.
-//! Every query works in stack buffers; nothing touches a heap.
+//! Every query works in stack buffers; nothing touches a heap. Every answer is checked before
+//! it is handed out: a value that overflowed f32 (a finite input far out of distribution, a
+//! huge action in the velocity reward, `lambda * u`) is [`Error::NonFiniteOutput`], never an
+//! `Ok` holding an infinity or NaN, and a query that fails writes none of its output buffers.
 
 use crate::error::{Arg, Error};
 use crate::format::EmoFile;
 use crate::kernel::Kernel;
-use crate::limits::MAX_OUT;
+use crate::limits::{MAX_ACT, MAX_OBS, MAX_OUT};
 use crate::network;
 use crate::pessimistic_mdp::Step;
 use crate::rng::{standard_normal, Rng};
@@ -93,6 +96,9 @@ impl<'a> Model<'a> {
     /// `s + delta s` (the mean, the paper's `T_mu`) into `next_obs` (length `d`) and the
     /// per-output variance `Sigma_i` into `variance` (length `d + 1`, the last for `y`), and
     /// returns reward, `u(s, a)`, penalised reward and done.
+    ///
+    /// Every one of these is finite, or the answer is [`Error::NonFiniteOutput`]; on any error
+    /// neither buffer is written.
     pub fn predict(
         &self,
         obs: &[f32],
@@ -118,7 +124,8 @@ impl<'a> Model<'a> {
     }
 
     /// The raw Gaussian of `[delta s, y]`: `mean` and the bounded `log_var`, each `d + 1`.
-    /// For tests and for tools that compare networks; queries want [`Model::predict`].
+    /// For tests and for tools that compare networks; queries want [`Model::predict`]. Written
+    /// only when every value is finite.
     pub fn gaussian(
         &self,
         obs: &[f32],
@@ -127,26 +134,32 @@ impl<'a> Model<'a> {
         log_var: &mut [f32],
     ) -> Result<(), Error> {
         self.check_inputs(obs, act)?;
-        len(Arg::Mean, mean, self.out_dim())?;
-        len(Arg::LogVar, log_var, self.out_dim())?;
-        network::dynamics(self.kernel, &self.file.dynamics, obs, act, mean, log_var);
-        if mean.iter().chain(log_var.iter()).any(|v| !v.is_finite()) {
-            return Err(Error::NonFiniteOutput);
-        }
+        let out = self.out_dim();
+        len(Arg::Mean, mean, out)?;
+        len(Arg::LogVar, log_var, out)?;
+        let (mut m, mut lv) = ([0.0f32; MAX_OUT], [0.0f32; MAX_OUT]);
+        self.network(obs, act, &mut m[..out], &mut lv[..out])?;
+        mean.copy_from_slice(&m[..out]);
+        log_var.copy_from_slice(&lv[..out]);
         Ok(())
     }
 
     /// The policy's deterministic action `tanh(mu(obs))`, scaled to the action bounds, into
-    /// `action` (length `act_dim`).
+    /// `action` (length `act_dim`); [`Error::NonFiniteOutput`] if the network answers NaN, and
+    /// then `action` is not written.
     pub fn act(&self, obs: &[f32], action: &mut [f32]) -> Result<(), Error> {
         let policy = self.file.policy.as_ref().ok_or(Error::NoPolicy)?;
         len(Arg::Obs, obs, self.obs_dim())?;
         len(Arg::Action, action, self.act_dim())?;
         finite(Arg::Obs, obs)?;
-        network::policy(self.kernel, policy, obs, action);
-        if action.iter().any(|v| !v.is_finite()) {
+        let mut out = [0.0f32; MAX_ACT];
+        let out = &mut out[..action.len()];
+        network::policy(self.kernel, policy, obs, out);
+        // tanh keeps an overflowed mean in the bounds, but not a NaN (inf - inf in the head).
+        if !all_finite(out) {
             return Err(Error::NonFiniteOutput);
         }
+        action.copy_from_slice(out);
         Ok(())
     }
 
@@ -155,6 +168,23 @@ impl<'a> Model<'a> {
         len(Arg::Act, act, self.act_dim())?;
         finite(Arg::Obs, obs)?;
         finite(Arg::Act, act)
+    }
+
+    /// The dynamics network into `mean` and `log_var` (the caller checked every length and
+    /// input), refusing a non-finite output.
+    fn network(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        mean: &mut [f32],
+        log_var: &mut [f32],
+    ) -> Result<(), Error> {
+        network::dynamics(self.kernel, &self.file.dynamics, obs, act, mean, log_var);
+        if all_finite(mean) && all_finite(log_var) {
+            Ok(())
+        } else {
+            Err(Error::NonFiniteOutput)
+        }
     }
 
     fn step<R: Rng>(
@@ -168,22 +198,34 @@ impl<'a> Model<'a> {
         let d = self.obs_dim();
         len(Arg::NextObs, next_obs, d)?;
         len(Arg::Variance, variance, d + 1)?;
-        let mut mean = [0.0f32; MAX_OUT];
-        let mut log_var = [0.0f32; MAX_OUT];
+        self.check_inputs(obs, act)?;
+        let (mut mean, mut log_var) = ([0.0f32; MAX_OUT], [0.0f32; MAX_OUT]);
         let (mean, log_var) = (&mut mean[..=d], &mut log_var[..=d]);
-        self.gaussian(obs, act, mean, log_var)?;
-        for (v, &lv) in variance.iter_mut().zip(log_var.iter()) {
+        self.network(obs, act, mean, log_var)?;
+        // Computed in stack buffers and copied out only once every answer is known finite.
+        let (mut var, mut next) = ([0.0f32; MAX_OUT], [0.0f32; MAX_OBS]);
+        let (var, next) = (&mut var[..=d], &mut next[..d]);
+        for (v, &lv) in var.iter_mut().zip(log_var.iter()) {
             *v = libm::expf(lv);
         }
         if let Some(rng) = rng {
-            for (m, &v) in mean.iter_mut().zip(variance.iter()) {
+            for (m, &v) in mean.iter_mut().zip(var.iter()) {
                 *m += libm::sqrtf(v) * standard_normal(rng);
             }
         }
-        for ((n, &s), &delta) in next_obs.iter_mut().zip(obs).zip(mean.iter()) {
+        for ((n, &s), &delta) in next.iter_mut().zip(obs).zip(mean.iter()) {
             *n = s + delta;
         }
-        Ok(Step::from_prediction(&self.file.rules, mean[d], log_var, act, next_obs))
+        let step = Step::from_prediction(&self.file.rules, mean[d], log_var, act, next);
+        // Validation keeps the variances and u finite; s + delta, a velocity reward of a huge
+        // action and lambda * u can still overflow.
+        let scalars = [step.reward, step.uncertainty, step.penalised_reward];
+        if !(all_finite(var) && all_finite(next) && all_finite(&scalars)) {
+            return Err(Error::NonFiniteOutput);
+        }
+        next_obs.copy_from_slice(next);
+        variance.copy_from_slice(var);
+        Ok(step)
     }
 }
 
@@ -202,6 +244,12 @@ fn len(arg: Arg, xs: &[f32], expected: usize) -> Result<(), Error> {
     } else {
         Err(Error::ArgLength { arg, expected, found: xs.len() })
     }
+}
+
+/// Whether every value is finite.
+#[inline]
+fn all_finite(xs: &[f32]) -> bool {
+    xs.iter().all(|v| v.is_finite())
 }
 
 fn finite(arg: Arg, xs: &[f32]) -> Result<(), Error> {

@@ -3,19 +3,118 @@
 //!
 //! Everything a query relies on is checked here once, at load: after [`validate`] succeeds the
 //! forward pass needs no checks of its own beyond the caller's argument lengths.
+//!
+//! One check is public on its own, for a trainer to refuse a configuration before it trains a
+//! model no loader would take: [`check_log_var_bounds`] (and [`log_var_bounds_ok`]), the rule
+//! that keeps every variance and the penalty `u(s, a)` finite in f32.
 
 use crate::error::{Error, Part};
 use crate::format::{
-    Dynamics, EmoFile, F32s, Layer, Normalisation, Policy, RewardRule, Rules, TerminationRule,
+    Dynamics, EmoFile, F32s, Layer, Normalisation, PenaltyKind, Policy, Provenance, RewardRule,
+    Rules, TerminationRule,
 };
-use crate::limits::{MAX_ACT, MAX_OBS, MAX_WIDTH};
+use crate::limits::{MAX_ACT, MAX_OBS, MAX_PROVENANCE, MAX_WIDTH};
 
 /// Checks every shape, bound and value of `file`.
 pub fn validate(file: &EmoFile<'_>) -> Result<(), Error> {
     dynamics(&file.dynamics)?;
     rules(&file.rules, &file.dynamics)?;
+    let (min, max) = (file.dynamics.log_var_min, file.dynamics.log_var_max);
+    penalty_fits(file.rules.penalty.kind, min.iter().zip(max.iter()))?;
     if let Some(policy) = &file.policy {
         self::policy(policy, &file.dynamics)?;
+    }
+    provenance(&file.provenance)
+}
+
+/// The largest natural logarithm a file may let a variance `Sigma_i`, the trace `tr Sigma`
+/// (trace penalty) or `u = sqrt(det Sigma)` (det penalty) reach: `ln(f32::MAX) - 1`. The factor
+/// `e` left below `f32::MAX` is headroom for the f32 rounding of the kernels' soft clamp, of
+/// `exp` and of the sums (all far smaller); `lambda * u` is checked per query, since `lambda`
+/// may be any finite value.
+pub const LOG_VAR_LIMIT: f64 = 87.722_839_052_068_35;
+
+/// The largest log-variance the soft clamp ([`crate::network::bound_log_var`]) can answer for
+/// bounds `min < max`: its value at a raw log-variance of `+inf`,
+/// `max + ln(1 + e^(min - max))`, which is above `max` by up to `ln 2`.
+pub fn log_var_ceiling(min: f32, max: f32) -> f64 {
+    let (min, max) = (f64::from(min), f64::from(max));
+    max + libm::log1p(libm::exp(min - max))
+}
+
+/// Checks log-variance bounds as a loader does for a file with this penalty kind: one `min`
+/// and one `max` per output (`d + 1`, at least one), finite, `min < max`, and, with
+/// `c_i = log_var_ceiling(min_i, max_i)`, every `c_i <= LOG_VAR_LIMIT` and
+/// - trace: `ln(sum_i e^c_i) <= LOG_VAR_LIMIT`,
+/// - det: `0.5 * sum_i c_i <= LOG_VAR_LIMIT`,
+///
+/// so that no query can answer an infinite variance or `u`. The error is the loader's
+/// ([`Error::InvalidValue`] or [`Error::Shape`] on [`Part::LogVarBounds`]).
+pub fn check_log_var_bounds(kind: PenaltyKind, min: &[f32], max: &[f32]) -> Result<(), Error> {
+    if min.len() != max.len() {
+        return Err(Error::Shape {
+            part: Part::LogVarBounds,
+            what: "log_var_max",
+            expected: min.len(),
+            found: max.len(),
+        });
+    }
+    if min.is_empty() {
+        return Err(Error::InvalidValue { part: Part::LogVarBounds, reason: "a dimension is 0" });
+    }
+    penalty_fits(kind, min.iter().copied().zip(max.iter().copied()))
+}
+
+/// Whether [`check_log_var_bounds`] accepts the bounds.
+pub fn log_var_bounds_ok(kind: PenaltyKind, min: &[f32], max: &[f32]) -> bool {
+    check_log_var_bounds(kind, min, max).is_ok()
+}
+
+/// The rule of [`check_log_var_bounds`] on `(min, max)` pairs, in f64 so that the check itself
+/// cannot overflow.
+fn penalty_fits(kind: PenaltyKind, bounds: impl Iterator<Item = (f32, f32)>) -> Result<(), Error> {
+    let refuse = |reason| Err(Error::InvalidValue { part: Part::LogVarBounds, reason });
+    let (mut sum_exp, mut sum) = (0.0f64, 0.0f64);
+    for (min, max) in bounds {
+        if !(min.is_finite() && max.is_finite()) {
+            return refuse("log-variance bounds must be finite");
+        }
+        if min >= max {
+            return refuse("log_var_min must be below log_var_max");
+        }
+        let ceiling = log_var_ceiling(min, max);
+        if ceiling > LOG_VAR_LIMIT {
+            return refuse(
+                "log_var_max lets a variance overflow f32 (max + ln(1 + e^(min - max)) above \
+                 ln(f32::MAX) - 1)",
+            );
+        }
+        sum_exp += libm::exp(ceiling);
+        sum += ceiling;
+    }
+    match kind {
+        PenaltyKind::Trace if libm::log(sum_exp) > LOG_VAR_LIMIT => refuse(
+            "log_var_max lets the trace penalty overflow f32 (ln of the largest sum of variances \
+             above ln(f32::MAX) - 1)",
+        ),
+        PenaltyKind::Det if 0.5 * sum > LOG_VAR_LIMIT => refuse(
+            "log_var_max lets the det penalty overflow f32 (half the largest sum of \
+             log-variances above ln(f32::MAX) - 1)",
+        ),
+        _ => Ok(()),
+    }
+}
+
+/// The provenance strings together within [`MAX_PROVENANCE`], which bounds the file's length.
+fn provenance(p: &Provenance<'_>) -> Result<(), Error> {
+    let found = p.trainer.len() + p.dataset.len() + p.dataset_sha256.len() + p.config.len();
+    if found > MAX_PROVENANCE {
+        return Err(Error::TooLarge {
+            part: Part::Provenance,
+            what: "bytes of provenance strings",
+            max: MAX_PROVENANCE,
+            found,
+        });
     }
     Ok(())
 }

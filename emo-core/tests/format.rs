@@ -267,3 +267,175 @@ fn errors_say_what_is_wrong() {
         ".emo format version 9 is not supported (this library reads version 1)"
     );
 }
+
+#[test]
+fn log_variance_bounds_whose_penalty_can_overflow_are_refused_at_load() {
+    use emo_core::format::PenaltyKind;
+    let spec = RandomSpec::halfcheetah();
+    // log_var_max = 100: Sigma = e^100 and u = inf would be answered as Ok.
+    let bytes =
+        common::edited_bytes(&spec, 1, |f| f.dynamics.log_var_max = common::leak(&[100.0; 18]));
+    let e = Model::load(&bytes).unwrap_err();
+    assert!(matches!(e, Error::InvalidValue { part: Part::LogVarBounds, .. }), "{e}");
+    // The det penalty of a wide model: 0.5 * 101 * 2 = 101 > ln(f32::MAX), though every single
+    // variance (e^2) is small; 1.5 (75.75) loads.
+    let wide = RandomSpec {
+        obs_dim: 100,
+        act_dim: 40,
+        hidden: &[64],
+        policy_hidden: None,
+        rules: emo_core::format::Rules {
+            penalty: emo_core::format::Penalty { kind: PenaltyKind::Det, lambda: 1.0 },
+            reward: emo_core::format::RewardRule::Learned,
+            termination: emo_core::format::TerminationRule::Generic { max_abs: 50.0 },
+        },
+    };
+    let with_max = |max: f32| {
+        common::edited_bytes(&wide, 1, |f| f.dynamics.log_var_max = common::leak(&[max; 101]))
+    };
+    let e = Model::load(&with_max(2.0)).unwrap_err();
+    assert!(matches!(e, Error::InvalidValue { part: Part::LogVarBounds, .. }), "{e}");
+    assert!(e.to_string().contains("det"), "{e}");
+    Model::load(&with_max(1.5)).unwrap();
+}
+
+#[test]
+fn the_trainer_can_check_log_variance_bounds_before_training() {
+    use emo_core::format::PenaltyKind::{Det, Trace};
+    use emo_core::validate::{
+        check_log_var_bounds, log_var_bounds_ok, log_var_ceiling, LOG_VAR_LIMIT,
+    };
+    assert!((LOG_VAR_LIMIT - (f64::from(f32::MAX).ln() - 1.0)).abs() < 1e-12);
+    // The paper's bounds at halfcheetah's 18 outputs.
+    assert!(log_var_bounds_ok(Trace, &[-10.0; 18], &[0.5; 18]));
+    assert!(log_var_bounds_ok(Det, &[-10.0; 18], &[0.5; 18]));
+    // The soft clamp's largest output: max + ln(1 + e^(min - max)), up to ln 2 above max.
+    let c = log_var_ceiling(-10.0, 0.5);
+    assert!((c - (0.5 + (-10.5f64).exp().ln_1p())).abs() < 1e-12, "{c}");
+    assert!((log_var_ceiling(3.0, 3.0 + 1e-6) - (3.0 + 2f64.ln())).abs() < 1e-5);
+    // One variance: its ceiling at most ln(f32::MAX) - 1 = 87.72.
+    assert!(log_var_bounds_ok(Trace, &[-10.0], &[87.7]));
+    assert!(!log_var_bounds_ok(Trace, &[-10.0], &[88.0]));
+    assert!(!log_var_bounds_ok(Det, &[-10.0, -200.0], &[88.0, -100.0]), "det: each variance too");
+    // ... the clamp's overshoot included: 87.1 + ln(1 + e^-0.1) = 87.74.
+    assert!(!log_var_bounds_ok(Trace, &[87.0], &[87.1]));
+    // Trace: ln(sum e^ceiling) <= 87.72, so 129 outputs may reach 87.72 - ln 129 = 82.86.
+    assert!(log_var_bounds_ok(Trace, &[-10.0; 129], &[82.8; 129]));
+    assert!(!log_var_bounds_ok(Trace, &[-10.0; 129], &[82.9; 129]));
+    // Det: 0.5 * sum of ceilings <= 87.72, so 129 outputs may reach 1.36 each...
+    assert!(log_var_bounds_ok(Det, &[-10.0; 129], &[1.35; 129]));
+    assert!(!log_var_bounds_ok(Det, &[-10.0; 129], &[1.37; 129]));
+    // ... and negative ones make room for others.
+    assert!(log_var_bounds_ok(Det, &[-90.0, -10.0], &[-80.0, 80.0]));
+    // What a loader refuses anyway.
+    assert!(!log_var_bounds_ok(Trace, &[1.0], &[0.0]), "min above max");
+    assert!(!log_var_bounds_ok(Trace, &[0.0], &[f32::NAN]));
+    assert!(!log_var_bounds_ok(Trace, &[0.0, 0.0], &[1.0]), "lengths differ");
+    assert!(!log_var_bounds_ok(Trace, &[], &[]), "no outputs");
+    // The typed error is the loader's.
+    let e = check_log_var_bounds(Det, &[-10.0; 129], &[1.37; 129]).unwrap_err();
+    assert!(matches!(e, Error::InvalidValue { part: Part::LogVarBounds, .. }), "{e}");
+    assert!(e.to_string().contains("det"), "{e}");
+}
+
+#[test]
+fn bounds_at_the_limit_keep_every_answer_finite() {
+    use emo_core::format::PenaltyKind;
+    use emo_core::validate::{log_var_bounds_ok, LOG_VAR_LIMIT};
+    // Every raw log-variance 1e30: the soft clamp answers its ceiling for every output, with
+    // log_var_max as large as the rule allows (a hair below the limit).
+    for kind in [PenaltyKind::Trace, PenaltyKind::Det] {
+        let limit = match kind {
+            PenaltyKind::Trace => LOG_VAR_LIMIT - 18f64.ln(),
+            PenaltyKind::Det => 2.0 * LOG_VAR_LIMIT / 18.0,
+        } as f32;
+        let max = [limit - 1e-4; 18];
+        assert!(log_var_bounds_ok(kind, &[-10.0; 18], &max), "{kind:?}: {max:?}");
+        let spec = RandomSpec::halfcheetah();
+        let bytes = common::edited_bytes(&spec, 1, |f| {
+            f.rules.penalty.kind = kind;
+            f.dynamics.log_var_max = common::leak(&max);
+            let head = &mut f.dynamics.log_var_head;
+            head.weight = common::leak(&vec![0.0; 200 * 18]);
+            head.bias = common::leak(&[1e30; 18]);
+        });
+        let mut m = Model::load(&bytes).unwrap();
+        for kernel in common::kernels_to_test() {
+            assert!(m.set_kernel(kernel));
+            let (mut next, mut var) = ([0.0f32; 17], [0.0f32; 18]);
+            let s = m.predict(&[0.1; 17], &[0.1; 6], &mut next, &mut var).unwrap();
+            let mut rng = emo_core::SplitMix64::new(1);
+            m.sample(&[0.1; 17], &[0.1; 6], &mut rng, &mut next, &mut var).unwrap();
+            // u near its largest: sqrt(f32::MAX / e) for the trace, f32::MAX / e for det.
+            let near = match kind {
+                PenaltyKind::Trace => 1e18,
+                PenaltyKind::Det => 1e37,
+            };
+            assert!(s.uncertainty > near, "{kind:?} {kernel:?}: u = {}", s.uncertainty);
+        }
+    }
+}
+
+/// The largest file the limits allow: every dimension and layer count at its maximum, every
+/// optional part present, the provenance strings `MAX_PROVENANCE` bytes together.
+fn largest_file(extra_provenance: usize) -> Vec<u8> {
+    use emo_core::format::{Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
+    use emo_core::limits::{MAX_ACT, MAX_LAYERS, MAX_OBS, MAX_PROVENANCE, MAX_WIDTH};
+    let widths = [MAX_WIDTH as u32; MAX_LAYERS];
+    let spec = RandomSpec {
+        obs_dim: MAX_OBS as u16,
+        act_dim: MAX_ACT as u16,
+        hidden: &widths,
+        policy_hidden: Some(&widths),
+        rules: Rules {
+            penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
+            reward: RewardRule::Learned,
+            termination: TerminationRule::Generic { max_abs: 100.0 },
+        },
+    };
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let mut file = spec.build(u64::MAX, &mut scratch).unwrap();
+    let p = &file.provenance;
+    let used = p.trainer.len() + p.dataset.len() + p.dataset_sha256.len();
+    let config = "x".repeat(MAX_PROVENANCE - used + extra_provenance);
+    file.provenance.config = Box::leak(config.into_boxed_str());
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    bytes
+}
+
+#[test]
+fn no_valid_file_is_longer_than_max_file_len() {
+    use emo_core::limits::{MAX_FILE_LEN, MAX_PROVENANCE};
+    let bytes = largest_file(0);
+    Model::load(&bytes).unwrap();
+    assert!(bytes.len() <= MAX_FILE_LEN, "{} > {MAX_FILE_LEN}", bytes.len());
+    // The bound is the largest file, not a guess: only the varint of the seed and of the
+    // strings' lengths, and the reward rule's task byte, can be longer than here.
+    eprintln!("largest valid file: {} bytes; MAX_FILE_LEN {MAX_FILE_LEN}", bytes.len());
+    assert!(MAX_FILE_LEN - bytes.len() <= 16, "{} bytes of slack", MAX_FILE_LEN - bytes.len());
+    // One provenance byte more is refused...
+    let e = Model::load(&largest_file(1)).unwrap_err();
+    assert_eq!(
+        e,
+        Error::TooLarge {
+            part: Part::Provenance,
+            what: "bytes of provenance strings",
+            max: MAX_PROVENANCE,
+            found: MAX_PROVENANCE + 1
+        }
+    );
+    // ... and bytes past MAX_FILE_LEN are refused before the checksum is computed over them.
+    let mut long = bytes.clone();
+    long.resize(MAX_FILE_LEN + 1, 0);
+    let e = Model::load(&long).unwrap_err();
+    assert_eq!(
+        e,
+        Error::TooLarge {
+            part: Part::File,
+            what: "length in bytes",
+            max: MAX_FILE_LEN,
+            found: MAX_FILE_LEN + 1
+        }
+    );
+}

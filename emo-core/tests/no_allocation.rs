@@ -53,13 +53,12 @@ fn load_predict_sample_and_act_allocate_nothing() {
     let (mut next, mut var, mut action) = ([0.0f32; 17], [0.0f32; 18], [0.0f32; 6]);
     let mut rng = SplitMix64::new(1);
     let mut sum = 0.0f32;
+    let kernels = common::kernels_to_test();
     let n = allocations_during(|| {
         let model = Model::load(&bytes).expect("loads");
-        for kernel in emo_core::Kernel::ALL {
+        for &kernel in &kernels {
             let mut model = model.clone();
-            if !model.set_kernel(kernel) {
-                continue;
-            }
+            assert!(model.set_kernel(kernel));
             for _ in 0..100 {
                 sum += model
                     .predict(&obs, &act, &mut next, &mut var)

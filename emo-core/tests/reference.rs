@@ -21,7 +21,7 @@ mod common;
 use common::{input_around, model_bytes, reference_act, reference_done, reference_step, TestRng};
 use emo_core::format::{Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
 use emo_core::random::RandomSpec;
-use emo_core::{Kernel, Model, Task};
+use emo_core::{Model, Task};
 
 const TOL: f64 = 1e-5;
 
@@ -73,12 +73,6 @@ fn rel(a: f64, b: f64, scale: f64) -> f64 {
     (a - b).abs() / scale.max(f64::MIN_POSITIVE)
 }
 
-fn supported_kernels() -> Vec<Kernel> {
-    let ks: Vec<Kernel> = Kernel::ALL.into_iter().filter(|k| k.is_supported()).collect();
-    eprintln!("kernels tested on this CPU: {ks:?}");
-    ks
-}
-
 #[test]
 fn predict_matches_the_f64_reference_in_and_out_of_distribution() {
     for (si, spec) in specs().iter().enumerate() {
@@ -86,7 +80,7 @@ fn predict_matches_the_f64_reference_in_and_out_of_distribution() {
         let mut model = Model::load(&bytes).unwrap();
         let file = model.file().clone();
         let (d, a) = (model.obs_dim(), model.act_dim());
-        for kernel in supported_kernels() {
+        for kernel in common::kernels_to_test() {
             assert!(model.set_kernel(kernel));
             let mut rng = TestRng::new(si as u64);
             let mut worst = 0.0f64;
@@ -160,7 +154,7 @@ fn act_matches_the_f64_reference() {
         let mut model = Model::load(&bytes).unwrap();
         let file = model.file().clone();
         let d = model.obs_dim();
-        for kernel in supported_kernels() {
+        for kernel in common::kernels_to_test() {
             assert!(model.set_kernel(kernel));
             let mut rng = TestRng::new(7 + si as u64);
             for spread in [0.0f32, 1.0, 100.0, 1000.0] {

@@ -71,8 +71,23 @@ fn penalty_is_sqrt_trace_or_sqrt_det() {
     let lv = [0.0f32, 1.0f32.ln(), 4.0f32.ln()]; // variances 1, 1, 4
     assert!((uncertainty(PenaltyKind::Trace, &lv) - 6.0f32.sqrt()).abs() < 1e-6);
     assert!((uncertainty(PenaltyKind::Det, &lv) - 2.0).abs() < 1e-6);
-    // In log space the determinant neither underflows nor overflows early.
-    let tiny = [-60.0f32; 10];
-    assert!((uncertainty(PenaltyKind::Det, &tiny) - (-300.0f32).exp()).abs() == 0.0);
     assert_eq!(penalised_reward(3.0, 0.5, 2.0), 2.0);
+}
+
+#[test]
+fn det_penalty_is_computed_in_log_space() {
+    // Values whose determinant is out of f32's range although its square root is not: the
+    // product of the variances underflows (e^-160) or overflows (e^160, or e^120 part-way), so
+    // sqrt(prod Sigma) would answer 0 or inf where exp(0.5 sum lv) gives the true value.
+    let naive = |lv: &[f32]| lv.iter().map(|&v| v.exp()).product::<f32>().sqrt();
+    for (lv, want) in [
+        (&[-40.0f32; 4][..], (-80.0f64).exp()),
+        (&[40.0f32; 4][..], 80.0f64.exp()),
+        (&[60.0f32, 60.0, -60.0, -60.0][..], 1.0),
+    ] {
+        let naive = naive(lv);
+        assert!(naive == 0.0 || naive.is_infinite(), "{lv:?}: the naive product is {naive}");
+        let u = f64::from(uncertainty(PenaltyKind::Det, lv));
+        assert!((u - want).abs() <= 1e-5 * want, "{lv:?}: u = {u:e}, want {want:e}");
+    }
 }

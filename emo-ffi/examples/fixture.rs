@@ -6,17 +6,24 @@
 //! - `nopolicy.emo`: the same shapes without a policy (`EMO_STATUS_NO_POLICY`);
 //! - `invalid.emo`: a well-formed file with a negative lambda (`EMO_STATUS_INVALID_MODEL`);
 //! - `toolarge.emo`: a well-formed file wider than the library's buffers (`EMO_STATUS_TOO_LARGE`);
+//! - `actoverflow.emo`: a valid model whose policy answers NaN for `obs[0] = obs[1] = 1e30`
+//!   (`EMO_STATUS_NON_FINITE_OUTPUT` from `emo_model_act`; tests/common/mod.rs);
 //! - `cases.txt`: `emo-fixture 1 obs_dim act_dim out_dim n`, then per case, as the hexadecimal
 //!   bits of each f32 (exact), `obs`, `act`, `next_obs`, `variance`, `reward uncertainty
 //!   penalised_reward`, `done` (0/1) and the policy's `action`.
 //!
-//! The inputs are drawn from a fixed seed, so the file is the same on every run.
+//! The inputs are drawn from a fixed seed, so the file is the same on every run. It also checks
+//! that `model.emo` overflows in its velocity reward, not in its network, for the action
+//! `[2e19; 6]` that misuse.c passes (`EMO_STATUS_NON_FINITE_OUTPUT` from the output check).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use emo_core::random::RandomSpec;
 use emo_core::{Error, Model, Rng, SplitMix64};
+
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 /// Cases in `cases.txt`: enough rows for the batch and thread tests to mix them.
 const CASES: usize = 64;
@@ -67,7 +74,15 @@ fn run(dir: &Path) -> Result<(), String> {
         other => return Err(format!("toolarge.emo loads as {other:?}, not TooLarge")),
     }
 
+    let act_overflow = common::act_overflow_bytes(15);
+    let m = Model::load(&act_overflow).map_err(|e| fail("actoverflow.emo", e))?;
+    match m.act(&common::ACT_OVERFLOW_OBS, &mut [0.0; 6]) {
+        Err(Error::NonFiniteOutput) => write(dir, "actoverflow.emo", &act_overflow)?,
+        other => return Err(format!("actoverflow.emo acts {other:?}, not NonFiniteOutput")),
+    }
+
     let model = Model::load(&bytes).map_err(|e| fail("model.emo", e))?;
+    reward_overflows(&model)?;
     let (d, a, o) = (model.obs_dim(), model.act_dim(), model.out_dim());
     let mut text = format!("emo-fixture 1 {d} {a} {o} {CASES}\n");
     let mut rng = SplitMix64::new(2024);
@@ -92,6 +107,19 @@ fn run(dir: &Path) -> Result<(), String> {
         hex_line(&mut text, &action);
     }
     write(dir, "cases.txt", text.as_bytes())
+}
+
+/// misuse.c's case of an answer that overflows although the network does not.
+fn reward_overflows(model: &Model<'_>) -> Result<(), String> {
+    let (obs, act) = ([0.1f32; 17], common::REWARD_OVERFLOW_ACT);
+    let (mut mean, mut log_var) = ([0.0f32; 18], [0.0f32; 18]);
+    if let Err(e) = model.gaussian(&obs, &act, &mut mean, &mut log_var) {
+        return Err(format!("model.emo: the network overflows on the reward case: {e}"));
+    }
+    match model.predict(&obs, &act, &mut [0.0; 17], &mut [0.0; 18]) {
+        Err(Error::NonFiniteOutput) => Ok(()),
+        other => Err(format!("model.emo predicts {other:?} on the reward case")),
+    }
 }
 
 fn main() {

@@ -88,7 +88,19 @@ mod tests {
     #[test]
     fn threads_do_not_share_it() {
         record(&"main");
-        std::thread::spawn(|| assert_eq!(last(), "")).join().ok();
-        assert_eq!(last(), "main");
+        // The other thread only reports; the assertions run here, where a failure fails the
+        // test (a panic inside a spawned thread would only be an `Err` from `join`).
+        let other = std::thread::spawn(|| {
+            let fresh = last();
+            record(&"other");
+            (fresh, last())
+        });
+        let (fresh, after) = match other.join() {
+            Ok(seen) => seen,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        assert_eq!(fresh, "", "a new thread starts with no detail");
+        assert_eq!(after, "other");
+        assert_eq!(last(), "main", "another thread's failure is not this one's");
     }
 }

@@ -24,7 +24,7 @@ pub mod status;
 pub use detail::emo_last_error;
 pub use model::{
     emo_model, emo_model_free, emo_model_get_info, emo_model_info, emo_model_load,
-    emo_model_load_file,
+    emo_model_load_file, EMO_MAX_FILE_LEN,
 };
 pub use query::{emo_model_act, emo_model_predict, emo_model_predict_batch, emo_step};
 pub use status::{emo_status, emo_status_message};

@@ -119,10 +119,21 @@ pub unsafe extern "C" fn emo_model_load(
     })
 }
 
+/// The length in bytes of the largest valid `.emo` file: both networks at every size limit of
+/// this library, every optional part present, the provenance strings at their limit
+/// (`emo_core::limits::MAX_FILE_LEN`). `emo_model_load_file` refuses a longer file with
+/// `EMO_STATUS_TOO_LARGE` without reading it, and `emo_model_load` a longer buffer.
+pub const EMO_MAX_FILE_LEN: usize = 16098819;
+
+// cbindgen writes only literals into the header: the literal must be emo-core's value.
+const _: () = assert!(EMO_MAX_FILE_LEN == emo_core::limits::MAX_FILE_LEN);
+
 /// Loads a `.emo` file from the NUL-terminated `path` and writes a new handle to `*out`.
 ///
 /// On failure `*out` is left unchanged: `EMO_STATUS_IO` when the file cannot be read (the
-/// detail, `emo_last_error`, says why), the codes of `emo_model_load` when it is not a model.
+/// detail, `emo_last_error`, says why), `EMO_STATUS_TOO_LARGE` when it is longer than
+/// `EMO_MAX_FILE_LEN` (checked before reading, and the read stops there if the file grows or is
+/// a device that never ends), the codes of `emo_model_load` when it is not a model.
 ///
 /// # Safety
 ///
@@ -137,12 +148,31 @@ pub unsafe extern "C" fn emo_model_load_file(
         non_null(out, "out")?;
         // SAFETY: non-NULL, and the caller promises a NUL-terminated string.
         let path = unsafe { core::ffi::CStr::from_ptr(path) };
-        let path = os_path(path)?;
-        let bytes =
-            std::fs::read(path).map_err(|error| Failure::Io { path: path.into(), error })?;
+        let bytes = read_bounded(os_path(path)?)?;
         publish(emo_model::new(bytes.into_boxed_slice())?, out);
         Ok(())
     })
+}
+
+/// The file at `path`, if it is no longer than `EMO_MAX_FILE_LEN`: a longer one is refused from
+/// its size, before anything is read, so a wrong path (a disk image, a log) costs no memory.
+fn read_bounded(path: &std::path::Path) -> Result<Vec<u8>, Failure> {
+    use std::io::Read;
+    let io = |error| Failure::Io { path: path.into(), error };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    let max = EMO_MAX_FILE_LEN as u64;
+    if len > max {
+        return Err(Failure::TooLong { path: path.into(), len: Some(len) });
+    }
+    // The size may change after the check, and a device such as /dev/zero reports 0 and never
+    // ends: the read itself stops one byte past the limit. `len <= max` fits in a usize.
+    let mut bytes = Vec::with_capacity(len as usize);
+    file.take(max + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() > EMO_MAX_FILE_LEN {
+        return Err(Failure::TooLong { path: path.into(), len: None });
+    }
+    Ok(bytes)
 }
 
 #[cfg(unix)]

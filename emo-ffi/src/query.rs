@@ -129,7 +129,7 @@ pub unsafe extern "C" fn emo_model_predict(
 ///
 /// Every input of every row is checked before the first row is written, so a NaN in row 9 fails
 /// the call with nothing written. The one failure that can stop a batch part-way is
-/// `EMO_STATUS_NON_FINITE_OUTPUT` (the network overflowing on a finite input): then the rows
+/// `EMO_STATUS_NON_FINITE_OUTPUT` (an answer overflowing on a finite input): then the rows
 /// before the failing one are written and the rest untouched; `emo_last_error` names the row.
 ///
 /// # Safety

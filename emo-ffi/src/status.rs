@@ -10,6 +10,8 @@ use core::fmt;
 
 use emo_core::Error;
 
+use crate::model::EMO_MAX_FILE_LEN;
+
 /// What a call of the C ABI returns. `EMO_STATUS_OK` is 0; every other value is a failure, and
 /// then no out-parameter was written.
 #[allow(non_camel_case_types)]
@@ -24,7 +26,8 @@ pub enum emo_status {
     ArgLength = 2,
     /// An input (obs or act) holds a NaN or an infinity.
     NonFiniteInput = 3,
-    /// The network's output overflowed for this input: far outside the training data.
+    /// An answer (the network's output, or the next observation, reward or penalised reward
+    /// computed from it) overflowed for this finite input: far outside the training data.
     NonFiniteOutput = 4,
     /// `emo_model_act` on a file that holds no policy.
     NoPolicy = 5,
@@ -42,7 +45,8 @@ pub enum emo_status {
     Malformed = 11,
     /// The file decodes but its parts do not fit together, or hold a NaN or a forbidden value.
     InvalidModel = 12,
-    /// A dimension of the file exceeds what this library's fixed buffers hold.
+    /// A dimension of the file exceeds what this library's fixed buffers hold, or the file is
+    /// longer than `EMO_MAX_FILE_LEN`.
     TooLarge = 13,
     /// A bug in emo: a panic was caught at the C boundary. Please report it.
     Internal = 14,
@@ -77,7 +81,7 @@ impl emo_status {
             emo_status::ArgLength => "a length does not match the model's dimension\0",
             emo_status::NonFiniteInput => "an input holds NaN or infinity\0",
             emo_status::NonFiniteOutput => {
-                "the network's output is not finite for this input (far out of distribution)\0"
+                "an answer is not finite for this input (far out of distribution)\0"
             }
             emo_status::NoPolicy => "this .emo file holds no policy\0",
             emo_status::Io => "the file could not be read\0",
@@ -133,6 +137,9 @@ pub(crate) enum Failure {
     Path,
     /// Reading the file at `path` failed.
     Io { path: std::path::PathBuf, error: std::io::Error },
+    /// The file at `path` is longer than any valid `.emo` file: `len` bytes by its size, or
+    /// `None` when the read went past the limit (the file grew, or is a device).
+    TooLong { path: std::path::PathBuf, len: Option<u64> },
     /// A panic was caught at the boundary.
     Panic,
 }
@@ -144,6 +151,7 @@ impl Failure {
             Failure::Core(e) | Failure::Row { error: e, .. } => e.into(),
             Failure::Rows { .. } => emo_status::ArgLength,
             Failure::Path | Failure::Io { .. } => emo_status::Io,
+            Failure::TooLong { .. } => emo_status::TooLarge,
             Failure::Panic => emo_status::Internal,
         }
     }
@@ -166,6 +174,18 @@ impl fmt::Display for Failure {
             }
             Failure::Path => f.write_str("the path is not valid UTF-8"),
             Failure::Io { path, error } => write!(f, "cannot read {}: {error}", path.display()),
+            Failure::TooLong { path, len: Some(len) } => write!(
+                f,
+                "{} is {len} bytes, longer than the largest valid .emo file \
+                 (EMO_MAX_FILE_LEN, {EMO_MAX_FILE_LEN} bytes)",
+                path.display()
+            ),
+            Failure::TooLong { path, len: None } => write!(
+                f,
+                "{} holds more than the largest valid .emo file (EMO_MAX_FILE_LEN, \
+                 {EMO_MAX_FILE_LEN} bytes): read stopped there",
+                path.display()
+            ),
             Failure::Panic => {
                 f.write_str("a panic was caught at the C boundary (a bug in emo-ffi)")
             }

@@ -24,6 +24,8 @@ fn committed_header_is_the_generated_one() {
 fn header_declares_the_abi_version_and_every_call() {
     let abi = format!("#define EMO_ABI_VERSION {}", emo_ffi::EMO_ABI_VERSION);
     assert!(GENERATED.contains(&abi), "missing `{abi}`");
+    let max = format!("#define EMO_MAX_FILE_LEN {}", emo_ffi::EMO_MAX_FILE_LEN);
+    assert!(GENERATED.contains(&max), "missing `{max}`");
     for call in [
         "emo_version(void)",
         "emo_abi_version(void)",

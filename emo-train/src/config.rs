@@ -487,6 +487,8 @@ impl ModelConfig {
                 "must be finite and below network.log_var_max",
             );
         }
+        // One output at least: the widest models are checked where their size is known.
+        self.check_log_var_bounds(1)?;
         let w = &self.warm_up;
         if w.batch_size == 0 || !(0.0..1.0).contains(&w.holdout_fraction) || w.max_epochs == 0 {
             return invalid(
@@ -586,6 +588,25 @@ impl ModelConfig {
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             std::env::set_var("RAYON_NUM_THREADS", self.threads.to_string());
         }
+    }
+
+    /// Checks that the log-variance bounds keep the penalty finite for a model of `out_dim`
+    /// outputs (`obs_dim + 1`): emo-core refuses a file whose `u(s, a)` could overflow f32
+    /// (docs/format.md), so a config that would train one is refused before training.
+    pub fn check_log_var_bounds(&self, out_dim: usize) -> Result<(), ConfigError> {
+        let n = &self.network;
+        let (min, max) = (vec![n.log_var_min; out_dim], vec![n.log_var_max; out_dim]);
+        if emo_core::validate::log_var_bounds_ok(self.mdp.penalty, &min, &max) {
+            return Ok(());
+        }
+        Err(ConfigError::Invalid {
+            key: "network.log_var_max",
+            value: format!(
+                "{} (with {out_dim} outputs and the {:?} penalty)",
+                n.log_var_max, self.mdp.penalty
+            ),
+            reason: "lets u(s, a) overflow f32: lower it (docs/format.md gives the rule)",
+        })
     }
 
     /// The task, if any.
@@ -789,6 +810,25 @@ mod tests {
         std::fs::write(&f, "[policy]\nreal_ratio = 0.0\n").unwrap();
         let choice = ConfigChoice { file: Some(f), ..ConfigChoice::default() };
         assert_eq!(choice.resolve_for(&data, Some("mopo")).unwrap().policy.real_ratio, 0.0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn log_variance_bounds_that_let_the_penalty_overflow_are_refused() {
+        // The file: log_var_max 100 gives u = inf in f32. Refused in the config.
+        let dir = std::env::temp_dir().join(format!("emo-config-lv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("c.toml");
+        std::fs::write(&f, "[network]\nlog_var_max = 100.0\n").unwrap();
+        let e = ModelConfig::default_preset().with_file(&f).unwrap_err().to_string();
+        assert!(e.contains("network.log_var_max") && e.contains("overflow"), "{e}");
+        // The det penalty overflows sooner, with the width: 10 is fine for one output and not
+        // for halfcheetah's 18 (0.5 * 18 * 10 > ln f32::MAX).
+        let mut cfg = ModelConfig::default_preset();
+        (cfg.mdp.penalty, cfg.network.log_var_max) = (PenaltyKind::Det, 10.0);
+        assert!(cfg.check_log_var_bounds(1).is_ok());
+        assert!(cfg.check_log_var_bounds(18).is_err());
+        assert!(ModelConfig::default_preset().check_log_var_bounds(18).is_ok());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -1,6 +1,7 @@
 /*
  * The C11 misuse test: NULL for every pointer argument of every call, wrong lengths, empty,
- * truncated, garbage, bad-CRC, wrong-version and invalid files, non-finite inputs and outputs.
+ * truncated, garbage, bad-CRC, wrong-version, invalid and too-long files, non-finite inputs and
+ * outputs (of the network, of the reward, of the policy).
  * Each must return its own status code, with a message and a detail, write no out-parameter,
  * and never crash (the driver also runs this under ASan + UBSan and valgrind).
  * Usage: misuse FIXTURE_DIR
@@ -159,7 +160,7 @@ static void wrong_lengths(const emo_model *m) {
   CHECK(all_are(next_obs, 40, SENTINEL) && steps[0].reward == SENTINEL, "an empty batch wrote");
 }
 
-static void non_finite(const emo_model *m, const emo_model *no_policy) {
+static void non_finite(const emo_model *m, const emo_model *no_policy, const emo_model *act_overflow) {
   float obs[34] = {0}, act[12] = {0}, next_obs[34], variance[36], action[6];
   emo_step steps[2] = {{SENTINEL, SENTINEL, SENTINEL, true}, {SENTINEL, SENTINEL, SENTINEL, true}};
   fill(next_obs, 34, SENTINEL);
@@ -186,12 +187,33 @@ static void non_finite(const emo_model *m, const emo_model *no_policy) {
   CHECK(all_are(next_obs, 34, SENTINEL) && all_are(variance, 36, SENTINEL) && all_are(action, 6, SENTINEL) &&
             steps[0].reward == SENTINEL,
         "an out-parameter was written by a failing call");
-  /* Finite inputs so large that the dynamics network overflows. (The policy's tanh keeps its
-   * action finite for any finite input, so act has no such case.) */
+  /* Finite inputs so large that the dynamics network overflows. */
   fill(obs, 34, 3e38f);
   EXPECT(emo_model_predict(m, obs, 17, act, 6, next_obs, 17, variance, 18, steps), EMO_STATUS_NON_FINITE_OUTPUT);
   CHECK(all_are(next_obs, 17, SENTINEL) && all_are(variance, 18, SENTINEL), "written on a non-finite output");
+  /* A finite network whose answer overflows: the velocity reward y - 0.1 |a|^2 of a = 2e19 (the
+   * fixture checks that model.emo's network stays finite on it). Alone, and as row 1 of a
+   * batch: row 0 is written, row 1 is not. */
+  fill(obs, 34, 0.1f);
+  fill(act, 12, 0.1f);
+  fill(act + 6, 6, 2e19f);
+  EXPECT(emo_model_predict(m, obs, 17, act + 6, 6, next_obs, 17, variance, 18, steps), EMO_STATUS_NON_FINITE_OUTPUT);
+  CHECK(all_are(next_obs, 34, SENTINEL) && all_are(variance, 36, SENTINEL) && steps[0].reward == SENTINEL,
+        "written on an overflowing reward");
+  EXPECT(emo_model_predict_batch(m, 2, obs, 34, act, 12, next_obs, 34, variance, 36, steps),
+         EMO_STATUS_NON_FINITE_OUTPUT);
+  EXPECT_DETAIL("row 1");
+  CHECK(!all_are(next_obs, 17, SENTINEL) && isfinite(steps[0].reward), "row 0 of the batch was not written");
+  CHECK(all_are(next_obs + 17, 17, SENTINEL) && all_are(variance + 18, 18, SENTINEL) && steps[1].reward == SENTINEL,
+        "the failing row 1 was written");
+  /* A policy whose head overflows to inf - inf = NaN, which tanh keeps (actoverflow.emo). */
   fill(obs, 34, 0.0f);
+  obs[0] = obs[1] = 1e30f;
+  EXPECT(emo_model_act(act_overflow, obs, 17, action, 6), EMO_STATUS_NON_FINITE_OUTPUT);
+  CHECK(all_are(action, 6, SENTINEL), "act wrote a non-finite action");
+  fill(obs, 34, 0.0f);
+  EXPECT(emo_model_act(act_overflow, obs, 17, action, 6), EMO_STATUS_OK);
+  fill(action, 6, SENTINEL);
   EXPECT(emo_model_act(no_policy, obs, 17, action, 6), EMO_STATUS_NO_POLICY);
   CHECK(all_are(action, 6, SENTINEL), "act wrote without a policy");
 }
@@ -243,6 +265,20 @@ static void bad_files(const char *dir, const unsigned char *good, size_t len) {
   EXPECT_DETAIL("no-such-file.emo");
   EXPECT(emo_model_load_file(dir, &m), EMO_STATUS_IO);
   EXPECT(emo_model_load_file(fixture_path(path, sizeof path, dir, "cases.txt"), &m), EMO_STATUS_BAD_MAGIC);
+  /* Longer than the largest valid file: refused from its size, unread (sparse: one byte written
+   * at offset EMO_MAX_FILE_LEN), and a device that never ends, refused once the read passes it. */
+  FILE *f = fopen(fixture_path(path, sizeof path, dir, "toolong.emo"), "wb");
+  CHECK(f && fseek(f, EMO_MAX_FILE_LEN, SEEK_SET) == 0 && fputc(0, f) == 0 && fclose(f) == 0, "cannot write %s", path);
+  EXPECT(emo_model_load_file(path, &m), EMO_STATUS_TOO_LARGE);
+  EXPECT_DETAIL("EMO_MAX_FILE_LEN");
+  EXPECT_DETAIL("toolong.emo");
+  remove(path);
+  FILE *zero = fopen("/dev/zero", "rb");
+  if (zero) {
+    fclose(zero);
+    EXPECT(emo_model_load_file("/dev/zero", &m), EMO_STATUS_TOO_LARGE);
+    EXPECT_DETAIL("read stopped");
+  }
   CHECK(m == NULL, "a failed load wrote its handle");
 }
 
@@ -264,24 +300,27 @@ int main(int argc, char **argv) {
     fprintf(stderr, "usage: %s FIXTURE_DIR\n", argv[0]);
     return 2;
   }
-  char path[4096], no_policy_path[4096];
+  char path[4096], no_policy_path[4096], act_overflow_path[4096];
   fixture_path(path, sizeof path, argv[1], "model.emo");
   fixture_path(no_policy_path, sizeof no_policy_path, argv[1], "nopolicy.emo");
+  fixture_path(act_overflow_path, sizeof act_overflow_path, argv[1], "actoverflow.emo");
   size_t len = 0;
   unsigned char *bytes = read_bytes(path, &len);
-  emo_model *m = NULL, *no_policy = NULL;
+  emo_model *m = NULL, *no_policy = NULL, *act_overflow = NULL;
   if (!bytes || emo_model_load(bytes, len, &m) != EMO_STATUS_OK ||
-      emo_model_load_file(no_policy_path, &no_policy) != EMO_STATUS_OK) {
+      emo_model_load_file(no_policy_path, &no_policy) != EMO_STATUS_OK ||
+      emo_model_load_file(act_overflow_path, &act_overflow) != EMO_STATUS_OK) {
     fprintf(stderr, "misuse.c: cannot load the fixture in %s: %s\n", argv[1], emo_last_error());
     return 2;
   }
   status_messages();
   null_arguments(m, path, bytes, len);
   wrong_lengths(m);
-  non_finite(m, no_policy);
+  non_finite(m, no_policy, act_overflow);
   bad_files(argv[1], bytes, len);
   emo_model_free(m);
   emo_model_free(no_policy);
+  emo_model_free(act_overflow);
   free(bytes);
   if (emo_test_failures) {
     fprintf(stderr, "misuse.c: %d checks failed\n", emo_test_failures);

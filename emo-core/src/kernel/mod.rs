@@ -4,7 +4,11 @@
 //! most of its time on setup. These kernels stream the `[fan_in][fan_out]` weight rows once,
 //! keep up to 64 outputs in registers, and use fused multiply-add where the CPU has it.
 //! [`Kernel::detect`] picks the fastest one the running CPU supports (CPUID, no `std` needed);
-//! every kernel computes the same function, and the tests hold each to the f64 reference.
+//! every kernel computes the same function, and the tests hold each to the f64 reference. They
+//! also agree on what is not a number: every elementwise step (activations, the log-variance
+//! clamp) answers NaN exactly where the scalar definition does, so a NaN reaches the query's
+//! output check, and its error, on every kernel. (A dense layer's overflow can still round
+//! differently: a fused multiply-add does not round the product to infinity first.)
 
 mod portable;
 #[cfg(target_arch = "x86_64")]
@@ -75,7 +79,7 @@ impl Kernel {
     #[inline]
     pub(crate) fn activate(self, activation: Activation, y: &mut [f32]) {
         match (self, activation) {
-            (_, Activation::Relu) => y.iter_mut().for_each(|v| *v = v.max(0.0)),
+            (_, Activation::Relu) => y.iter_mut().for_each(|v| *v = relu(*v)),
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the CPU supports the kernel (see `dense`).
             (Kernel::Avx2Fma, Activation::Swish) => unsafe { x86::swish_avx2(y) },
@@ -110,8 +114,89 @@ impl Kernel {
     }
 }
 
+/// `max(x, 0)`, keeping a NaN (`f32::max` would answer 0 for it and hide an overflow from the
+/// query's output check).
+#[inline]
+pub(crate) fn relu(x: f32) -> f32 {
+    if x < 0.0 {
+        0.0
+    } else {
+        x
+    }
+}
+
 /// `x * sigmoid(x) = x / (1 + exp(-x))`, the scalar definition every kernel matches.
 #[inline]
 pub(crate) fn swish(x: f32) -> f32 {
     x / (1.0 + libm::expf(-x))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Inputs where a SIMD shortcut could part from the scalar definition: NaN, infinities,
+    /// values past `exp`'s range, zeros of both signs.
+    const SPECIAL: [f32; 13] = [
+        f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        100.0,
+        -100.0,
+        3e38,
+        -3e38,
+        88.5,
+        -88.5,
+    ];
+
+    /// 37 values (whole vectors of 8 and 16 and a tail), `SPECIAL` over and over.
+    fn inputs() -> [f32; 37] {
+        core::array::from_fn(|i| SPECIAL[i % SPECIAL.len()])
+    }
+
+    /// What kind of value: 0 NaN, 1 +inf, 2 -inf, 3 finite.
+    fn class(x: f32) -> u8 {
+        match x {
+            x if x.is_nan() => 0,
+            f32::INFINITY => 1,
+            f32::NEG_INFINITY => 2,
+            _ => 3,
+        }
+    }
+
+    fn le_bytes(v: f32) -> [u8; 4 * 37] {
+        let mut b = [0u8; 4 * 37];
+        b.as_chunks_mut::<4>().0.iter_mut().for_each(|c| *c = v.to_le_bytes());
+        b
+    }
+
+    #[test]
+    fn every_kernel_answers_nan_and_infinity_where_the_scalar_definition_does() {
+        let x = inputs();
+        let (lo, hi) = (le_bytes(-10.0), le_bytes(0.5));
+        for k in Kernel::ALL.into_iter().filter(|k| k.is_supported()) {
+            for activation in [Activation::Swish, Activation::Relu] {
+                let mut y = x;
+                k.activate(activation, &mut y);
+                for (i, (&xi, &yi)) in x.iter().zip(&y).enumerate() {
+                    let want = match activation {
+                        Activation::Swish => swish(xi),
+                        Activation::Relu => relu(xi),
+                    };
+                    assert_eq!(class(yi), class(want), "{k:?} {activation:?}({xi}) [{i}]: {yi}");
+                }
+            }
+            let mut y = x;
+            k.bound_log_var(&mut y, F32s::from_le_bytes(&lo), F32s::from_le_bytes(&hi));
+            for (i, (&xi, &yi)) in x.iter().zip(&y).enumerate() {
+                let want = crate::network::bound_log_var(xi, -10.0, 0.5);
+                assert_eq!(class(yi), class(want), "{k:?} bound_log_var({xi}) [{i}]: {yi}");
+            }
+        }
+        assert!(relu(f32::NAN).is_nan() && relu(-1.0) == 0.0 && relu(2.0) == 2.0);
+    }
 }

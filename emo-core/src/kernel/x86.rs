@@ -167,12 +167,16 @@ unsafe fn tail_avx2(
     }
 }
 
-/// `exp(v)` to about 2 ulp for `v` in [-87, 88] (inputs outside are clamped into it):
-/// Cephes' range reduction `v = k ln2 + r`, `|r| <= ln2 / 2`, and its degree-7 polynomial.
+/// `exp(v)` to about 2 ulp for `v` in [-87, 88]: Cephes' range reduction `v = k ln2 + r`,
+/// `|r| <= ln2 / 2`, and its degree-7 polynomial. Below -87 it answers `e^-87`; above
+/// `ln(f32::MAX)` it answers `+inf` and for NaN NaN, as `libm::expf` does, so that swish of
+/// `-inf` is `-inf / inf = NaN` here as in the portable kernel (a clamped `e^88` made it `-inf`).
 #[inline]
 #[target_feature(enable = "avx2,fma")]
 fn exp_avx2(v: __m256) -> __m256 {
-    let v = _mm256_min_ps(_mm256_max_ps(v, _mm256_set1_ps(EXP_MIN)), _mm256_set1_ps(EXP_MAX));
+    let overflow = _mm256_cmp_ps::<_CMP_GT_OQ>(v, _mm256_set1_ps(LN_F32_MAX));
+    // v second: MINPS/MAXPS answer the second operand for a NaN, so exp(NaN) is NaN.
+    let v = _mm256_min_ps(_mm256_set1_ps(EXP_MAX), _mm256_max_ps(_mm256_set1_ps(EXP_MIN), v));
     let k = _mm256_cvtps_epi32(_mm256_mul_ps(v, _mm256_set1_ps(core::f32::consts::LOG2_E)));
     let kf = _mm256_cvtepi32_ps(k);
     let r = _mm256_fnmadd_ps(kf, _mm256_set1_ps(LN2_HI), v);
@@ -184,7 +188,7 @@ fn exp_avx2(v: __m256) -> __m256 {
     let p = _mm256_fmadd_ps(p, _mm256_mul_ps(r, r), _mm256_add_ps(r, _mm256_set1_ps(1.0)));
     let scale =
         _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_add_epi32(k, _mm256_set1_epi32(127))));
-    _mm256_mul_ps(p, scale)
+    _mm256_blendv_ps(_mm256_mul_ps(p, scale), _mm256_set1_ps(f32::INFINITY), overflow)
 }
 
 /// Swish in place.
@@ -221,7 +225,9 @@ fn softplus_avx2(x: __m256) -> __m256 {
         p = _mm256_fmadd_ps(p, u2, _mm256_set1_ps(c));
     }
     let log1p = _mm256_mul_ps(_mm256_add_ps(u, u), p);
-    _mm256_add_ps(_mm256_max_ps(x, _mm256_setzero_ps()), log1p)
+    // MAXPS answers its second operand when either is NaN: x second, so a NaN stays NaN (as in
+    // the portable softplus) instead of becoming 0 and the clamp's answer log_var_max.
+    _mm256_add_ps(_mm256_max_ps(_mm256_setzero_ps(), x), log1p)
 }
 
 /// The log-variance soft clamp of [`crate::network::bound_log_var`] in place, 8 lanes at a
@@ -253,6 +259,8 @@ pub(super) unsafe fn bound_log_var_avx2(lv: &mut [f32], min: &[u8], max: &[u8]) 
 
 const EXP_MIN: f32 = -87.0;
 const EXP_MAX: f32 = 88.0;
+/// `ln(f32::MAX)`: above it `exp` overflows to `+inf`.
+const LN_F32_MAX: f32 = 88.722_84;
 const LN2_HI: f32 = 0.693_359_4;
 const LN2_LO: f32 = -2.121_944_4e-4;
 /// `exp(r) ~ 1 + r + r^2 * P(r)`, `P` from Cephes `expf`, highest degree first.
@@ -422,7 +430,8 @@ unsafe fn tail_avx512(
 #[inline]
 #[target_feature(enable = "avx512f")]
 fn exp_avx512(v: __m512) -> __m512 {
-    let v = _mm512_min_ps(_mm512_max_ps(v, _mm512_set1_ps(EXP_MIN)), _mm512_set1_ps(EXP_MAX));
+    let overflow = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(v, _mm512_set1_ps(LN_F32_MAX));
+    let v = _mm512_min_ps(_mm512_set1_ps(EXP_MAX), _mm512_max_ps(_mm512_set1_ps(EXP_MIN), v));
     let k = _mm512_cvtps_epi32(_mm512_mul_ps(v, _mm512_set1_ps(core::f32::consts::LOG2_E)));
     let kf = _mm512_cvtepi32_ps(k);
     let r = _mm512_fnmadd_ps(kf, _mm512_set1_ps(LN2_HI), v);
@@ -434,7 +443,7 @@ fn exp_avx512(v: __m512) -> __m512 {
     let p = _mm512_fmadd_ps(p, _mm512_mul_ps(r, r), _mm512_add_ps(r, _mm512_set1_ps(1.0)));
     let scale =
         _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(k, _mm512_set1_epi32(127))));
-    _mm512_mul_ps(p, scale)
+    _mm512_mask_blend_ps(overflow, _mm512_mul_ps(p, scale), _mm512_set1_ps(f32::INFINITY))
 }
 
 /// Swish in place.

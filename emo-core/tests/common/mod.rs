@@ -7,6 +7,7 @@ use emo_core::format::{
     Activation, EmoFile, F32s, Layer, Normalisation, PenaltyKind, RewardRule, TerminationRule,
 };
 use emo_core::random::RandomSpec;
+use emo_core::Kernel;
 use nalgebra::{DMatrix, DVector};
 
 /// A random model's file bytes.
@@ -16,6 +17,53 @@ pub fn model_bytes(spec: &RandomSpec<'_>, seed: u64) -> Vec<u8> {
     let mut bytes = vec![0u8; file.encoded_len().expect("size")];
     file.encode(&mut bytes).expect("encodes");
     bytes
+}
+
+/// A random model's file bytes after `edit` changed the decoded file (replacement arrays from
+/// [`leak`] or [`with_values`]).
+pub fn edited_bytes(
+    spec: &RandomSpec<'_>,
+    seed: u64,
+    edit: impl FnOnce(&mut EmoFile<'_>),
+) -> Vec<u8> {
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let mut file = spec.build(seed, &mut scratch).expect("random spec builds");
+    edit(&mut file);
+    let mut bytes = vec![0u8; file.encoded_len().expect("size")];
+    file.encode(&mut bytes).expect("encodes");
+    bytes
+}
+
+/// Little-endian bytes of `values` as a file array (leaked: a test's few kilobytes).
+pub fn leak(values: &[f32]) -> F32s<'static> {
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    F32s::from_le_bytes(Box::leak(bytes.into_boxed_slice()))
+}
+
+/// `a` with the values at `(index, value)` replaced.
+pub fn with_values(a: F32s<'_>, changes: &[(usize, f32)]) -> F32s<'static> {
+    let mut v: Vec<f32> = a.iter().collect();
+    for &(i, x) in changes {
+        v[i] = x;
+    }
+    leak(&v)
+}
+
+/// The kernels this CPU runs, printed together with the ones skipped, so that a run on a CPU
+/// without AVX2 says what it did not test. On x86-64 the crate's own CPUID detection must agree
+/// with std's: a kernel the CPU has may not be skipped silently (nor one it lacks be run).
+pub fn kernels_to_test() -> Vec<Kernel> {
+    let (run, skipped): (Vec<Kernel>, Vec<Kernel>) =
+        Kernel::ALL.into_iter().partition(|k| k.is_supported());
+    eprintln!("kernels tested on this CPU: {run:?}; skipped, not supported here: {skipped:?}");
+    #[cfg(target_arch = "x86_64")]
+    {
+        let avx2 = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+        let avx512 = avx2 && std::is_x86_feature_detected!("avx512f");
+        assert_eq!(Kernel::Avx2Fma.is_supported(), avx2, "std says AVX2 + FMA: {avx2}");
+        assert_eq!(Kernel::Avx512.is_supported(), avx512, "std says AVX-512F: {avx512}");
+    }
+    run
 }
 
 fn f64s(a: &F32s<'_>) -> Vec<f64> {

@@ -89,6 +89,10 @@ pub fn train_ensemble(
             reason: "no rows to train on".into(),
         });
     }
+    cfg.check_log_var_bounds(data.out_dim()).map_err(|e| TrainError::Data {
+        path: ds.path.display().to_string(),
+        reason: e.to_string(),
+    })?;
     std::fs::create_dir_all(dir)
         .map_err(|err| TrainError::Checkpoint(format!("{}: {err}", dir.display())))?;
     let mut member_cfg = cfg.clone();

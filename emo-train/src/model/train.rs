@@ -126,6 +126,10 @@ pub fn train_with_checkpoints(
             reason: "no rows to train on".into(),
         });
     }
+    cfg.check_log_var_bounds(data.out_dim()).map_err(|e| TrainError::Data {
+        path: ds.path.display().to_string(),
+        reason: e.to_string(),
+    })?;
     if let Some(task) = cfg.task() {
         if (task.obs_dim(), task.act_dim()) != (data.obs_dim, data.act_dim) {
             return Err(TrainError::Data {
