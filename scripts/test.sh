@@ -53,6 +53,9 @@ else
     echo "   (target not installable here; the no_std consumer above is the check)"
 fi
 
+echo "== fuzzing: 60 s of each reader (cargo-fuzz; scripts/fuzz.sh long for the long runs)"
+./scripts/fuzz.sh smoke
+
 echo "== lints"
 cargo fmt --all --check
 cargo clippy --workspace --all-targets -- -D warnings
