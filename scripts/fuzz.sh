@@ -55,13 +55,18 @@ if ! cargo fuzz build --fuzz-dir fuzz -O -a --sanitizer "$sanitizer" >fuzz/targe
     echo "fuzz build failed (fuzz/target/logs/build.log)" >&2
     exit 1
 fi
-grep -E '^ *(warning|Finished)' fuzz/target/logs/build.log | sort | uniq -c | sed 's/^/  /'
+grep -E '^ *(warning|Finished)' fuzz/target/logs/build.log | sort | uniq -c | sed 's/^/  /' || true
 echo "   built in $(($(date +%s) - build_start)) s"
 [ "$mode" = build ] && exit 0
 
 bin_dir=fuzz/target/x86_64-unknown-linux-gnu/release
 export ASAN_OPTIONS="detect_leaks=0${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
 export RUST_BACKTRACE="${RUST_BACKTRACE:-1}"
+
+# The last number matched by the extended regex $1 in file $2 (empty if none).
+last_number() {
+    { grep -a -oE "$1" "$2" || true; } | tail -n 1 | { grep -a -oE '[0-9]+$' || true; }
+}
 
 found=()
 summary=()
@@ -102,22 +107,23 @@ for t in "${targets[@]}"; do
     rc=$?
     set -e
     secs=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
-    execs=$(grep -o 'stat::number_of_executed_units: [0-9]*' "$log" | tail -1 | awk '{print $2}')
+    # The log may hold raw input bytes (grep -a); a missing figure is "?", never an exit.
+    execs=$(last_number 'stat::number_of_executed_units: *[0-9]+' "$log")
     if [ -z "$execs" ]; then # a crash ends the run before the final stats: the last status line
-        execs=$(grep -oE '^#[0-9]+' "$log" | tail -1 | tr -d '#')
+        execs=$(last_number '^#[0-9]+' "$log")
     fi
     execs=${execs:-0}
     rate=$(awk -v n="$execs" -v s="$secs" 'BEGIN { printf "%d", (s > 0 ? n / s : 0) }')
-    rss=$(grep -o 'stat::peak_rss_mb: [0-9]*' "$log" | tail -1 | awk '{print $2}')
-    if [ -z "$rss" ]; then rss=$(grep -oE 'rss: [0-9]+Mb' "$log" | tail -1 | grep -oE '[0-9]+'); fi
+    rss=$(last_number 'stat::peak_rss_mb: *[0-9]+' "$log")
+    [ -n "$rss" ] || rss=$(last_number 'rss: [0-9]+' "$log")
     corpus_n=$(find "$corpus" -type f | wc -l)
-    cov=$(grep -oE ' cov: [0-9]+' "$log" | tail -1 | grep -oE '[0-9]+')
+    cov=$(last_number ' cov: [0-9]+' "$log")
     if [ "$rc" -eq 0 ]; then
         result="nothing found"
     else
-        what=$(grep -m1 -E '^==[0-9]+== ?ERROR|ERROR: libFuzzer|^thread .* panicked|ALARM|out-of-memory' "$log" \
-            || echo "exit $rc")
-        input=$(grep -o 'Test unit written to .*' "$log" | tail -1 | sed 's/Test unit written to //')
+        what=$(grep -a -m1 -E '^==[0-9]+== ?ERROR|ERROR: libFuzzer|^thread .* panicked|ALARM|out-of-memory' \
+            "$log" || echo "exit $rc")
+        input=$(grep -a -o 'Test unit written to .*' "$log" | tail -1 | sed 's/Test unit written to //' || true)
         result="FOUND: ${what} -> ${input:-no input saved} (log $log)"
         found+=("$t: $result")
     fi
