@@ -12,10 +12,9 @@ use std::path::Path;
 use candle_core::Device;
 use serde::{Deserialize, Serialize};
 
-use super::data::TrainingData;
 use super::export::{export, Provenance};
 use super::network::GaussianNet;
-use super::train::{purpose, stream, Observer};
+use super::train::{checked_training_data, purpose, stream, Observer};
 use super::warm_up::warm_up;
 use super::TrainError;
 use crate::config::ModelConfig;
@@ -75,24 +74,7 @@ pub fn train_ensemble(
 ) -> Result<Ensemble, TrainError> {
     let dev = Device::Cpu;
     let e = &cfg.ensemble;
-    let task = cfg.known_reward_task();
-    let data = TrainingData::new(
-        ds,
-        task,
-        cfg.warm_up.holdout_fraction,
-        cfg.warm_up.holdout_max,
-        &mut stream(cfg.seed, purpose::SPLIT),
-    );
-    if data.train.is_empty() {
-        return Err(TrainError::Data {
-            path: ds.path.display().to_string(),
-            reason: "no rows to train on".into(),
-        });
-    }
-    cfg.check_log_var_bounds(data.out_dim()).map_err(|e| TrainError::Data {
-        path: ds.path.display().to_string(),
-        reason: e.to_string(),
-    })?;
+    let data = checked_training_data(ds, cfg)?;
     std::fs::create_dir_all(dir)
         .map_err(|err| TrainError::Checkpoint(format!("{}: {err}", dir.display())))?;
     let mut member_cfg = cfg.clone();

@@ -94,6 +94,30 @@ pub struct TrainReport {
     pub diagnostics: Diagnostics,
 }
 
+/// The run's training rows and holdout of `ds`: the split every phase of a run (and algorithm
+/// 4, and each ensemble member) shares, from the config's seed.
+pub fn training_data(ds: &Dataset, cfg: &ModelConfig) -> TrainingData {
+    TrainingData::new(
+        ds,
+        cfg.known_reward_task(),
+        cfg.warm_up.holdout_fraction,
+        cfg.warm_up.holdout_max,
+        &mut stream(cfg.seed, purpose::SPLIT),
+    )
+}
+
+/// [`training_data`], refused where there is nothing to train on or the config's log-variance
+/// bounds would let the penalty of a model of this width overflow.
+pub fn checked_training_data(ds: &Dataset, cfg: &ModelConfig) -> Result<TrainingData, TrainError> {
+    let data = training_data(ds, cfg);
+    let refuse = |reason: String| TrainError::Data { path: ds.path.display().to_string(), reason };
+    if data.train.is_empty() {
+        return Err(refuse("no rows to train on".into()));
+    }
+    cfg.check_log_var_bounds(data.out_dim()).map_err(|e| refuse(e.to_string()))?;
+    Ok(data)
+}
+
 /// Trains the EMO dynamics model of `cfg` on `ds`.
 pub fn train(
     ds: &Dataset,
@@ -113,23 +137,7 @@ pub fn train_with_checkpoints(
     resume: bool,
 ) -> Result<TrainOutput, TrainError> {
     let dev = Device::Cpu;
-    let data = TrainingData::new(
-        ds,
-        cfg.known_reward_task(),
-        cfg.warm_up.holdout_fraction,
-        cfg.warm_up.holdout_max,
-        &mut stream(cfg.seed, purpose::SPLIT),
-    );
-    if data.train.is_empty() {
-        return Err(TrainError::Data {
-            path: ds.path.display().to_string(),
-            reason: "no rows to train on".into(),
-        });
-    }
-    cfg.check_log_var_bounds(data.out_dim()).map_err(|e| TrainError::Data {
-        path: ds.path.display().to_string(),
-        reason: e.to_string(),
-    })?;
+    let data = checked_training_data(ds, cfg)?;
     if let Some(task) = cfg.task() {
         if (task.obs_dim(), task.act_dim()) != (data.obs_dim, data.act_dim) {
             return Err(TrainError::Data {

@@ -212,16 +212,18 @@ pub fn model_stage(
     if run.resume && files.finished() {
         stamp.check(&files.model).map_err(|what| stale("model", &files.model, what))?;
         observer.message("model stage: kept from the earlier run");
-        let path = files.report();
-        let text = std::fs::read(&path)
-            .map_err(|e| PipelineError::Report { path: path.clone(), reason: e.to_string() })?;
-        let report = serde_json::from_slice(&text)
-            .map_err(|e| PipelineError::Report { path, reason: e.to_string() })?;
-        return Ok(ModelStage::Single(report));
+        return Ok(ModelStage::Single(read_report(&files.report())?));
     }
     let trained = train_model(ds, cfg, &files, run.resume, observer)?;
     stamp.write(&files.model)?;
     Ok(ModelStage::Single(trained.report))
+}
+
+/// The report a kept stage wrote, read back with serde: an unreadable one is an error.
+fn read_report<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, PipelineError> {
+    let bad = |reason: String| PipelineError::Report { path: path.into(), reason };
+    let text = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+    serde_json::from_slice(&text).map_err(|e| bad(e.to_string()))
 }
 
 /// The refusal of a kept stage made for another run.
@@ -262,11 +264,7 @@ pub fn policy_stage(
     if run.resume && files.finished() {
         stamp.check(&files.agent).map_err(|what| stale("policy", &files.agent, what))?;
         observer.message("policy stage: kept from the earlier run");
-        let path = files.report();
-        let text = std::fs::read(&path)
-            .map_err(|e| PipelineError::Report { path: path.clone(), reason: e.to_string() })?;
-        return serde_json::from_slice(&text)
-            .map_err(|e| PipelineError::Report { path, reason: e.to_string() });
+        return read_report(&files.report());
     }
     let policy_run = |mdp, model, rules| PolicyRun {
         mdp,

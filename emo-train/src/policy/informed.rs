@@ -22,11 +22,11 @@ use crate::config::ModelConfig;
 use crate::dataset::Dataset;
 use crate::files::AgentFiles;
 use crate::model::checkpoint::Checkpointer;
-use crate::model::data::TrainingData;
+
 use crate::model::export::{export, rules as config_rules, Provenance};
 use crate::model::network::GaussianNet;
 use crate::model::regularise::{Regulariser, Target};
-use crate::model::train::{purpose, stream, Observer};
+use crate::model::train::{purpose, stream, training_data, Observer};
 use crate::model::TrainError;
 use crate::pipeline::Method;
 use crate::sac::online::OnlineError;
@@ -48,15 +48,8 @@ pub fn learn_informed(
         .map_err(|source| PolicyError::Model { path: files.agent.clone(), source })?;
     let mut net = GaussianNet::from_file(&file.file().dynamics, &dev)?;
     net.learn_log_var_min = cfg.network.learn_log_var_min;
-    let task = cfg.known_reward_task();
     // The same split as the warm-up (same stream), so L1 sees the rows the warm-up did.
-    let data = TrainingData::new(
-        ds,
-        task,
-        cfg.warm_up.holdout_fraction,
-        cfg.warm_up.holdout_max,
-        &mut stream(cfg.seed, purpose::SPLIT),
-    );
+    let data = training_data(ds, cfg);
     let rules = config_rules(cfg);
     let mdp = EmoMdp::new(net.clone(), rules, ds.obs_dim, ds.act_dim, cfg.policy.stochastic_model);
     let mut env = emo_env::make(env_name)?;
