@@ -9,7 +9,10 @@
 //!
 //! The error of a pair is the Euclidean norm of predicted minus true next observation. Reported:
 //! mean `u` and mean error per group, and the Spearman rank correlation between `u` and the
-//! error, as JSON and as a PNG scatter plot.
+//! error, as JSON and as a PNG scatter plot. Beside them, the reward: the model's `r(s, a)`
+//! (learned, or the task's rule on the predicted velocity) against the simulator's, per group,
+//! with their Pearson correlation. A model whose reward does not follow the action away from
+//! the data gives the policy nothing to learn from but the penalty.
 
 use std::path::{Path, PathBuf};
 
@@ -56,6 +59,10 @@ pub struct Pair {
     pub u: f64,
     /// `|| predicted s' - true s' ||`.
     pub error: f64,
+    /// The model's `r(s, a)`.
+    pub reward: f64,
+    /// The simulator's reward.
+    pub true_reward: f64,
 }
 
 /// The figures of one group of pairs.
@@ -71,6 +78,14 @@ pub struct GroupStats {
     pub mean_error: f64,
     /// Spearman correlation of `u` and error within the group.
     pub spearman: f64,
+    /// Mean model reward.
+    pub mean_reward: f64,
+    /// Mean simulator reward.
+    pub mean_true_reward: f64,
+    /// Mean `|model reward - simulator reward|`.
+    pub mean_reward_error: f64,
+    /// Pearson correlation of the model's and the simulator's reward within the group.
+    pub reward_correlation: f64,
 }
 
 /// The report, as saved.
@@ -109,10 +124,14 @@ pub fn ranks(xs: &[f64]) -> Vec<f64> {
 
 /// Spearman's rank correlation (Pearson's on the ranks); NaN for fewer than 2 pairs or no spread.
 pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
-    let (rx, ry) = (ranks(x), ranks(y));
+    pearson(&ranks(x), &ranks(y))
+}
+
+/// Pearson's correlation; NaN for fewer than 2 pairs or no spread.
+pub fn pearson(rx: &[f64], ry: &[f64]) -> f64 {
     let n = rx.len() as f64;
     let (mx, my) = (rx.iter().sum::<f64>() / n, ry.iter().sum::<f64>() / n);
-    let cov: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let cov: f64 = rx.iter().zip(ry).map(|(a, b)| (a - mx) * (b - my)).sum();
     let vx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
     let vy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
     cov / (vx * vy).sqrt()
@@ -180,7 +199,7 @@ pub fn calibrate(
     };
     let mut measure = |obs: &[f64],
                        act: &[f64],
-                       true_next: &[f64],
+                       truth: &emo_env::Step,
                        group: usize|
      -> Result<Pair, CalibrateError> {
         let step = model
@@ -188,11 +207,17 @@ pub fn calibrate(
             .map_err(CalibrateError::Query)?;
         let error = next
             .iter()
-            .zip(true_next)
+            .zip(&truth.obs)
             .map(|(p, t)| (f64::from(*p) - t).powi(2))
             .sum::<f64>()
             .sqrt();
-        Ok(Pair { group, u: f64::from(step.uncertainty), error })
+        Ok(Pair {
+            group,
+            u: f64::from(step.uncertainty),
+            error,
+            reward: f64::from(step.reward),
+            true_reward: truth.reward,
+        })
     };
     for _ in 0..samples {
         let i = (rng.next_u64() % ds.len() as u64) as usize;
@@ -202,7 +227,7 @@ pub fn calibrate(
         for (t, s2) in truth.obs.iter().zip(ds.next_obs(i)) {
             replay_max_abs_diff = replay_max_abs_diff.max((t - f64::from(*s2)).abs());
         }
-        pairs.push(measure(&obs, &act, &truth.obs, 0)?);
+        pairs.push(measure(&obs, &act, &truth, 0)?);
         // Out of the data: random actions from the same real state.
         let mut s = env.set_state(&qpos[i * nq..(i + 1) * nq], &qvel[i * nv..(i + 1) * nv])?;
         for k in 1..=horizon {
@@ -212,7 +237,7 @@ pub fn calibrate(
                 .map(|(lo, hi)| lo + (hi - lo) * f64::from(uniform_open0(&mut rng)))
                 .collect();
             let truth = env.step(&act)?;
-            pairs.push(measure(&s, &act, &truth.obs, k)?);
+            pairs.push(measure(&s, &act, &truth, k)?);
             if truth.done() {
                 break;
             }
@@ -223,12 +248,18 @@ pub fn calibrate(
         let g: Vec<&Pair> = pairs.iter().filter(|p| p.group == group).collect();
         let n = g.len().max(1) as f64;
         let (u, e): (Vec<f64>, Vec<f64>) = g.iter().map(|p| (p.u, p.error)).unzip();
+        let (r, t): (Vec<f64>, Vec<f64>) = g.iter().map(|p| (p.reward, p.true_reward)).unzip();
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / n;
         GroupStats {
             group,
             n: g.len(),
-            mean_u: u.iter().sum::<f64>() / n,
-            mean_error: e.iter().sum::<f64>() / n,
+            mean_u: mean(&u),
+            mean_error: mean(&e),
             spearman: spearman(&u, &e),
+            mean_reward: mean(&r),
+            mean_true_reward: mean(&t),
+            mean_reward_error: g.iter().map(|p| (p.reward - p.true_reward).abs()).sum::<f64>() / n,
+            reward_correlation: pearson(&r, &t),
         }
     };
     let groups = (0..=horizon).map(stats).collect();

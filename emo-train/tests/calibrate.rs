@@ -58,6 +58,37 @@ fn dataset_rows_replay_exactly_and_every_group_is_measured() {
     assert_eq!(pairs.len(), report.groups.iter().map(|g| g.n).sum::<usize>());
     assert!(pairs.iter().all(|p| p.u > 0.0 && p.error.is_finite()));
     assert!(report.spearman.abs() <= 1.0);
+    // The simulator's reward of a replayed row is the row's own reward.
+    let mut rewards: Vec<f32> = ds.rewards.clone();
+    rewards.sort_by(f32::total_cmp);
+    for p in pairs.iter().filter(|p| p.group == 0) {
+        let i = rewards.partition_point(|&r| f64::from(r) < p.true_reward - 1e-4);
+        assert!(
+            rewards.get(i).is_some_and(|&r| (f64::from(r) - p.true_reward).abs() <= 1e-4),
+            "true reward {} is no row's reward",
+            p.true_reward
+        );
+    }
+    // The group's reward figures are those of its pairs.
+    for g in &report.groups {
+        let mine: Vec<_> = pairs.iter().filter(|p| p.group == g.group).collect();
+        let n = mine.len() as f64;
+        let err = mine.iter().map(|p| (p.reward - p.true_reward).abs()).sum::<f64>() / n;
+        assert!((g.mean_reward_error - err).abs() < 1e-9, "group {}", g.group);
+        assert!((g.mean_reward - mine.iter().map(|p| p.reward).sum::<f64>() / n).abs() < 1e-9);
+        assert!(g.reward_correlation.is_nan() || g.reward_correlation.abs() <= 1.0 + 1e-12);
+    }
+}
+
+#[test]
+fn pearson_is_one_for_a_line_and_minus_one_for_its_mirror() {
+    use emo_train::calibrate::pearson;
+    let x = [1.0, 2.0, 3.0, 5.0];
+    let y: Vec<f64> = x.iter().map(|v| 2.0 * v + 1.0).collect();
+    let z: Vec<f64> = x.iter().map(|v| -v).collect();
+    assert!((pearson(&x, &y) - 1.0).abs() < 1e-12);
+    assert!((pearson(&x, &z) + 1.0).abs() < 1e-12);
+    assert!(pearson(&x, &[1.0; 4]).is_nan(), "no spread: undefined, not 0");
 }
 
 #[test]

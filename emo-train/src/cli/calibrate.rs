@@ -40,11 +40,23 @@ pub fn run(args: &CalibrateArgs) -> Result<(), CliError> {
         pairs.len(),
         report.spearman
     );
-    println!("group              pairs    mean u   mean error   Spearman");
+    println!(
+        "group              pairs    mean u   mean error   Spearman   model r    true r   |r error|  corr(r)"
+    );
     for g in &report.groups {
         let name =
             if g.group == 0 { "data".to_string() } else { format!("rollout step {}", g.group) };
-        println!("{name:16} {:7} {:9.4} {:12.4} {:10.3}", g.n, g.mean_u, g.mean_error, g.spearman);
+        println!(
+            "{name:16} {:7} {:9.4} {:12.4} {:10.3} {:9.3} {:9.3} {:10.3} {:8.3}",
+            g.n,
+            g.mean_u,
+            g.mean_error,
+            g.spearman,
+            g.mean_reward,
+            g.mean_true_reward,
+            g.mean_reward_error,
+            g.reward_correlation
+        );
     }
     if report.replay_max_abs_diff > 1e-5 {
         println!(

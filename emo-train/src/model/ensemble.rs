@@ -7,7 +7,7 @@
 //! holdout MSE and recipe in `member-K.json`), so a killed run resumes at the member it was
 //! training; a member of another recipe (dataset, seed, network, warm-up) is trained again.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use candle_core::Device;
 use serde::{Deserialize, Serialize};
@@ -36,7 +36,7 @@ pub struct MemberReport {
 }
 
 /// The recipe string of the members of `cfg` on `ds`.
-fn recipe(ds: &Dataset, cfg: &ModelConfig) -> String {
+pub fn recipe(ds: &Dataset, cfg: &ModelConfig) -> String {
     format!(
         "{} seed {} {:?} {:?} {:?} {}",
         ds.sha256,
@@ -77,15 +77,11 @@ pub fn train_ensemble(
     let data = checked_training_data(ds, cfg)?;
     std::fs::create_dir_all(dir)
         .map_err(|err| TrainError::Checkpoint(format!("{}: {err}", dir.display())))?;
-    let mut member_cfg = cfg.clone();
-    member_cfg.mdp.lambda = e.lambda;
-    let provenance = Provenance::of(ds, &member_cfg);
     let mut members = Vec::new();
     let mut files = Vec::new();
     let mut parameter_count = 0;
     for k in 0..e.members {
-        let (file, report_path) =
-            (dir.join(format!("member-{k}.emo")), dir.join(format!("member-{k}.json")));
+        let (file, report_path) = member_files(dir, k);
         if resume {
             if let (Ok(bytes), Ok(json)) = (std::fs::read(&file), std::fs::read(&report_path)) {
                 if let Some(report) = serde_json::from_slice::<MemberReport>(&json)
@@ -112,19 +108,17 @@ pub fn train_ensemble(
         parameter_count += net.parameter_count();
         let warm =
             warm_up(&net, &data, cfg, &mut stream(seed, purpose::WARM_UP), observer, None, None)?;
-        let bytes = export(&net, &member_cfg, &provenance)?;
         let report = MemberReport {
             index: k,
             holdout_mse: warm.best_holdout_mse,
             epochs: warm.epochs,
             recipe: recipe(ds, cfg),
         };
+        let bytes = save_member(dir, &net, ds, cfg, &report)?;
         observer.message(&format!(
             "member {k}: holdout MSE {:.5} after {} epochs",
             report.holdout_mse, report.epochs
         ));
-        write_atomic(&file, &bytes).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
-        write_json(&report_path, &report).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
         members.push(report);
         files.push(bytes);
     }
@@ -137,4 +131,28 @@ pub fn train_ensemble(
     let elites = elite_files.iter().map(net).collect::<Result<Vec<_>, TrainError>>()?;
     let all = files.iter().map(net).collect::<Result<Vec<_>, TrainError>>()?;
     Ok(Ensemble { elites, elite_files, all, members, parameter_count })
+}
+
+/// The file names of member `k` in an ensemble folder: the model and its report.
+pub fn member_files(dir: &Path, k: usize) -> (PathBuf, PathBuf) {
+    (dir.join(format!("member-{k}.emo")), dir.join(format!("member-{k}.json")))
+}
+
+/// Writes one finished member of `cfg`'s ensemble on `ds` into `dir` (its `.emo`, lambda the
+/// ensemble's, and `report`), atomically; returns the model's bytes. A resumed run keeps a
+/// member written here when its recipe is the run's.
+pub fn save_member(
+    dir: &Path,
+    net: &GaussianNet,
+    ds: &Dataset,
+    cfg: &ModelConfig,
+    report: &MemberReport,
+) -> Result<Vec<u8>, TrainError> {
+    let mut member_cfg = cfg.clone();
+    member_cfg.mdp.lambda = cfg.ensemble.lambda;
+    let bytes = export(net, &member_cfg, &Provenance::of(ds, &member_cfg))?;
+    let (file, report_path) = member_files(dir, report.index);
+    write_atomic(&file, &bytes).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
+    write_json(&report_path, report).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
+    Ok(bytes)
 }
