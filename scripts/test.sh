@@ -6,7 +6,8 @@ cd "$(dirname "$0")/.."
 # What the tests need besides Rust, checked before anything builds: Python's h5py (a written
 # HDF5 file is read back with it), pip and unzip (scripts/setup-mujoco.sh fetches MuJoCo as a
 # wheel), gcc, g++ and valgrind (the C ABI's tests). h5py is installed with pip when missing;
-# the rest are system packages, named in one line (.ci/run installs them with apt-get).
+# the rest are system packages, named in one line (.ci/run installs them with apt-get). Slurm
+# (slurmctld, slurmd, munge) is installed by scripts/slurm-local.sh itself, with apt-get.
 if ! python3 -c "import h5py" >/dev/null 2>&1; then
     echo "== h5py missing: pip install --user h5py"
     python3 -m pip install -q --user h5py 2>/dev/null \
@@ -41,6 +42,10 @@ echo "== pipeline killed with SIGKILL at 10 moments and resumed: the same bytes 
 
 echo "== C ABI: C11/C++17 tests against include/emo.h, ASan + UBSan, valgrind, MuJoCo plugins"
 ./tests/c/run.sh
+
+echo "== Slurm: a two-run sweep as a job array on a single-node Slurm equals the local --jobs 2 sweep"
+./scripts/slurm-local.sh up
+./tests/slurm/run.sh
 
 echo "== no_std consumer: emo-core linked with no std and no alloc"
 cargo build --manifest-path tests/no-std-canary/Cargo.toml --target-dir target/no-std-canary

@@ -48,6 +48,7 @@ pub mod pipeline;
 pub mod policy;
 pub mod sac;
 pub mod score;
+pub mod sweep;
 
 pub use calibrate::{calibrate, CalibrationReport, CalibrationSettings};
 pub use collect::{collect, CollectSpec, Kind};

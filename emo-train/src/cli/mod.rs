@@ -13,6 +13,8 @@ mod inspect;
 mod model;
 mod pipeline;
 mod policy;
+mod sweep;
+mod table;
 
 use clap::{Args, Parser, Subcommand};
 
@@ -47,6 +49,12 @@ enum Command {
     /// Make a D4RL-layout HDF5 dataset the D4RL way: random actions, or online SAC policies
     /// (medium = stopped at a share of the expert return; medium-replay = its replay buffer).
     Collect(collect::CollectArgs),
+    /// A grid of pipeline runs (datasets x methods x seeds x config overrides), --jobs N at a
+    /// time here or as a Slurm job array; started again, it resumes.
+    Sweep(sweep::SweepArgs),
+    /// A sweep's results as the paper's table 1: mean ± standard error over seeds (Markdown,
+    /// CSV, PNG).
+    Table(table::TableArgs),
     /// Plot the learning curves of pipeline runs side by side (one line per report.json).
     Curves(curves::CurvesArgs),
     /// Print a dataset's size, episodes, returns and their D4RL normalised scores.
@@ -83,6 +91,8 @@ impl Cli {
             Command::Eval(args) => eval::run(&args),
             Command::Calibrate(args) => calibrate::run(&args),
             Command::Collect(args) => collect::run(&args),
+            Command::Sweep(args) => sweep::run(&args),
+            Command::Table(args) => table::run(&args),
             Command::Curves(args) => curves::run(&args),
             Command::DatasetInfo(args) => dataset_info::run(&args),
             Command::Inspect(args) => inspect::run(&args),

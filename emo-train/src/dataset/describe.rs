@@ -6,14 +6,38 @@ use std::fmt::Write as _;
 use crate::dataset::Dataset;
 use crate::score::{mean_std, normalised_score, task_of};
 
+/// The behaviour policy's level: what a learned policy's score is read against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Behaviour {
+    /// Mean return of the dataset's episodes.
+    pub return_mean: f64,
+    /// Their mean D4RL normalised score, where the file name names a D4RL task.
+    pub score: Option<f64>,
+}
+
+/// Each episode's return.
+fn episode_returns(ds: &Dataset) -> Vec<f64> {
+    ds.episodes()
+        .iter()
+        .map(|r| ds.rewards[r.clone()].iter().map(|&x| f64::from(x)).sum())
+        .collect()
+}
+
+/// The behaviour policy's level in `ds`.
+pub fn behaviour(ds: &Dataset) -> Behaviour {
+    let returns = episode_returns(ds);
+    let name = ds.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let score = task_of(&name, ds.obs_dim, ds.act_dim).map(|task| {
+        mean_std(&returns.iter().map(|&r| normalised_score(task, r)).collect::<Vec<_>>()).0
+    });
+    Behaviour { return_mean: mean_std(&returns).0, score }
+}
+
 /// The report, as printed.
 pub fn describe(ds: &Dataset) -> String {
     let mut s = String::new();
     let episodes = ds.episodes();
-    let returns: Vec<f64> = episodes
-        .iter()
-        .map(|r| ds.rewards[r.clone()].iter().map(|&x| f64::from(x)).sum())
-        .collect();
+    let returns = episode_returns(ds);
     let lengths: Vec<f64> = episodes.iter().map(|r| r.len() as f64).collect();
     let (mean, std) = mean_std(&returns);
     let (len_mean, _) = mean_std(&lengths);

@@ -40,7 +40,7 @@ use std::path::{Path, PathBuf};
 use sha2::{Digest, Sha256};
 
 pub use boundaries::D4RL_MAX_EPISODE_STEPS;
-pub use describe::describe;
+pub use describe::{behaviour, describe, Behaviour};
 pub use error::DatasetError;
 
 /// The layout a dataset was read from.

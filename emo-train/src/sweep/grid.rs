@@ -1,0 +1,290 @@
+//! A sweep's grid and the plan it expands to.
+//!
+//! The grid (TOML) names datasets, methods, seeds and config overrides; the plan is their
+//! product, one [`Cell`] per combination, each a `pipeline` run folder in the sweep's folder
+//! whose name says what it is (`halfcheetah-medium_mopo_mdp.lambda=2.5_seed-1`). The plan is
+//! saved as `sweep.json`, with absolute paths, so a Slurm task, a resumed sweep and
+//! `emo-train table` read the same cells whatever their working directory.
+//!
+//! ```toml
+//! methods = ["emo", "mopo"]
+//! seeds = [1, 2, 3]
+//! config = "docs/runs/real.toml"     # optional: layered over each dataset's preset
+//!
+//! [[datasets]]
+//! path = "runs/data/halfcheetah-medium-s2.hdf5"
+//! env = "HalfCheetah-v4"
+//!
+//! [overrides]                        # optional: dotted config keys, one list each
+//! "mdp.lambda" = [1.0, 2.5, 5.0]
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::SweepError;
+use crate::config::ConfigChoice;
+use crate::files::RunFolder;
+use crate::output::write_atomic;
+use crate::pipeline::Method;
+
+/// The grid file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Grid {
+    /// The datasets, each with the environment its policies are evaluated in.
+    pub datasets: Vec<GridDataset>,
+    /// The methods (`pipeline --method`).
+    pub methods: Vec<Method>,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// A config file layered over each dataset's preset (relative to the working directory).
+    #[serde(default)]
+    pub config: Option<PathBuf>,
+    /// A preset for every dataset instead of the one its file name selects.
+    #[serde(default)]
+    pub preset: Option<String>,
+    /// Dotted config keys (`"mdp.lambda"`), each with the values to sweep.
+    #[serde(default)]
+    pub overrides: BTreeMap<String, Vec<toml::Value>>,
+}
+
+/// One dataset of the grid.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridDataset {
+    /// The file.
+    pub path: PathBuf,
+    /// `pipeline --env`.
+    pub env: String,
+}
+
+/// One run of the sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Its folder's name in the sweep's folder.
+    pub name: String,
+    /// The dataset (absolute).
+    pub dataset: PathBuf,
+    /// The environment.
+    pub env: String,
+    /// The method.
+    pub method: Method,
+    /// The seed.
+    pub seed: u64,
+    /// The overrides of this cell, key and value as TOML text, in the grid's key order.
+    pub overrides: Vec<(String, String)>,
+}
+
+impl Cell {
+    /// The dataset's name: its file stem.
+    pub fn dataset_name(&self) -> String {
+        self.dataset.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+    }
+
+    /// The column this cell is counted in: the method and its overrides.
+    pub fn variant(&self) -> String {
+        let mut v = self.method.name().to_string();
+        for (k, val) in &self.overrides {
+            v.push_str(&format!(" {k}={val}"));
+        }
+        v
+    }
+}
+
+/// The expanded grid, as saved in `sweep.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// The sweep's folder (absolute).
+    pub dir: PathBuf,
+    /// The preset every cell uses, where the grid names one.
+    pub preset: Option<String>,
+    /// The cells, in grid order: datasets, then methods, then overrides, then seeds.
+    pub cells: Vec<Cell>,
+}
+
+/// `sweep.json` in a sweep's folder.
+pub fn plan_file(dir: &Path) -> PathBuf {
+    dir.join("sweep.json")
+}
+
+impl Plan {
+    /// The run folder of `cell`.
+    pub fn folder(&self, cell: &Cell) -> RunFolder {
+        RunFolder::new(self.dir.join(&cell.name))
+    }
+
+    /// The config file `pipeline --config` gets for `cell`: the grid's config with the cell's
+    /// overrides set.
+    pub fn config_file(&self, cell: &Cell) -> PathBuf {
+        self.dir.join(&cell.name).join("grid.toml")
+    }
+
+    /// The `emo-train` arguments that run `cell` (always `--resume`: a fresh folder starts,
+    /// a killed run continues, a finished stage is kept).
+    pub fn pipeline_args(&self, cell: &Cell) -> Vec<std::ffi::OsString> {
+        let mut a: Vec<std::ffi::OsString> = vec!["pipeline".into(), "--dataset".into()];
+        a.push(cell.dataset.clone().into());
+        a.extend(["--env".into(), cell.env.clone().into(), "--method".into()]);
+        a.push(cell.method.name().into());
+        a.push("--config".into());
+        a.push(self.config_file(cell).into());
+        a.extend(["--seed".into(), cell.seed.to_string().into(), "--out".into()]);
+        a.push(self.dir.join(&cell.name).into());
+        if let Some(p) = &self.preset {
+            a.extend(["--preset".into(), p.clone().into()]);
+        }
+        a.extend(["--resume".into(), "--quiet".into()]);
+        a
+    }
+
+    /// Reads `sweep.json` of the sweep in `dir`.
+    pub fn load(dir: &Path) -> Result<Plan, SweepError> {
+        let path = plan_file(dir);
+        let text = std::fs::read(&path)
+            .map_err(|e| SweepError::Read { path: path.clone(), reason: e.to_string() })?;
+        serde_json::from_slice(&text).map_err(|e| SweepError::Read { path, reason: e.to_string() })
+    }
+}
+
+/// Reads a grid file.
+pub fn read_grid(path: &Path) -> Result<Grid, SweepError> {
+    let bad = |reason: String| SweepError::Grid { path: path.into(), reason };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    toml::from_str(&text).map_err(|e| bad(e.to_string()))
+}
+
+/// A TOML value as it is written in a file (strings quoted), and as a folder-name tag.
+fn value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => format!("{s:?}"),
+        other => other.to_string(),
+    }
+}
+
+fn tag(v: &toml::Value) -> String {
+    let t = match v {
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    };
+    t.chars()
+        .map(|c| if c.is_ascii_alphanumeric() || "._-+".contains(c) { c } else { '-' })
+        .collect()
+}
+
+/// Sets the dotted `key` of `table` to `value`, making the tables on the way.
+fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+    let mut parts: Vec<&str> = key.split('.').collect();
+    let last = parts
+        .pop()
+        .filter(|l| !l.is_empty())
+        .ok_or_else(|| format!("override {key:?}: an empty key"))?;
+    let mut t = table;
+    for p in parts {
+        let entry =
+            t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = entry.as_table_mut().ok_or_else(|| {
+            format!("override {key:?}: {p:?} is a value in the config, not a table")
+        })?;
+    }
+    t.insert(last.to_string(), value);
+    Ok(())
+}
+
+/// Expands `grid` into the plan of a sweep in `dir` (made absolute), writes every cell's
+/// `grid.toml`, and checks each cell's config resolves (an unknown key or a bad value is
+/// refused here, naming the cell, not hours later in one run).
+pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Plan, SweepError> {
+    let bad = |reason: String| SweepError::Grid { path: grid_path.into(), reason };
+    for (what, empty) in [
+        ("datasets", grid.datasets.is_empty()),
+        ("methods", grid.methods.is_empty()),
+        ("seeds", grid.seeds.is_empty()),
+    ] {
+        if empty {
+            return Err(bad(format!("`{what}` is empty: the grid has no cells")));
+        }
+    }
+    if let Some((k, _)) = grid.overrides.iter().find(|(_, v)| v.is_empty()) {
+        return Err(bad(format!("override {k:?} has no values")));
+    }
+    let cwd = std::env::current_dir().map_err(|e| bad(e.to_string()))?;
+    let absolute = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { cwd.join(p) };
+    let dir = absolute(dir);
+    let base: toml::Table = match &grid.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(absolute(p))
+                .map_err(|e| bad(format!("config {}: {e}", p.display())))?;
+            text.parse().map_err(|e| bad(format!("config {}: {e}", p.display())))?
+        }
+        None => toml::Table::new(),
+    };
+    // Every combination of the overrides, in key order, the last key varying fastest.
+    let mut combos: Vec<Vec<(&String, &toml::Value)>> = vec![Vec::new()];
+    for (k, values) in &grid.overrides {
+        combos = combos
+            .iter()
+            .flat_map(|c| values.iter().map(move |v| c.iter().copied().chain([(k, v)]).collect()))
+            .collect();
+    }
+    let mut cells = Vec::new();
+    let mut names = std::collections::HashSet::new();
+    for d in &grid.datasets {
+        let dataset = absolute(&d.path);
+        let stem =
+            dataset.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        for &method in &grid.methods {
+            for combo in &combos {
+                for &seed in &grid.seeds {
+                    let mut name = format!("{stem}_{}", method.name());
+                    for (k, v) in combo {
+                        name.push_str(&format!("_{k}={}", tag(v)));
+                    }
+                    name.push_str(&format!("_seed-{seed}"));
+                    if !names.insert(name.clone()) {
+                        return Err(bad(format!("two cells would share the folder {name:?} (a dataset or seed listed twice?)")));
+                    }
+                    let overrides =
+                        combo.iter().map(|(k, v)| ((*k).clone(), value_text(v))).collect();
+                    cells.push((
+                        Cell {
+                            name,
+                            dataset: dataset.clone(),
+                            env: d.env.clone(),
+                            method,
+                            seed,
+                            overrides,
+                        },
+                        combo.clone(),
+                    ));
+                }
+            }
+        }
+    }
+    let plan = Plan {
+        dir: dir.clone(),
+        preset: grid.preset.clone(),
+        cells: cells.iter().map(|(c, _)| c.clone()).collect(),
+    };
+    for (cell, combo) in &cells {
+        let mut table = base.clone();
+        for (k, v) in combo {
+            set_dotted(&mut table, k, (*v).clone()).map_err(&bad)?;
+        }
+        let file = plan.config_file(cell);
+        crate::output::create_parent(&file).map_err(|e| bad(e.to_string()))?;
+        let text = toml::to_string(&table).map_err(|e| bad(e.to_string()))?;
+        write_atomic(&file, text.as_bytes()).map_err(|e| bad(e.to_string()))?;
+        let choice = ConfigChoice {
+            preset: grid.preset.clone(),
+            file: Some(file.clone()),
+            seed: Some(cell.seed),
+        };
+        choice
+            .resolve_for(&cell.dataset, Some(cell.method.name()))
+            .map_err(|e| bad(format!("cell {}: {e}", cell.name)))?;
+    }
+    Ok(plan)
+}

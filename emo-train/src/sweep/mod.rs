@@ -1,0 +1,137 @@
+//! Sweeps: the paper's grid of datasets x methods x seeds x config overrides as one command,
+//! run `--jobs N` at a time on this machine ([`run_local`]) or as a Slurm job array
+//! ([`slurm`]), each cell an ordinary `pipeline` run folder; [`table`] reads them back as the
+//! paper's table 1.
+//!
+//! Every cell runs `emo-train pipeline ... --resume` in its own process: a killed sweep
+//! started again continues its unfinished cells where their checkpoints are and keeps the
+//! finished ones, a requeued Slurm task does the same, and a resume's identity checks (dataset,
+//! config, model) apply to every cell. A cell is finished when its `report.json` is written; it
+//! is running while its lock file names a live process, so two sweeps (or a sweep and a Slurm
+//! task) never run one cell twice at once.
+
+pub mod grid;
+pub mod local;
+pub mod slurm;
+pub mod table;
+
+use std::path::{Path, PathBuf};
+
+pub use grid::{expand, read_grid, Cell, Grid, Plan};
+pub use local::{run_cell, run_local, SweepSummary};
+
+/// What a sweep can fail on.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// The grid file cannot be read, does not parse, or expands to nothing runnable.
+    #[error("grid {path}: {reason}")]
+    Grid { path: PathBuf, reason: String },
+    /// A sweep's file cannot be read.
+    #[error("cannot read {path}: {reason}")]
+    Read { path: PathBuf, reason: String },
+    /// A file cannot be written.
+    #[error(transparent)]
+    Write(#[from] crate::output::WriteError),
+    /// The sweep's folder holds a plan of another grid.
+    #[error("{path} is the plan of another sweep: {what}; use a new --out folder, or remove sweep.json to adopt its runs")]
+    OtherPlan { path: PathBuf, what: String },
+    /// `--cell` names no cell of the plan.
+    #[error("cell {index}: the plan in {dir} has {cells} cells (0 to {last})", last = cells.saturating_sub(1))]
+    NoCell { index: usize, dir: PathBuf, cells: usize },
+    /// A run cannot be started.
+    #[error("cannot start {what}: {reason}")]
+    Spawn { what: String, reason: String },
+    /// Slurm refused the job.
+    #[error("sbatch: {0}")]
+    Slurm(String),
+}
+
+/// Where a cell is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellState {
+    /// Its `report.json` is written.
+    Finished,
+    /// A live process holds its lock.
+    Running(u32),
+    /// Not started, or stopped before it finished.
+    Unfinished,
+}
+
+/// The lock file of a cell: the process id of the `pipeline` running it.
+fn lock_file(plan: &Plan, cell: &Cell) -> PathBuf {
+    plan.dir.join(&cell.name).join("sweep.lock")
+}
+
+/// Whether process `pid` is alive (Linux: its `/proc` entry, not a zombie: a run killed
+/// while its sweep was killed too may wait unreaped where no init process reaps orphans).
+fn alive(pid: u32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(Path::new(&format!("/proc/{pid}/stat"))) else {
+        return false;
+    };
+    // `pid (comm) S ...`: the state is the first field after the command's closing bracket.
+    let state = stat.rsplit_once(')').and_then(|(_, rest)| rest.trim_start().chars().next());
+    !matches!(state, Some('Z' | 'X') | None)
+}
+
+/// This machine's name, as the lock files record it.
+fn host() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_default()
+}
+
+/// The text of a lock held by process `pid` on this machine.
+fn lock_text(pid: u32) -> String {
+    format!("{} {pid}", host())
+}
+
+/// Where `cell` of `plan` is. A lock written on another machine (a Slurm task elsewhere) does
+/// not count: its process cannot be checked from here, and there Slurm runs each task once.
+pub fn cell_state(plan: &Plan, cell: &Cell) -> CellState {
+    if plan.folder(cell).report_json().exists() {
+        return CellState::Finished;
+    }
+    let lock = std::fs::read_to_string(lock_file(plan, cell)).unwrap_or_default();
+    let pid = match lock.split_whitespace().collect::<Vec<_>>()[..] {
+        [h, pid] if h == host() => pid.parse().ok(),
+        _ => None,
+    };
+    match pid {
+        Some(pid) if alive(pid) => CellState::Running(pid),
+        _ => CellState::Unfinished,
+    }
+}
+
+/// Writes `plan` as the sweep's `sweep.json`, refusing a folder that holds another grid's plan
+/// (a grid may grow: cells already planned must stay as they were).
+pub fn save_plan(plan: &Plan) -> Result<(), SweepError> {
+    let path = grid::plan_file(&plan.dir);
+    if path.exists() {
+        let old = Plan::load(&plan.dir)?;
+        for cell in &old.cells {
+            match plan.cells.iter().find(|c| c.name == cell.name) {
+                Some(now) if now == cell => {}
+                Some(_) => {
+                    return Err(SweepError::OtherPlan {
+                        path,
+                        what: format!("cell {} is planned differently", cell.name),
+                    })
+                }
+                None => {
+                    return Err(SweepError::OtherPlan {
+                        path,
+                        what: format!("cell {} is not in this grid", cell.name),
+                    })
+                }
+            }
+        }
+        if old.preset != plan.preset {
+            return Err(SweepError::OtherPlan {
+                path,
+                what: format!("preset {:?}, now {:?}", old.preset, plan.preset),
+            });
+        }
+    }
+    crate::output::write_json(&path, plan)?;
+    Ok(())
+}

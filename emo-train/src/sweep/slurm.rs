@@ -1,0 +1,129 @@
+//! A sweep as a Slurm job array: one array task per unfinished cell, each running
+//! `emo-train sweep --out DIR --cell K`, which runs that cell's `pipeline --resume`. A task
+//! that is preempted or requeued (`--requeue`) starts again and continues from the cell's
+//! checkpoints; its log (`slurm/logs/cell-K.log`) is appended to, not replaced.
+//!
+//! Slurm is the scheduler; nothing here schedules. `write_job` writes the batch script,
+//! `submit` hands it to `sbatch`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use super::{cell_state, CellState, Plan, SweepError};
+use crate::output::{create_parent, write_atomic};
+
+/// The resources of each task (the `sbatch` options of the same names).
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
+pub struct SlurmOptions {
+    /// Wall-clock limit of each task (`--time`).
+    #[arg(long = "slurm-time", default_value = "24:00:00")]
+    pub time: String,
+    /// Memory of each task (`--mem`).
+    #[arg(long = "slurm-mem", default_value = "8G")]
+    pub mem: String,
+    /// CPUs of each task (`--cpus-per-task`); a run uses the config's `threads`.
+    #[arg(long = "slurm-cpus", default_value_t = 1)]
+    pub cpus: usize,
+    /// The partition (`--partition`), else the cluster's default.
+    #[arg(long = "slurm-partition")]
+    pub partition: Option<String>,
+}
+
+impl Default for SlurmOptions {
+    fn default() -> Self {
+        SlurmOptions { time: "24:00:00".into(), mem: "8G".into(), cpus: 1, partition: None }
+    }
+}
+
+/// The batch script of the sweep, `DIR/slurm/sweep.sbatch`.
+pub fn script_file(plan: &Plan) -> PathBuf {
+    plan.dir.join("slurm").join("sweep.sbatch")
+}
+
+/// The `--array` indices of the unfinished cells, `0,2-5`-style, with `%max` when `max` is set;
+/// `None` when every cell is finished or running.
+pub fn array_spec(plan: &Plan, max: Option<usize>) -> Option<String> {
+    let todo: Vec<usize> = (0..plan.cells.len())
+        .filter(|&i| cell_state(plan, &plan.cells[i]) == CellState::Unfinished)
+        .collect();
+    if todo.is_empty() {
+        return None;
+    }
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < todo.len() {
+        let mut j = i;
+        while j + 1 < todo.len() && todo[j + 1] == todo[j] + 1 {
+            j += 1;
+        }
+        parts.push(if i == j { todo[i].to_string() } else { format!("{}-{}", todo[i], todo[j]) });
+        i = j + 1;
+    }
+    let mut spec = parts.join(",");
+    if let Some(m) = max {
+        spec.push_str(&format!("%{m}"));
+    }
+    Some(spec)
+}
+
+/// Quotes `s` for a POSIX shell.
+fn quoted(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// Writes the batch script of `plan`'s unfinished cells (at most `max_running` at once),
+/// running `exe`; returns its path, or `None` when nothing is left to run.
+pub fn write_job(
+    plan: &Plan,
+    exe: &Path,
+    opts: &SlurmOptions,
+    max_running: Option<usize>,
+) -> Result<Option<PathBuf>, SweepError> {
+    let Some(array) = array_spec(plan, max_running) else { return Ok(None) };
+    let logs = plan.dir.join("slurm").join("logs");
+    std::fs::create_dir_all(&logs)
+        .map_err(|source| crate::output::WriteError { path: logs.clone(), source })?;
+    let dir = plan.dir.to_string_lossy();
+    let mut s = String::from("#!/bin/bash\n");
+    s.push_str(&format!(
+        "# emo-train sweep of {} cells in {dir}: one array task per unfinished cell.\n",
+        plan.cells.len()
+    ));
+    s.push_str("#SBATCH --job-name=emo-sweep\n");
+    s.push_str(&format!("#SBATCH --array={array}\n"));
+    s.push_str(&format!("#SBATCH --cpus-per-task={}\n", opts.cpus));
+    s.push_str(&format!("#SBATCH --mem={}\n", opts.mem));
+    s.push_str(&format!("#SBATCH --time={}\n", opts.time));
+    if let Some(p) = &opts.partition {
+        s.push_str(&format!("#SBATCH --partition={p}\n"));
+    }
+    s.push_str("#SBATCH --requeue\n#SBATCH --open-mode=append\n");
+    s.push_str(&format!("#SBATCH --output={}/cell-%a.log\n", logs.to_string_lossy()));
+    s.push_str(&format!("#SBATCH --chdir={dir}\n"));
+    s.push_str("set -euo pipefail\n");
+    s.push_str(&format!(
+        "exec {} sweep --out {} --cell \"$SLURM_ARRAY_TASK_ID\"\n",
+        quoted(&exe.to_string_lossy()),
+        quoted(&dir)
+    ));
+    let path = script_file(plan);
+    create_parent(&path)?;
+    write_atomic(&path, s.as_bytes())?;
+    Ok(Some(path))
+}
+
+/// Submits `script` with `sbatch --parsable`; returns the job id.
+pub fn submit(script: &Path) -> Result<String, SweepError> {
+    let out = Command::new("sbatch").arg("--parsable").arg(script).output().map_err(|e| {
+        SweepError::Slurm(format!("cannot run sbatch ({e}): is Slurm installed here?"))
+    })?;
+    if !out.status.success() {
+        return Err(SweepError::Slurm(String::from_utf8_lossy(&out.stderr).trim().to_string()));
+    }
+    let id =
+        String::from_utf8_lossy(&out.stdout).trim().split(';').next().unwrap_or("").to_string();
+    if id.is_empty() {
+        return Err(SweepError::Slurm("printed no job id".into()));
+    }
+    Ok(id)
+}

@@ -1,0 +1,228 @@
+//! `emo-train sweep` and `emo-table` on this machine: a grid of tiny Pendulum runs, `--jobs 2`,
+//! killed in the middle and started again (the finished table equals an uninterrupted sweep's),
+//! and the grids it refuses. The Slurm path is tests/slurm/run.sh (it needs the daemons).
+#![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn dir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("sweep-tests").join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn emo_train(cwd: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_emo-train"));
+    c.current_dir(cwd).env("RAYON_NUM_THREADS", "1");
+    c
+}
+
+fn run(c: &mut Command) -> String {
+    let out = c.output().unwrap();
+    let text =
+        format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{c:?} failed:\n{text}");
+    text
+}
+
+fn fails(c: &mut Command) -> String {
+    let out = c.output().unwrap();
+    assert!(!out.status.success(), "{c:?} should have failed");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A dataset, a config whose pipeline takes seconds, and a grid of two seeds, in `d`.
+fn setup(d: &Path) {
+    run(emo_train(d).args([
+        "collect",
+        "--quiet",
+        "--env",
+        "Pendulum-v1",
+        "--kind",
+        "random",
+        "--size",
+        "3000",
+        "--seed",
+        "4",
+        "--out",
+        "pendulum-random.hdf5",
+    ]));
+    std::fs::write(
+        d.join("tiny.toml"),
+        "[sac]\nhidden = [64, 64]\nbatch_size = 128\nactor_lr = 1e-3\ncritic_lr = 1e-3\nalpha_lr = 1e-3\n\
+         [warm_up]\nmax_epochs = 5\n[regularise]\niterations = 60\nrollout_starts = 200\nrefresh_every = 30\nlog_every = 30\n\
+         [policy]\nepochs = 4\nsteps_per_epoch = 150\nrollout_every = 150\nrollout_starts = 300\neval_episodes = 2\nscore_last = 2\ncheckpoint_every = 1\n\
+         [diagnostics]\nsamples = 200\n",
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("grid.toml"),
+        "methods = [\"emo\"]\nseeds = [1, 2]\nconfig = \"tiny.toml\"\n\
+         [overrides]\n\"mdp.lambda\" = [0.5]\n\
+         [[datasets]]\npath = \"pendulum-random.hdf5\"\nenv = \"Pendulum-v1\"\n",
+    )
+    .unwrap();
+}
+
+/// The table's CSV without the wall-clock column.
+fn table(d: &Path, sweep: &str) -> String {
+    run(emo_train(d).args(["table", sweep]));
+    let csv = std::fs::read_to_string(d.join(sweep).join("table.csv")).unwrap();
+    csv.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect::<Vec<_>>().join("\n")
+}
+
+#[test]
+fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
+    let d = dir("resume");
+    setup(&d);
+    let text = run(emo_train(&d).args([
+        "sweep",
+        "--grid",
+        "grid.toml",
+        "--out",
+        "whole",
+        "--jobs",
+        "2",
+        "--quiet",
+    ]));
+    assert!(text.contains("2 finished now"), "{text}");
+    let whole = table(&d, "whole");
+    let names =
+        ["pendulum-random_emo_mdp.lambda=0.5_seed-1", "pendulum-random_emo_mdp.lambda=0.5_seed-2"];
+    for n in names {
+        assert!(d.join("whole").join(n).join("report.json").exists(), "{n}");
+    }
+    // The table: one row, two seeds, the final policy's mean return of the two reports.
+    let finals: Vec<f64> = names
+        .iter()
+        .map(|n| {
+            let r: serde_json::Value = serde_json::from_slice(
+                &std::fs::read(d.join("whole").join(n).join("report.json")).unwrap(),
+            )
+            .unwrap();
+            r["final_eval"]["return_mean"].as_f64().unwrap()
+        })
+        .collect();
+    let line: Vec<&str> = whole.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!(
+        &line[..5],
+        ["pendulum-random", "emo mdp.lambda=0.5", "return", "2", "2"],
+        "{whole}"
+    );
+    let mean: f64 = line[5].parse().unwrap();
+    assert!((mean - (finals[0] + finals[1]) / 2.0).abs() < 1e-9, "{mean} vs {finals:?}");
+    let se: f64 = line[6].parse().unwrap();
+    assert!(
+        (se - (finals[0] - finals[1]).abs() / 2.0).abs() < 1e-9,
+        "s.e. of two values is half their gap"
+    );
+    let md = std::fs::read_to_string(d.join("whole/table.md")).unwrap();
+    assert!(
+        md.contains("| pendulum-random (return) |") && md.contains("emo mdp.lambda=0.5"),
+        "{md}"
+    );
+    assert_eq!(&std::fs::read(d.join("whole/table.png")).unwrap()[..4], b"\x89PNG");
+    // Pipeline runs made without a sweep are tabled too, run by run (method and lambda).
+    std::fs::create_dir_all(d.join("loose")).unwrap();
+    for n in names {
+        std::fs::create_dir_all(d.join("loose").join(n)).unwrap();
+        std::fs::copy(
+            d.join("whole").join(n).join("report.json"),
+            d.join("loose").join(n).join("report.json"),
+        )
+        .unwrap();
+    }
+    let loose = table(&d, "loose");
+    assert_eq!(loose.replace("emo lambda=0.5", "emo mdp.lambda=0.5"), whole, "{loose}");
+
+    // One job at a time, killed (the sweep and its run) once the first run is learning a policy.
+    let mut sweep = emo_train(&d)
+        .args(["sweep", "--grid", "grid.toml", "--out", "killed", "--jobs", "1", "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = d.join("killed").join(names[0]);
+    let start = Instant::now();
+    loop {
+        let metrics = std::fs::read_to_string(first.join("metrics.jsonl")).unwrap_or_default();
+        if metrics.contains("\"phase\":\"policy\"") {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the first run never reached the policy stage"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let lock = std::fs::read_to_string(first.join("sweep.lock")).unwrap();
+    let pid = lock.split_whitespace().last().unwrap().to_string();
+    sweep.kill().unwrap();
+    sweep.wait().unwrap();
+    let _ = Command::new("kill").args(["-9", pid.trim()]).status();
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(!first.join("report.json").exists(), "killed before it finished");
+    let text = run(emo_train(&d).args(["sweep", "--out", "killed", "--jobs", "2", "--quiet"]));
+    assert!(text.contains("2 finished now"), "{text}");
+    assert_eq!(table(&d, "killed"), whole, "the resumed sweep's table is the uninterrupted one's");
+    // Started again when everything is finished: nothing runs.
+    let text = run(emo_train(&d).args(["sweep", "--out", "killed"]));
+    assert!(text.contains("0 finished now, 2 kept"), "{text}");
+
+    // The Slurm job of a finished sweep has nothing to run; of an unfinished one, its cells.
+    let text = run(emo_train(&d).args(["sweep", "--out", "killed", "--slurm"]));
+    assert!(text.contains("nothing to submit"), "{text}");
+    std::fs::remove_file(d.join("killed").join(names[1]).join("report.json")).unwrap();
+    run(emo_train(&d).args(["sweep", "--out", "killed", "--slurm", "--jobs", "4"]));
+    let script = std::fs::read_to_string(d.join("killed/slurm/sweep.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=1%4\n"), "{script}");
+    assert!(
+        script.contains("sweep --out") && script.contains("--cell \"$SLURM_ARRAY_TASK_ID\""),
+        "{script}"
+    );
+}
+
+#[test]
+fn bad_grids_are_refused_naming_the_problem() {
+    let d = dir("bad");
+    setup(&d);
+    let grid = |name: &str, text: &str| {
+        std::fs::write(d.join(name), text).unwrap();
+        name.to_string()
+    };
+    let ds = "[[datasets]]\npath = \"pendulum-random.hdf5\"\nenv = \"Pendulum-v1\"\n";
+    let g = grid(
+        "typo.toml",
+        &format!("methods = [\"emo\"]\nseeds = [1]\n[overrides]\n\"mdp.lamda\" = [1.0]\n{ds}"),
+    );
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("unknown field `lamda`") && e.contains("seed-1"), "{e}");
+    let g = grid("empty.toml", &format!("methods = [\"emo\"]\nseeds = []\n{ds}"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("`seeds` is empty"), "{e}");
+    let g = grid("method.toml", &format!("methods = [\"emo\", \"sac\"]\nseeds = [1]\n{ds}"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("method.toml") && e.contains("sac"), "{e}");
+    let g = grid("twice.toml", &format!("methods = [\"emo\"]\nseeds = [1, 1]\n{ds}"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("share the folder"), "{e}");
+    // A folder holding another grid's plan: refused, not mixed.
+    let one = grid(
+        "one.toml",
+        &format!("methods = [\"emo\"]\nseeds = [1]\nconfig = \"tiny.toml\"\n{ds}"),
+    );
+    let other = grid(
+        "other.toml",
+        &format!("methods = [\"emo\"]\nseeds = [2]\nconfig = \"tiny.toml\"\n{ds}"),
+    );
+    run(emo_train(&d).args(["sweep", "--grid", &one, "--out", "mixed", "--slurm"]));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &other, "--out", "mixed", "--slurm"]));
+    assert!(e.contains("another sweep") && e.contains("seed-1"), "{e}");
+    let e = fails(emo_train(&d).args(["sweep", "--out", "mixed", "--cell", "7"]));
+    assert!(e.contains("cell 7") && e.contains("1 cells"), "{e}");
+    let e = fails(emo_train(&d).args(["table", "nowhere"]));
+    assert!(e.contains("sweep.json"), "{e}");
+}
