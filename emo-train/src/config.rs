@@ -265,6 +265,32 @@ pub struct EnsembleConfig {
     /// per-dataset rollout length).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub horizon: Option<usize>,
+    /// When the members' warm-up stops (left out of a written config when it is the default,
+    /// so configs and checkpoint identities written before it existed still match).
+    #[serde(default, skip_serializing_if = "EnsembleStopping::is_member")]
+    pub stopping: EnsembleStopping,
+}
+
+/// When an ensemble's warm-up stops (`warm_up.patience`, `min_improvement` and `max_epochs`
+/// apply to both rules).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EnsembleStopping {
+    /// Each member is trained and early-stopped on its own, one after the other (MOPO's rule
+    /// for one network).
+    #[default]
+    Member,
+    /// The members train together, epoch by epoch, each keeping its own best snapshot, and stop
+    /// when no member has improved for `patience` epochs (OfflineRL-Kit's
+    /// `EnsembleDynamics.train`): on halfcheetah-medium this trains ten times longer.
+    Joint,
+}
+
+impl EnsembleStopping {
+    /// Whether this is the default, member-by-member rule.
+    pub fn is_member(&self) -> bool {
+        *self == EnsembleStopping::Member
+    }
 }
 
 /// The members of MOPO's `max_k u_k`.

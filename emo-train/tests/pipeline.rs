@@ -455,6 +455,68 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
 }
 
 #[test]
+fn a_jointly_trained_ensemble_killed_in_its_warm_up_resumes_to_the_same_members() {
+    let d = dir("mopo-joint");
+    let tiny = std::fs::read_to_string(tiny_config(&d)).unwrap();
+    // Eight epochs exactly (no member could stop it early), three members together.
+    let cfg = d.join("joint.toml");
+    std::fs::write(
+        &cfg,
+        tiny.replace("[warm_up]\nmax_epochs = 5\n", "[warm_up]\nmax_epochs = 8\npatience = 100\n")
+            .replace("[ensemble]\n", "[ensemble]\nstopping = \"joint\"\n"),
+    )
+    .unwrap();
+    let data = pendulum_random();
+    let pipeline = |out: &Path, extra: &[&str]| {
+        let mut c = emo_train();
+        c.args(["pipeline", "--env", "Pendulum-v1", "--method", "mopo", "--quiet", "--config"])
+            .arg(&cfg)
+            .arg("--dataset")
+            .arg(data)
+            .arg("--out")
+            .arg(out)
+            .args(extra);
+        c
+    };
+    let reference = d.join("ref");
+    let text = run(&mut pipeline(&reference, &[]));
+    assert!(text.contains("mopo: score"), "{text}");
+    let member =
+        |dir: &Path, k: usize| std::fs::read(dir.join(format!("ensemble/member-{k}.emo"))).unwrap();
+    for k in 0..3 {
+        let r: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(reference.join(format!("ensemble/member-{k}.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(r["epochs"], 8, "members train for the ensemble's epochs");
+    }
+    assert!(
+        !reference.join("ensemble/ensemble.checkpoint.json").exists(),
+        "the checkpoint goes once the members are saved"
+    );
+    let metrics = std::fs::read_to_string(reference.join("metrics.jsonl")).unwrap();
+    assert_eq!(metrics.matches("\"phase\":\"ensemble-warm-up\"").count(), 8);
+
+    let killed = d.join("killed");
+    kill_after_checkpoint(
+        pipeline(&killed, &[]),
+        &killed.join("ensemble/ensemble.checkpoint.json"),
+        "\"epochs\":3",
+        &killed.join("ensemble/member-0.emo"),
+    );
+    run(&mut pipeline(&killed, &["--resume"]));
+    for k in 0..3 {
+        assert_eq!(member(&killed, k), member(&reference, k), "member {k}");
+    }
+    let resumed = std::fs::read_to_string(killed.join("metrics.jsonl")).unwrap();
+    assert_eq!(
+        resumed.matches("\"phase\":\"ensemble-warm-up\"").count(),
+        8,
+        "no epoch logged twice"
+    );
+}
+
+#[test]
 fn a_finished_stage_made_for_another_run_is_not_kept() {
     let d = dir("stale");
     let cfg = tiny_config(&d);

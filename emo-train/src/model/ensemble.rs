@@ -13,11 +13,12 @@ use candle_core::Device;
 use serde::{Deserialize, Serialize};
 
 use super::export::{export, Provenance};
+use super::joint_warm_up::joint_warm_up;
 use super::network::GaussianNet;
 use super::train::{checked_training_data, purpose, stream, Observer};
 use super::warm_up::warm_up;
 use super::TrainError;
-use crate::config::ModelConfig;
+use crate::config::{EnsembleStopping, ModelConfig};
 use crate::dataset::Dataset;
 use crate::output::{write_atomic, write_json};
 
@@ -37,7 +38,7 @@ pub struct MemberReport {
 
 /// The recipe string of the members of `cfg` on `ds`.
 pub fn recipe(ds: &Dataset, cfg: &ModelConfig) -> String {
-    format!(
+    let mut r = format!(
         "{} seed {} {:?} {:?} {:?} {}",
         ds.sha256,
         cfg.seed,
@@ -45,7 +46,13 @@ pub fn recipe(ds: &Dataset, cfg: &ModelConfig) -> String {
         cfg.warm_up,
         cfg.mdp.reward,
         cfg.mdp.task.map_or("", emo_core::Task::name)
-    )
+    );
+    // Members trained jointly depend on how many trained together (member-by-member recipes
+    // keep their old form, so their files stay valid).
+    if cfg.ensemble.stopping == EnsembleStopping::Joint {
+        r.push_str(&format!(" joint of {}", cfg.ensemble.members));
+    }
+    r
 }
 
 /// The trained ensemble.
@@ -80,7 +87,10 @@ pub fn train_ensemble(
     let mut members = Vec::new();
     let mut files = Vec::new();
     let mut parameter_count = 0;
-    for k in 0..e.members {
+    if e.stopping == EnsembleStopping::Joint {
+        (members, files, parameter_count) = train_jointly(ds, cfg, &data, dir, resume, observer)?;
+    }
+    for k in members.len()..e.members {
         let (file, report_path) = member_files(dir, k);
         if resume {
             if let (Ok(bytes), Ok(json)) = (std::fs::read(&file), std::fs::read(&report_path)) {
@@ -131,6 +141,91 @@ pub fn train_ensemble(
     let elites = elite_files.iter().map(net).collect::<Result<Vec<_>, TrainError>>()?;
     let all = files.iter().map(net).collect::<Result<Vec<_>, TrainError>>()?;
     Ok(Ensemble { elites, elite_files, all, members, parameter_count })
+}
+
+/// The members of a run kept on resume: every member's file of this recipe, or none.
+fn kept_members(
+    ds: &Dataset,
+    cfg: &ModelConfig,
+    dir: &Path,
+) -> Option<(Vec<MemberReport>, Vec<Vec<u8>>)> {
+    let mut reports = Vec::new();
+    let mut files = Vec::new();
+    for k in 0..cfg.ensemble.members {
+        let (file, report) = member_files(dir, k);
+        let report: MemberReport = serde_json::from_slice(&std::fs::read(report).ok()?).ok()?;
+        if report.recipe != recipe(ds, cfg) {
+            return None;
+        }
+        files.push(std::fs::read(file).ok()?);
+        reports.push(report);
+    }
+    Some((reports, files))
+}
+
+/// Finished members: their reports, their files' bytes, and their parameter count in all.
+type Members = (Vec<MemberReport>, Vec<Vec<u8>>, usize);
+
+/// The ensemble trained with the joint stopping rule ([`joint_warm_up`]); with `resume`, a
+/// finished ensemble of this recipe is kept, and an unfinished one continues from its
+/// checkpoint.
+fn train_jointly(
+    ds: &Dataset,
+    cfg: &ModelConfig,
+    data: &super::data::TrainingData,
+    dir: &Path,
+    resume: bool,
+    observer: &mut dyn Observer,
+) -> Result<Members, TrainError> {
+    let dev = Device::Cpu;
+    let e = &cfg.ensemble;
+    if resume {
+        if let Some((reports, files)) = kept_members(ds, cfg, dir) {
+            let mut count = 0;
+            for bytes in &files {
+                count +=
+                    GaussianNet::from_file(&emo_core::Model::load(bytes)?.file().dynamics, &dev)?
+                        .parameter_count();
+            }
+            observer
+                .message(&format!("ensemble: {} members kept from the earlier run", reports.len()));
+            return Ok((reports, files, count));
+        }
+    }
+    let seeds: Vec<u64> =
+        (0..e.members).map(|k| cfg.seed.wrapping_add(1000 * (k as u64 + 1))).collect();
+    let nets = seeds
+        .iter()
+        .map(|&s| GaussianNet::new(&cfg.network, data, &mut stream(s, purpose::INIT), &dev))
+        .collect::<candle_core::Result<Vec<_>>>()?;
+    let rngs = seeds.iter().map(|&s| stream(s, purpose::WARM_UP)).collect();
+    let base = dir.join("ensemble.emo");
+    let (outcomes, epochs, mut checkpoint) = joint_warm_up(
+        &nets,
+        rngs,
+        data,
+        cfg,
+        &base,
+        &recipe(ds, cfg),
+        &ds.sha256,
+        resume,
+        observer,
+    )?;
+    let (mut reports, mut files, mut count) = (Vec::new(), Vec::new(), 0);
+    for (k, (net, o)) in nets.iter().zip(&outcomes).enumerate() {
+        let report =
+            MemberReport { index: k, holdout_mse: o.holdout_mse, epochs, recipe: recipe(ds, cfg) };
+        files.push(save_member(dir, net, ds, cfg, &report)?);
+        observer.message(&format!(
+            "member {k}: holdout MSE {:.5} (best at epoch {} of {epochs})",
+            o.holdout_mse, o.best_epoch
+        ));
+        count += net.parameter_count();
+        reports.push(report);
+    }
+    // Only now that every member is on disk.
+    checkpoint.remove();
+    Ok((reports, files, count))
 }
 
 /// The file names of member `k` in an ensemble folder: the model and its report.

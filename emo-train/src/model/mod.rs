@@ -18,6 +18,7 @@ pub mod data;
 pub mod diagnostics;
 pub mod ensemble;
 pub mod export;
+pub mod joint_warm_up;
 pub mod loss;
 pub mod network;
 pub mod regularise;
@@ -44,4 +45,16 @@ pub enum TrainError {
     /// Training diverged.
     #[error("training diverged: {0}")]
     Diverged(String),
+}
+
+impl TrainError {
+    /// A divergence said to have happened in warm-up epoch `epoch` (other errors as they are).
+    pub fn in_epoch(self, epoch: usize) -> TrainError {
+        match self {
+            TrainError::Diverged(what) => {
+                TrainError::Diverged(format!("warm-up epoch {epoch}: {what}"))
+            }
+            other => other,
+        }
+    }
 }

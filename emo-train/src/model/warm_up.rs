@@ -108,6 +108,30 @@ pub fn data_loss(
     Ok((total, l1))
 }
 
+/// One pass over the training rows in `order`, one Adam step a batch; returns the mean NLL
+/// (equation 2) of the batches. A non-finite NLL stops it as [`TrainError::Diverged`].
+pub fn train_epoch(
+    net: &GaussianNet,
+    adam: &mut Adam,
+    data: &TrainingData,
+    order: &[usize],
+    cfg: &ModelConfig,
+) -> Result<f64, TrainError> {
+    let mut sum_l1 = 0.0f64;
+    let batches = order.chunks(cfg.warm_up.batch_size);
+    let n_batches = batches.len().max(1);
+    for rows in batches {
+        let (total, l1) = data_loss(net, data, rows, cfg)?;
+        let l1 = l1.to_scalar::<f32>()?;
+        if !l1.is_finite() {
+            return Err(TrainError::Diverged(format!("NLL is {l1}")));
+        }
+        sum_l1 += f64::from(l1);
+        adam.backward_step(&total)?;
+    }
+    Ok(sum_l1 / n_batches as f64)
+}
+
 /// Runs phase 1 on `net`, leaving it at the best holdout epoch.
 pub fn warm_up(
     net: &GaussianNet,
@@ -147,18 +171,8 @@ pub fn warm_up(
     while epochs < w.max_epochs && since_best < w.patience {
         epochs += 1;
         shuffle(&mut order, rng);
-        let mut sum_l1 = 0.0f64;
-        let batches = order.chunks(w.batch_size);
-        let n_batches = batches.len();
-        for rows in batches {
-            let (total, l1) = data_loss(net, data, rows, cfg)?;
-            let l1 = l1.to_scalar::<f32>()?;
-            if !l1.is_finite() {
-                return Err(TrainError::Diverged(format!("warm-up epoch {epochs}: NLL is {l1}")));
-            }
-            sum_l1 += f64::from(l1);
-            adam.backward_step(&total)?;
-        }
+        let train_nll =
+            train_epoch(net, &mut adam, data, &order, cfg).map_err(|e| e.in_epoch(epochs))?;
         let HoldoutMetrics { mse, nll, mean_u } = holdout_metrics(net, data, kind)?;
         let improved =
             (best_mse - mse) / best_mse.max(f32::MIN_POSITIVE) > w.min_improvement as f32;
@@ -171,7 +185,7 @@ pub fn warm_up(
             since_best += 1;
         }
         observer.record(&serde_json::json!({
-            "phase": "warm-up", "epoch": epochs, "train_nll": sum_l1 / n_batches as f64,
+            "phase": "warm-up", "epoch": epochs, "train_nll": train_nll,
             "holdout_mse": mse, "holdout_nll": nll, "mean_u_data": mean_u, "best_epoch": best_epoch,
         }));
         observer.advance(1);
