@@ -403,7 +403,12 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
 #[test]
 fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
     let d = dir("mopo-resume");
-    let cfg = tiny_config(&d);
+    // Members trained one by one (the default rule; the mopo preset's joint rule has its own
+    // test below): each finished member is a file a resume keeps.
+    let tiny = std::fs::read_to_string(tiny_config(&d)).unwrap();
+    let cfg = d.join("member.toml");
+    std::fs::write(&cfg, tiny.replace("[ensemble]\n", "[ensemble]\nstopping = \"member\"\n"))
+        .unwrap();
     let data = pendulum_random();
     let out = d.join("run");
     let pipeline = |extra: &[&str]| {

@@ -226,3 +226,19 @@ fn bad_grids_are_refused_naming_the_problem() {
     let e = fails(emo_train(&d).args(["table", "nowhere"]));
     assert!(e.contains("sweep.json"), "{e}");
 }
+
+#[test]
+fn the_shipped_grids_expand_and_every_cell_config_resolves() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = dir("shipped");
+    for (grid, cells) in [("tune", 6 * 3), ("report", 6 * 2 * 3)] {
+        let target = out.join(grid);
+        let text = run(emo_train(&root)
+            .args(["sweep", "--grid", &format!("docs/runs/grids/{grid}.toml"), "--slurm", "--out"])
+            .arg(&target));
+        assert!(text.contains("wrote"), "{text}");
+        let plan: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(target.join("sweep.json")).unwrap()).unwrap();
+        assert_eq!(plan["cells"].as_array().unwrap().len(), cells, "{grid}");
+    }
+}
