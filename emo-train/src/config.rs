@@ -70,6 +70,40 @@ pub struct NetworkConfig {
     pub bound_loss_weight: f32,
     /// Weight decay `wd * 0.5 * sum W^2` of each layer: one per hidden layer, then the heads'.
     pub weight_decay: Vec<f32>,
+    /// How the training objective reduces equation 2 over the `d + 1` outputs (left out of a
+    /// written config when it is the default, so older identities still match).
+    #[serde(default, skip_serializing_if = "NllReduction::is_sum")]
+    pub nll_reduction: NllReduction,
+}
+
+/// The reduction of equation 2 over the outputs in the training objective. Only the balance
+/// against the weight decay and the bound term changes (Adam does not see a common scale):
+/// `mean` makes both `(d + 1) / 2` times stronger relative to the fit, 9 times at halfcheetah
+/// shapes. The reported holdout NLL is always equation 2 as written.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NllReduction {
+    /// `0.5 * sum_i (lv_i + (mu_i - y_i)^2 / exp(lv_i))`: equation 2 of the paper.
+    #[default]
+    Sum,
+    /// `mean_i (lv_i + (mu_i - y_i)^2 / exp(lv_i))`: MOPO's and OfflineRL-Kit's code (the
+    /// weight decays of their recipe are set for this scale).
+    Mean,
+}
+
+impl NllReduction {
+    /// Whether this is the paper's reduction.
+    pub fn is_sum(&self) -> bool {
+        *self == NllReduction::Sum
+    }
+
+    /// The factor on equation 2 as written, for `outputs` outputs.
+    pub fn factor(self, outputs: usize) -> f64 {
+        match self {
+            NllReduction::Sum => 1.0,
+            NllReduction::Mean => 2.0 / outputs.max(1) as f64,
+        }
+    }
 }
 
 /// Warm-up: NLL on D (equation 2) with a holdout split and early stopping.

@@ -90,7 +90,8 @@ pub fn mean_u(log_var: &Tensor, kind: PenaltyKind) -> candle_core::Result<f64> {
     Ok(sum / rows.len().max(1) as f64)
 }
 
-/// The loss of one batch of D: equation 2 plus weight decay and the bound term.
+/// The loss of one batch of D: equation 2 (reduced over the outputs as `network.nll_reduction`
+/// says) plus weight decay and the bound term; returns it and equation 2 as written.
 pub fn data_loss(
     net: &GaussianNet,
     data: &TrainingData,
@@ -103,7 +104,8 @@ pub fn data_loss(
     let y = Tensor::from_slice(&y, (rows.len(), data.out_dim()), dev)?;
     let (mean, lv) = net.forward(&x)?;
     let l1 = loss::nll(&mean, &lv, &y)?;
-    let total = ((&l1 + loss::weight_decay(net, &cfg.network.weight_decay)?)?
+    let fit = (&l1 * cfg.network.nll_reduction.factor(data.out_dim()))?;
+    let total = ((fit + loss::weight_decay(net, &cfg.network.weight_decay)?)?
         + loss::bounds(net, cfg.network.bound_loss_weight)?)?;
     Ok((total, l1))
 }
@@ -215,4 +217,47 @@ pub fn warm_up(
         stopped_early,
         steps: adam.t,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NllReduction;
+    use crate::model::train::stream;
+    use emo_core::rng::standard_normal;
+
+    #[test]
+    fn the_mean_reduction_scales_the_fit_and_nothing_else() {
+        let (d, a, n) = (5, 2, 32);
+        let mut rng = stream(0, 9);
+        let data = TrainingData {
+            obs_dim: d,
+            act_dim: a,
+            inputs: (0..n * (d + a)).map(|_| standard_normal(&mut rng)).collect(),
+            targets: (0..n * (d + 1)).map(|_| 0.3 * standard_normal(&mut rng)).collect(),
+            train: (0..n).collect(),
+            holdout: vec![],
+            input_mean: vec![0.0; d + a],
+            input_std: vec![1.0; d + a],
+        };
+        let mut cfg = ModelConfig::preset("default").unwrap();
+        cfg.network.hidden = vec![8];
+        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+        let rows: Vec<usize> = (0..n).collect();
+        let (sum_total, l1) = data_loss(&net, &data, &rows, &cfg).unwrap();
+        cfg.network.nll_reduction = NllReduction::Mean;
+        let (mean_total, l1_again) = data_loss(&net, &data, &rows, &cfg).unwrap();
+        let (s, m, l1) = (
+            sum_total.to_scalar::<f32>().unwrap(),
+            mean_total.to_scalar::<f32>().unwrap(),
+            l1.to_scalar::<f32>().unwrap(),
+        );
+        assert_eq!(l1, l1_again.to_scalar::<f32>().unwrap(), "equation 2 as written either way");
+        // total = factor * L1 + the rest: the rest is the same, the fit is 2 / (d + 1) of it.
+        let rest = s - l1;
+        assert!(
+            (m - (l1 * 2.0 / (d + 1) as f32 + rest)).abs() <= 1e-5 * s.abs().max(1.0),
+            "{m} vs {s}"
+        );
+    }
 }
