@@ -168,6 +168,11 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     let text = run(emo_train(&d).args(["sweep", "--out", "killed", "--jobs", "2", "--quiet"]));
     assert!(text.contains("2 finished now"), "{text}");
     assert_eq!(table(&d, "killed"), whole, "the resumed sweep's table is the uninterrupted one's");
+    let text = run(emo_train(&d).args(["sweep", "--out", "killed", "--status"]));
+    assert!(
+        text.contains("2 finished, 0 running, 0 unfinished") && text.contains("policy epoch 4"),
+        "{text}"
+    );
     // Started again when everything is finished: nothing runs.
     let text = run(emo_train(&d).args(["sweep", "--out", "killed"]));
     assert!(text.contains("0 finished now, 2 kept"), "{text}");

@@ -36,9 +36,28 @@ pub struct SweepArgs {
     /// Run cell K of the plan in --out and exit (what each Slurm array task runs).
     #[arg(long, conflicts_with_all = ["grid", "slurm"])]
     cell: Option<usize>,
+    /// Print each cell's state (finished, running, unfinished, with where it is) and exit.
+    #[arg(long, conflicts_with_all = ["slurm", "cell"])]
+    status: bool,
     /// No progress view: one line per cell as it ends.
     #[arg(long)]
     quiet: bool,
+}
+
+/// `--status`: one line per cell.
+fn status(plan: &Plan) {
+    let mut counts = [0usize; 3];
+    for cell in &plan.cells {
+        let (i, state) = match sweep::cell_state(plan, cell) {
+            sweep::CellState::Finished => (0, "finished".to_string()),
+            sweep::CellState::Running(pid) => (1, format!("running (process {pid})")),
+            sweep::CellState::Unfinished => (2, "unfinished".to_string()),
+        };
+        counts[i] += 1;
+        let at = sweep::local::where_it_is(&plan.folder(cell).metrics());
+        println!("{:60} {state:24} {at}", cell.name);
+    }
+    println!("{} finished, {} running, {} unfinished", counts[0], counts[1], counts[2]);
 }
 
 /// The console's view of a sweep: a bar for the whole sweep and a line per running cell.
@@ -138,6 +157,10 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         }
         None => Plan::load(&args.out)?,
     };
+    if args.status {
+        status(&plan);
+        return Ok(());
+    }
     if let Some(k) = args.cell {
         return match sweep::run_cell(&plan, k, &exe)? {
             true => Ok(()),

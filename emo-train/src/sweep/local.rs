@@ -73,11 +73,12 @@ fn tail(path: &Path, n: usize) -> String {
     lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
-/// One line saying where a running cell is: the phase and count of its last metrics record.
-fn where_it_is(metrics: &Path) -> String {
+/// One line saying where a cell is: the phase and count of its last metrics record ("-" when
+/// it has none).
+pub fn where_it_is(metrics: &Path) -> String {
     let last = tail(metrics, 1);
     let Ok(v) = serde_json::from_str::<serde_json::Value>(&last) else {
-        return "starting".into();
+        return "-".into();
     };
     let phase = v["phase"].as_str().unwrap_or("?");
     let count = ["epoch", "step", "member"]
