@@ -204,6 +204,17 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
             md.contains("score (mean of the last 2 evaluations)") && md.contains("## Config"),
             "{md}"
         );
+        // The throughput counts this run's work: every update, every round's rows, every
+        // evaluation episode (the first of 4 rounds of b = 300, h = 5 is at most 1,500 rows).
+        let t = &report["throughput"];
+        assert_eq!(t["updates"], report["updates"], "{method}");
+        assert_eq!(t["eval_episodes"], 4 * 2, "{method}");
+        let rows = t["rollout_rows"].as_u64().unwrap();
+        assert!(rows > 0 && rows <= 4 * 300 * 5 + 300 * 5, "{method}: {rows} rows");
+        assert!(
+            t["update_seconds"].as_f64().unwrap() > 0.0 && md.contains("SAC updates/s"),
+            "{method}"
+        );
         params.push((method, report["model_parameters"].as_u64().unwrap()));
     }
     // The curves side by side, and a file without a curve refused by name.

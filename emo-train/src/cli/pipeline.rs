@@ -51,6 +51,15 @@ pub fn run(args: &PipelineArgs) -> Result<(), CliError> {
         report.final_eval.return_std,
         shown(report.final_eval.score_mean, 1)
     );
+    let t = &report.policy.throughput;
+    println!(
+        "policy stage: {} SAC updates/s, {} rollout rows/s ({:.0} s in updates, {:.0} in rollouts, {:.0} in evaluations)",
+        shown(t.updates_per_second(), 0),
+        shown(t.rollout_rows_per_second(), 0),
+        t.update_seconds,
+        t.rollout_seconds,
+        t.eval_seconds
+    );
     println!("wrote {} (report: {})", report.agent.display(), run.folder.report_md().display());
     Ok(())
 }

@@ -72,6 +72,17 @@ pub fn markdown(r: &PipelineReport) -> String {
         opt(r.final_eval.score_mean),
         opt(r.final_eval.score_std)
     ));
+    let t = &p.throughput;
+    let rate = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.0}"));
+    md.push_str(&format!(
+        "| throughput (this process) | {} SAC updates/s, {} rollout rows/s, {:.2} s an evaluation episode; seconds in updates {:.0}, rollouts {:.0}, evaluations {:.0} |\n",
+        rate(t.updates_per_second()),
+        rate(t.rollout_rows_per_second()),
+        if t.eval_episodes > 0 { t.eval_seconds / t.eval_episodes as f64 } else { 0.0 },
+        t.update_seconds,
+        t.rollout_seconds,
+        t.eval_seconds
+    ));
     md.push_str(&format!(
         "| parameters | dynamics {}, actor {} |\n",
         p.model_parameters, p.actor_parameters

@@ -11,7 +11,7 @@ use serde::Serialize;
 
 use super::checkpoint;
 use super::export::{with_policy, PolicyExportError};
-use super::learner::{Learner, RoundStats};
+use super::learner::{Learner, RoundStats, Throughput};
 use super::mdp::LearnedMdp;
 use crate::config::{ConfigError, ModelConfig};
 use crate::curve::{final_score, plot_curves, write_csv, CurveError, EvalPoint};
@@ -99,6 +99,10 @@ pub struct PolicyReport {
     pub actor_parameters: usize,
     /// Wall-clock seconds of this process's part of the run.
     pub wall_seconds: f64,
+    /// Where this process's time went: SAC updates, rollout rounds, evaluations (reports
+    /// written before it existed read as zeros).
+    #[serde(default)]
+    pub throughput: Throughput,
 }
 
 /// The agent file and the report.
@@ -280,6 +284,7 @@ pub fn finish(
         model_parameters: run.mdp.parameter_count(),
         actor_parameters: learner.sac.actor.deployed_parameter_count(),
         wall_seconds: started.elapsed().as_secs_f64(),
+        throughput: learner.throughput,
     };
     write_atomic(&run.files.agent, &agent)?;
     write_json(&run.files.report(), &report)?;
