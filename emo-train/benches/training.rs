@@ -96,9 +96,33 @@ fn training(c: &mut Criterion) {
     });
 }
 
+/// The 7-member ensemble's training step (MOPO's sizes, batch 256 each), member by member as
+/// the trainer runs it (a batched layout was slower in candle: docs/results.md).
+fn ensemble(c: &mut Criterion) {
+    std::env::set_var("RAYON_NUM_THREADS", "1");
+    let cfg = ModelConfig::preset("halfcheetah-random").expect("preset");
+    let data = data();
+    let dev = Device::Cpu;
+    let nets: Vec<GaussianNet> = (0..7)
+        .map(|k| GaussianNet::new(&cfg.network, &data, &mut stream(k, 1), &dev).expect("net"))
+        .collect();
+    let mut rng = stream(0, 3);
+    let rows: Vec<Vec<usize>> = (0..7).map(|_| sample_rows(&data.train, 256, &mut rng)).collect();
+    let mut adams: Vec<Adam> =
+        nets.iter().map(|n| Adam::new(n.vars(), 1e-3).expect("adam")).collect();
+    c.bench_function("ensemble_step/7x256", |b| {
+        b.iter(|| {
+            for ((net, adam), r) in nets.iter().zip(adams.iter_mut()).zip(&rows) {
+                let (total, _) = data_loss(net, &data, r, &cfg).expect("loss");
+                adam.backward_step(&total).expect("step");
+            }
+        })
+    });
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30);
-    targets = training
+    targets = training, ensemble
 }
 criterion_main!(benches);

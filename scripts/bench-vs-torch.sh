@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# The trainer against PyTorch at the project's shapes, side by side on this machine: the
+# anchor (../shared/anchors/torch_anchor.py) with 1 and 2 threads, then emo's criterion benches,
+# back to back in one run, and one table of ratios (emo / PyTorch's best of 1 and 2 threads).
+#   scripts/bench-vs-torch.sh            (sets up the anchor's venv in runs/anchor/venv if missing)
+# Absolute times on a shared machine move from run to run; the ratios are what to quote.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv=${ANCHOR_VENV:-runs/anchor/venv}
+anchor=../shared/anchors/torch_anchor.py
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import torch" 2>/dev/null; then
+  echo "== the anchor's venv ($venv): python3 -m venv, pip install torch==2.15.0 numpy (PyPI)"
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install -q torch==2.15.0 numpy
+fi
+out=target/bench-vs-torch
+mkdir -p "$out"
+echo "== PyTorch, 1 and 2 threads"
+"$venv/bin/python" "$anchor" 1 | tee "$out/torch-1.json"
+"$venv/bin/python" "$anchor" 2 | tee "$out/torch-2.json"
+echo "== emo (criterion, one thread)"
+# bench PACKAGE BENCH [FILTER (a regex)]: one "test NAME ... bench: N ns/iter" line per bench.
+bench() { cargo bench -q -p "$1" --bench "$2" -- --output-format bencher ${3:+"$3"} 2>/dev/null | grep '^test ' || true; }
+{
+  bench emo-core inference 'predict/halfcheetah'
+  bench emo-train training 'warm_up_step|regularise_step|ensemble_step'
+  bench emo-train policy
+} | tee "$out/emo.txt"
+python3 - "$out" "$(lscpu | sed -n 's/^Model name: *//p' | head -1)" <<'PY'
+import json, re, sys
+out, cpu = sys.argv[1], sys.argv[2]
+t1, t2 = (json.load(open(f"{out}/torch-{n}.json")) for n in (1, 2))
+emo = {}
+for line in open(f"{out}/emo.txt"):
+    m = re.match(r"test (.+?) \.\.\. bench:\s+([\d,]+) ns/iter", line)
+    if m:
+        emo[m.group(1).strip()] = int(m.group(2).replace(",", "")) / 1e6  # ms
+def pick(pattern):
+    hits = [v for k, v in emo.items() if re.search(pattern, k)]
+    return min(hits) if hits else None
+rows = [
+    ("model train step, batch 256 (NLL + Adam)", "train_step_ms", pick(r"^warm_up_step")),
+    ("regularisation step, batch 256 + 256", "train_step_ms", pick(r"^regularise_step")),
+    ("7-member ensemble train step", "ensemble7_train_step_ms", pick(r"^ensemble_step")),
+    ("SAC update, 256-256, batch 256", "sac_update_ms", pick(r"^sac/update")),
+    ("model step, batch 50,000 (with rules)", "predict_batch50k_ms", pick(r"model step only")),
+    ("rollout step, batch 50,000 (policy + model + rules)", "predict_batch50k_ms", pick(r"policy actions \+ model step")),
+    ("model predict, batch 1 (emo-core, best kernel)", "predict_batch1_us", pick(r"^predict/halfcheetah")),
+]
+print(f"\nmachine: {cpu}; PyTorch {t1.get('torch')}\n")
+print("| work | PyTorch 1 thread | PyTorch 2 threads | emo | emo / PyTorch's best |")
+print("|---|---|---|---|---|")
+for name, key, ours in rows:
+    unit = "us" if key.endswith("_us") else "ms"
+    a, b = t1.get(key), t2.get(key)
+    if ours is not None and unit == "us":
+        ours *= 1000.0
+    best = min(x for x in (a, b) if x is not None) if (a or b) else None
+    ratio = f"{ours / best:.2f}" if ours is not None and best else "-"
+    f = lambda x: "-" if x is None else f"{x:.2f} {unit}"
+    print(f"| {name} | {f(a)} | {f(b)} | {f(ours)} | {ratio} |")
+PY
