@@ -381,7 +381,9 @@ impl OnlineConfig {
 pub struct ModelConfig {
     /// The seed of everything random in the run.
     pub seed: u64,
-    /// CPU threads for candle (1 was as fast as 2 here, and is deterministic).
+    /// Threads for independent work: how many members of a jointly trained ensemble train at
+    /// once, one core each (the same members either way). candle's own operations run on one
+    /// thread ([`ModelConfig::apply_threads`]).
     pub threads: usize,
     /// The network.
     pub network: NetworkConfig,
@@ -641,12 +643,16 @@ impl ModelConfig {
         Ok(())
     }
 
-    /// Sets `RAYON_NUM_THREADS` to `threads` unless the user set it. candle reads it once, at
-    /// its first parallel op, and without it re-parses /proc/cpuinfo on every CPU matmul
-    /// (toolchain notes): every command calls this before any tensor exists.
+    /// Sets `RAYON_NUM_THREADS` to 1 unless the user set it: candle's operations run on one
+    /// thread each, and `threads` is spent on work that is independent (the members of a jointly
+    /// trained ensemble). candle reads the variable once, at its first parallel op, and without
+    /// it re-parses /proc/cpuinfo on every CPU matmul (toolchain notes): every command calls
+    /// this before any tensor exists. Why not candle's own threads: at these sizes 2 were no
+    /// faster than 1, and with them two members training side by side ran on one core's worth
+    /// (0.66x the wall clock of one thread with them off, 1.11x with them on: docs/training.md).
     pub fn apply_threads(&self) {
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-            std::env::set_var("RAYON_NUM_THREADS", self.threads.to_string());
+            std::env::set_var("RAYON_NUM_THREADS", "1");
         }
     }
 

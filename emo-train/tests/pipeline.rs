@@ -530,6 +530,36 @@ fn a_jointly_trained_ensemble_killed_in_its_warm_up_resumes_to_the_same_members(
         8,
         "no epoch logged twice"
     );
+    // Members trained two at a time on two threads: the same members.
+    let two = d.join("two-threads.toml");
+    std::fs::write(&two, format!("threads = 2\n{}", std::fs::read_to_string(&cfg).unwrap()))
+        .unwrap();
+    let parallel = d.join("parallel");
+    let mut c = emo_train();
+    c.args(["pipeline", "--env", "Pendulum-v1", "--method", "mopo", "--quiet", "--config"])
+        .arg(&two)
+        .arg("--dataset")
+        .arg(data)
+        .arg("--out")
+        .arg(&parallel);
+    run(&mut c);
+    // The files differ in the config they record (threads = 2); their networks must not.
+    let weights = |bytes: &[u8]| -> Vec<f32> {
+        let m = emo_core::Model::load(bytes).unwrap();
+        let d = &m.file().dynamics;
+        let mut w = Vec::new();
+        for l in d.trunk.iter().chain([&d.mean_head, &d.log_var_head]) {
+            w.extend(l.weight.iter());
+            w.extend(l.bias.iter());
+        }
+        w.extend(d.log_var_min.iter());
+        w.extend(d.log_var_max.iter());
+        w
+    };
+    for k in 0..3 {
+        let (a, b) = (weights(&member(&parallel, k)), weights(&member(&reference, k)));
+        assert!(a == b, "member {k}: two threads trained another network");
+    }
 }
 
 #[test]

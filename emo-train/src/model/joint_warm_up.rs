@@ -138,12 +138,11 @@ pub fn joint_warm_up(
         let epoch = progress.epochs;
         let mut improved = 0;
         let mut record = Vec::new();
-        for (k, net) in nets.iter().enumerate() {
-            let m = &mut progress.members[k];
-            shuffle(&mut m.order, &mut rngs[k]);
-            let nll = train_epoch(net, &mut adams[k], data, &m.order, cfg)
+        let results =
+            member_epochs(nets, &mut adams, &mut progress.members, &mut rngs, data, cfg, kind)
                 .map_err(|e| e.in_epoch(epoch))?;
-            let mse = holdout_metrics(net, data, kind)?.mse;
+        for (k, (net, (nll, mse))) in nets.iter().zip(results).enumerate() {
+            let m = &mut progress.members[k];
             if (m.best_mse - mse) / m.best_mse.max(f32::MIN_POSITIVE) > w.min_improvement as f32 {
                 (m.best_mse, m.best_epoch) = (mse, epoch);
                 best[k] = net.snapshot()?;
@@ -182,4 +181,69 @@ pub fn joint_warm_up(
         .map(|m| JointOutcome { holdout_mse: m.best_mse, best_epoch: m.best_epoch })
         .collect();
     Ok((outcomes, progress.epochs, checkpoint))
+}
+
+/// One epoch of every member (shuffle its order, one pass, its holdout MSE), `cfg.threads`
+/// members at a time on scoped threads. Each member's work touches only its own network,
+/// optimiser, order and stream, so the results are the same however the members are spread.
+/// Returns each member's mean NLL and holdout MSE, in member order.
+fn member_epochs(
+    nets: &[GaussianNet],
+    adams: &mut [Adam],
+    members: &mut [Member],
+    rngs: &mut [SplitMix64],
+    data: &TrainingData,
+    cfg: &ModelConfig,
+    kind: emo_core::format::PenaltyKind,
+) -> Result<Vec<(f64, f32)>, TrainError> {
+    let one = |net: &GaussianNet, adam: &mut Adam, m: &mut Member, rng: &mut SplitMix64| {
+        shuffle(&mut m.order, rng);
+        let nll = train_epoch(net, adam, data, &m.order, cfg)?;
+        Ok::<_, TrainError>((nll, holdout_metrics(net, data, kind)?.mse))
+    };
+    let jobs: Vec<_> =
+        nets.iter().zip(adams.iter_mut()).zip(members.iter_mut()).zip(rngs.iter_mut()).collect();
+    let threads = cfg.threads.clamp(1, jobs.len().max(1));
+    if threads == 1 {
+        return jobs.into_iter().map(|(((n, a), m), r)| one(n, a, m, r)).collect();
+    }
+    let mut buckets: Vec<Vec<_>> = (0..threads).map(|_| Vec::new()).collect();
+    for (k, job) in jobs.into_iter().enumerate() {
+        buckets[k % threads].push((k, job));
+    }
+    let mut out: Vec<Option<Result<(f64, f32), TrainError>>> =
+        (0..nets.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let one = &one;
+        let handles: Vec<_> = buckets
+            .into_iter()
+            .map(|bucket| {
+                scope.spawn(move || {
+                    bucket
+                        .into_iter()
+                        .map(|(k, (((n, a), m), r))| (k, one(n, a, m, r)))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for h in handles {
+            match h.join() {
+                Ok(results) => {
+                    for (k, r) in results {
+                        out[k] = Some(r);
+                    }
+                }
+                Err(_) => {
+                    out.iter_mut().filter(|o| o.is_none()).for_each(|o| {
+                        *o = Some(Err(TrainError::Diverged(
+                            "a member's training thread panicked".into(),
+                        )))
+                    });
+                }
+            }
+        }
+    });
+    out.into_iter()
+        .map(|o| o.unwrap_or_else(|| Err(TrainError::Diverged("a member was not trained".into()))))
+        .collect()
 }
