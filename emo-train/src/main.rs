@@ -16,6 +16,15 @@ use clap::Parser;
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
+    // Rust ignores SIGPIPE, so a reader that closes the pipe early (`emo-train table D | head`)
+    // would make the next `println!` panic. A command-line tool ends quietly instead, as C tools
+    // do: the default action. Files are written before anything is printed, so nothing is lost.
+    // SAFETY: called first thing in main, before any thread exists; `signal` with SIG_DFL
+    // installs no handler code.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     match cli::Cli::parse().run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

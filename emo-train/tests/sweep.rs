@@ -173,6 +173,17 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
         text.contains("2 finished, 0 running, 0 unfinished") && text.contains("policy epoch 4"),
         "{text}"
     );
+    // A reader that closes the pipe first (`| head`) ends the command quietly, not in a panic.
+    let mut child = emo_train(&d)
+        .args(["sweep", "--out", "killed", "--status"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
     // Started again when everything is finished: nothing runs.
     let text = run(emo_train(&d).args(["sweep", "--out", "killed"]));
     assert!(text.contains("0 finished now, 2 kept"), "{text}");
