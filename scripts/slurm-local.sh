@@ -27,9 +27,12 @@ install() {
   apt-get install -y -qq --no-install-recommends slurmctld slurmd slurm-client munge >/dev/null
 }
 
+# This machine's short name, as slurmd will call itself.
+node_name() { hostname -s 2>/dev/null || cut -d. -f1 /proc/sys/kernel/hostname; }
+
 configure() {
   local node cpus mem
-  node=$(hostname -s)
+  node=$(node_name)
   cpus=$(nproc)
   # slurmd refuses a node that claims more memory than it has: leave some headroom.
   mem=$(( $(awk '/MemTotal/ {print int($2 / 1024)}' /proc/meminfo) * 9 / 10 ))
@@ -94,7 +97,7 @@ up() {
       sinfo
       return 0
     fi
-    scontrol update nodename="$(hostname -s)" state=resume >/dev/null 2>&1 || true
+    scontrol update nodename="$(node_name)" state=resume >/dev/null 2>&1 || true
     sleep 1
   done
   echo "slurm-local: the node did not become idle; the logs:" >&2
