@@ -127,3 +127,39 @@ pub fn submit(script: &Path) -> Result<String, SweepError> {
     }
     Ok(id)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::Method;
+    use crate::sweep::Cell;
+
+    #[test]
+    fn the_array_lists_only_unfinished_cells_as_ranges() {
+        let dir = std::env::temp_dir().join(format!("emo-array-spec-{}", std::process::id()));
+        let cells: Vec<Cell> = (0..7)
+            .map(|i| Cell {
+                name: format!("c{i}"),
+                dataset: "d.hdf5".into(),
+                env: "Pendulum-v1".into(),
+                method: Method::Emo,
+                seed: i,
+                overrides: vec![],
+            })
+            .collect();
+        let plan = Plan { dir: dir.clone(), preset: None, cells };
+        assert_eq!(array_spec(&plan, None).as_deref(), Some("0-6"));
+        for i in [1, 6] {
+            std::fs::create_dir_all(dir.join(format!("c{i}"))).unwrap();
+            std::fs::write(dir.join(format!("c{i}/report.json")), "{}").unwrap();
+        }
+        assert_eq!(array_spec(&plan, Some(3)).as_deref(), Some("0,2-5%3"));
+        for i in [0, 2, 3, 4, 5] {
+            std::fs::create_dir_all(dir.join(format!("c{i}"))).unwrap();
+            std::fs::write(dir.join(format!("c{i}/report.json")), "{}").unwrap();
+        }
+        assert_eq!(array_spec(&plan, None), None, "nothing left to run");
+        assert_eq!(quoted("it's"), r"'it'\''s'");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
