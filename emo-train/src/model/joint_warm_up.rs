@@ -199,6 +199,9 @@ fn member_epochs(
     let one = |net: &GaussianNet, adam: &mut Adam, m: &mut Member, rng: &mut SplitMix64| {
         shuffle(&mut m.order, rng);
         let nll = train_epoch(net, adam, data, &m.order, cfg)?;
+        if let Some(c) = net.crossed_bounds()? {
+            return Err(TrainError::crossed("a member", c));
+        }
         Ok::<_, TrainError>((nll, holdout_metrics(net, data, kind)?.mse))
     };
     let jobs: Vec<_> =

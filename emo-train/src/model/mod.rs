@@ -48,6 +48,14 @@ pub enum TrainError {
 }
 
 impl TrainError {
+    /// The refusal of a network whose learned log-variance bounds crossed (`who` names it).
+    pub fn crossed(who: &str, (i, max, min): (usize, f32, f32)) -> TrainError {
+        TrainError::Diverged(format!(
+            "{who}: the learned log-variance bounds crossed at output {i} (max {max:.2} <= min {min:.2}); \
+             the bound term (network.bound_loss_weight) is too strong against this fit (network.nll_reduction)"
+        ))
+    }
+
     /// A divergence said to have happened in warm-up epoch `epoch` (other errors as they are).
     pub fn in_epoch(self, epoch: usize) -> TrainError {
         match self {

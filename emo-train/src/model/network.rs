@@ -156,6 +156,23 @@ impl GaussianNet {
         v
     }
 
+    /// The first output whose learned bounds have crossed (`log_var_max <= log_var_min`), as
+    /// `(output, max, min)`: emo-core refuses such a file, so training stops when it happens
+    /// instead of hours later at export.
+    pub fn crossed_bounds(&self) -> candle_core::Result<Option<(usize, f32, f32)>> {
+        if !(self.learn_log_var_min || self.learn_log_var_max) {
+            return Ok(None);
+        }
+        let max = self.log_var_max.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        let min = self.log_var_min.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        Ok(max
+            .iter()
+            .zip(&min)
+            .enumerate()
+            .find(|(_, (a, b))| a <= b)
+            .map(|(i, (a, b))| (i, *a, *b)))
+    }
+
     /// Weights and biases (the bounds excluded).
     pub fn parameter_count(&self) -> usize {
         self.trunk

@@ -175,6 +175,9 @@ pub fn warm_up(
         shuffle(&mut order, rng);
         let train_nll =
             train_epoch(net, &mut adam, data, &order, cfg).map_err(|e| e.in_epoch(epochs))?;
+        if let Some(c) = net.crossed_bounds()? {
+            return Err(TrainError::crossed("the network", c).in_epoch(epochs));
+        }
         let HoldoutMetrics { mse, nll, mean_u } = holdout_metrics(net, data, kind)?;
         let improved =
             (best_mse - mse) / best_mse.max(f32::MIN_POSITIVE) > w.min_improvement as f32;
@@ -225,6 +228,48 @@ mod tests {
     use crate::config::NllReduction;
     use crate::model::train::stream;
     use emo_core::rng::standard_normal;
+
+    #[test]
+    fn learned_bounds_that_cross_stop_the_warm_up_with_an_error() {
+        let (d, a, n) = (3, 1, 64);
+        let mut rng = stream(0, 9);
+        let inputs = (0..n * (d + a)).map(|_| standard_normal(&mut rng)).collect();
+        let targets = (0..n * (d + 1)).map(|_| 0.3 * standard_normal(&mut rng)).collect();
+        let data = TrainingData {
+            obs_dim: d,
+            act_dim: a,
+            inputs,
+            targets,
+            train: (0..n).collect(),
+            holdout: vec![],
+            input_mean: vec![0.0; d + a],
+            input_std: vec![1.0; d + a],
+        };
+        let mut cfg = ModelConfig::preset("default").unwrap();
+        cfg.network.hidden = vec![8];
+        (cfg.network.log_var_min, cfg.network.log_var_max) = (-0.05, 0.0);
+        (cfg.network.learn_log_var_min, cfg.network.learn_log_var_max) = (true, true);
+        // A bound term that swamps the fit pulls the bounds together at Adam's rate a step.
+        cfg.network.bound_loss_weight = 100.0;
+        (cfg.warm_up.batch_size, cfg.warm_up.max_epochs, cfg.warm_up.patience) = (8, 50, 100);
+        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+        let err = warm_up(
+            &net,
+            &data,
+            &cfg,
+            &mut stream(2, 2),
+            &mut crate::model::train::Quiet,
+            None,
+            None,
+        )
+        .unwrap_err();
+        let text = err.to_string();
+        assert!(
+            matches!(err, TrainError::Diverged(_)) && text.contains("bounds crossed"),
+            "{text}"
+        );
+        assert!(text.contains("warm-up epoch") && text.contains("bound_loss_weight"), "{text}");
+    }
 
     #[test]
     fn the_mean_reduction_scales_the_fit_and_nothing_else() {
