@@ -16,8 +16,14 @@ use crate::task::all_below;
 pub fn uncertainty(kind: PenaltyKind, log_var: &[f32]) -> f32 {
     match kind {
         PenaltyKind::Trace => libm::sqrtf(log_var.iter().map(|&lv| libm::expf(lv)).sum::<f32>()),
-        PenaltyKind::Det => libm::expf(0.5 * log_var.iter().sum::<f32>()),
+        PenaltyKind::Det => libm::expf(log_sqrt_det(log_var)),
     }
+}
+
+/// `ln sqrt(det Sigma) = 0.5 * sum_i lv_i`, the det penalty before its `exp`: what a report
+/// averages in f64 where `sqrt(det Sigma)` of many small variances is below f32's range.
+pub fn log_sqrt_det(log_var: &[f32]) -> f32 {
+    0.5 * log_var.iter().sum::<f32>()
 }
 
 /// `r~ = r - lambda * u`.

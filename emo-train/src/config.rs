@@ -507,6 +507,17 @@ impl ModelConfig {
         toml::to_string(&part).unwrap_or_else(|e| format!("# not serialisable: {e}\n"))
     }
 
+    /// The config a checkpoint must match to be resumed: this one without the warm-up's epoch
+    /// cap, which only says where a warm-up stops (never how an epoch is trained), so a killed
+    /// run can continue under a larger or smaller `warm_up.max_epochs`. Finished member files
+    /// keep the cap in their recipe: a member that stopped at the cap is not the one a larger
+    /// cap would give.
+    pub fn without_epoch_cap(&self) -> ModelConfig {
+        let mut c = self.clone();
+        c.warm_up.max_epochs = 0; // masked, not a value any run trains with
+        c
+    }
+
     /// The config as TOML, as saved beside a run's outputs.
     pub fn to_toml(&self) -> String {
         // Every field is a plain TOML value, so serialisation cannot fail.

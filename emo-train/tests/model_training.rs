@@ -38,6 +38,29 @@ fn quick(preset: &str) -> ModelConfig {
 }
 
 #[test]
+fn the_det_columns_of_the_diagnostics_are_the_det_penalty() {
+    // Trained with the det penalty, u is sqrt(det Sigma): the report's two measures must agree,
+    // on D and on the rollouts; with the trace penalty they must not.
+    let ds = load("hopper-random-5k.hdf5");
+    let mut cfg = quick("hopper-random");
+    cfg.mdp.penalty = emo_core::format::PenaltyKind::Det;
+    let det = train(&ds, &cfg, &mut Quiet).unwrap().report.diagnostics;
+    for (u, sd) in [
+        (det.mean_u_data, det.sqrt_det.data),
+        (det.mean_u_rollouts_h2, det.sqrt_det.rollouts_h2),
+        (det.mean_u_rollouts_h5, det.sqrt_det.rollouts_h5),
+    ] {
+        assert!(sd > 0.0 && ((u - sd) / sd).abs() < 1e-3, "u {u} against sqrt(det) {sd}");
+    }
+    cfg.mdp.penalty = emo_core::format::PenaltyKind::Trace;
+    let trace = train(&ds, &cfg, &mut Quiet).unwrap().report.diagnostics;
+    assert!(
+        (trace.sqrt_det.data - det.sqrt_det.data).abs() < 1e-6 * det.sqrt_det.data.abs().max(1e-30)
+    );
+    assert!((trace.mean_u_data - trace.sqrt_det.data).abs() > 1e-3 * trace.mean_u_data);
+}
+
+#[test]
 fn exported_model_predicts_what_the_candle_network_does_in_and_far_out_of_the_data() {
     let ds = load("halfcheetah-random-4k-f64.hdf5");
     let cfg = quick("halfcheetah-random");
@@ -98,6 +121,14 @@ fn regularisation_raises_ood_uncertainty_relative_to_the_data() {
         w.ood_ratio_h5
     );
     assert!(e.mean_u_rollouts_h5 > e.mean_u_data, "EMO is more uncertain away from the data");
+    // The regularisation raises sum_i lv_i away from D (equation 3): the paper's sqrt(det Sigma)
+    // says so too, whatever the training penalty.
+    assert!(
+        e.sqrt_det.ood_ratio_h5 > w.sqrt_det.ood_ratio_h5,
+        "EMO sqrt(det) ratio {} not above warm-up's {}",
+        e.sqrt_det.ood_ratio_h5,
+        w.sqrt_det.ood_ratio_h5
+    );
     assert!(out.report.warm_up.epochs >= 1 && out.report.regularise.iterations == 800);
     assert_eq!(
         out.report.parameter_count,
@@ -255,6 +286,30 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
         assert!(text.contains(resumed), "{name}: {text}");
         assert_eq!(std::fs::read(&out).unwrap(), want, "{name}: the resumed run's model differs");
     }
+    // A warm-up started under a smaller epoch cap continues under a larger one (the cap says
+    // only where it stops): killed at its first checkpoint and resumed with the reference's
+    // config, it gives the reference's bytes.
+    let short = dir.join("short.toml");
+    std::fs::write(
+        &short,
+        std::fs::read_to_string(&cfg).unwrap().replace("max_epochs = 8", "max_epochs = 5"),
+    )
+    .unwrap();
+    let out = dir.join("extended.emo");
+    let mut child = model_command(&short, &out, false).spawn().unwrap();
+    while !std::fs::read_to_string(dir.join("extended.checkpoint.json"))
+        .is_ok_and(|t| t.contains("\"WarmUp\""))
+    {
+        assert!(child.try_wait().unwrap().is_none(), "the short run ended before it was killed");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let resume =
+        model_command(&cfg, &out, true).stderr(std::process::Stdio::piped()).output().unwrap();
+    let text = String::from_utf8_lossy(&resume.stderr);
+    assert!(resume.status.success() && text.contains("resumed the warm-up after epoch"), "{text}");
+    assert_eq!(std::fs::read(&out).unwrap(), want, "extended: the resumed run's model differs");
     // A checkpoint of another config is refused, not resumed.
     let mut child = model_command(&cfg, &dir.join("x.emo"), false).spawn().unwrap();
     while !dir.join("x.checkpoint.json").exists() {

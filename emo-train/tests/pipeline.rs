@@ -483,10 +483,10 @@ fn a_jointly_trained_ensemble_killed_in_its_warm_up_resumes_to_the_same_members(
     )
     .unwrap();
     let data = pendulum_random();
-    let pipeline = |out: &Path, extra: &[&str]| {
+    let pipeline_with = |config: &Path, out: &Path, extra: &[&str]| {
         let mut c = emo_train();
         c.args(["pipeline", "--env", "Pendulum-v1", "--method", "mopo", "--quiet", "--config"])
-            .arg(&cfg)
+            .arg(config)
             .arg("--dataset")
             .arg(data)
             .arg("--out")
@@ -494,6 +494,7 @@ fn a_jointly_trained_ensemble_killed_in_its_warm_up_resumes_to_the_same_members(
             .args(extra);
         c
     };
+    let pipeline = |out: &Path, extra: &[&str]| pipeline_with(&cfg, out, extra);
     let reference = d.join("ref");
     let text = run(&mut pipeline(&reference, &[]));
     assert!(text.contains("mopo: score"), "{text}");
@@ -524,6 +525,27 @@ fn a_jointly_trained_ensemble_killed_in_its_warm_up_resumes_to_the_same_members(
     for k in 0..3 {
         assert_eq!(member(&killed, k), member(&reference, k), "member {k}");
     }
+    // A warm-up started with a smaller epoch cap continues under a larger one: the cap only
+    // says where it stops, so the checkpoint is resumed, to the reference's members.
+    let short = d.join("short.toml");
+    std::fs::write(
+        &short,
+        std::fs::read_to_string(&cfg).unwrap().replace("max_epochs = 8", "max_epochs = 5"),
+    )
+    .unwrap();
+    let extended = d.join("extended");
+    let c = pipeline_with(&short, &extended, &[]);
+    kill_after_checkpoint(
+        c,
+        &extended.join("ensemble/ensemble.checkpoint.json"),
+        "\"epochs\":3",
+        &extended.join("ensemble/member-0.emo"),
+    );
+    let text = run(&mut pipeline(&extended, &["--resume"]));
+    assert!(text.contains("resumed the ensemble's warm-up after epoch"), "{text}");
+    for k in 0..3 {
+        assert_eq!(member(&extended, k), member(&reference, k), "member {k}, extended");
+    }
     let resumed = std::fs::read_to_string(killed.join("metrics.jsonl")).unwrap();
     assert_eq!(
         resumed.matches("\"phase\":\"ensemble-warm-up\"").count(),
@@ -535,14 +557,7 @@ fn a_jointly_trained_ensemble_killed_in_its_warm_up_resumes_to_the_same_members(
     std::fs::write(&two, format!("threads = 2\n{}", std::fs::read_to_string(&cfg).unwrap()))
         .unwrap();
     let parallel = d.join("parallel");
-    let mut c = emo_train();
-    c.args(["pipeline", "--env", "Pendulum-v1", "--method", "mopo", "--quiet", "--config"])
-        .arg(&two)
-        .arg("--dataset")
-        .arg(data)
-        .arg("--out")
-        .arg(&parallel);
-    run(&mut c);
+    run(&mut pipeline_with(&two, &parallel, &[]));
     // The files differ in the config they record (threads = 2); their networks must not.
     let weights = |bytes: &[u8]| -> Vec<f32> {
         let m = emo_core::Model::load(bytes).unwrap();

@@ -58,6 +58,14 @@ pub fn run(args: &ModelArgs) -> Result<(), CliError> {
             d.mean_u_data, d.mean_u_rollouts_h2, d.mean_u_rollouts_h5, d.ood_ratio_h5
         );
     }
+    println!("sqrt(det Sigma)   on D        rollouts h=2   rollouts h=5   ratio h5/D");
+    for (name, d) in [("warm-up (NLL)", &r.warm_up_diagnostics), ("EMO", &r.diagnostics)] {
+        let sd = &d.sqrt_det;
+        println!(
+            "{name:15} {:13.3e} {:14.3e} {:14.3e} {:12.2}",
+            sd.data, sd.rollouts_h2, sd.rollouts_h5, sd.ood_ratio_h5
+        );
+    }
     println!(
         "wrote {} (and {}, .config.toml, .report.json, .metrics.jsonl beside it)",
         files.model.display(),

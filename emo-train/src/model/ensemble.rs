@@ -206,7 +206,7 @@ fn train_jointly(
         data,
         cfg,
         &base,
-        &recipe(ds, cfg),
+        &recipe(ds, &cfg.without_epoch_cap()),
         &ds.sha256,
         resume,
         observer,

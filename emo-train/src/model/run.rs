@@ -37,7 +37,8 @@ pub fn train_model(
     resume: bool,
     observer: &mut dyn Observer,
 ) -> Result<TrainOutput, ModelRunError> {
-    let mut checkpoint = Checkpointer::new(&files.model, &cfg.to_toml(), &ds.sha256);
+    let mut checkpoint =
+        Checkpointer::new(&files.model, &cfg.without_epoch_cap().to_toml(), &ds.sha256);
     checkpoint.track_metrics(observer.metrics_file(), resume);
     let trained = train_with_checkpoints(ds, cfg, observer, Some(&mut checkpoint), resume)?;
     write_atomic(&files.warm_up(), &trained.warm_up_model)?;

@@ -96,11 +96,19 @@ pub fn markdown(r: &PipelineReport) -> String {
         r.seconds_model, r.seconds_policy, r.seconds_total
     ));
     if let Some(m) = &r.model_report {
-        md.push_str("## Diagnostics (the paper's tables 4 and 5)\n\n| model | mean u on D | rollouts h=2 | rollouts h=5 | ratio h5/D |\n|---|---|---|---|---|\n");
+        md.push_str("## Diagnostics (the paper's tables 4 and 5)\n\nMean `u` in the training penalty, and in `sqrt(det Sigma)` (the paper's measure) beside it.\n\n| model | u on D | u, rollouts h=2 | u, h=5 | u ratio h5/D | sqrt(det) on D | sqrt(det), h=2 | sqrt(det), h=5 | sqrt(det) ratio h5/D |\n|---|---|---|---|---|---|---|---|---|\n");
         for (name, d) in [("warm-up (NLL)", &m.warm_up_diagnostics), ("EMO", &m.diagnostics)] {
+            let sd = &d.sqrt_det;
             md.push_str(&format!(
-                "| {name} | {:.4} | {:.4} | {:.4} | {:.2} |\n",
-                d.mean_u_data, d.mean_u_rollouts_h2, d.mean_u_rollouts_h5, d.ood_ratio_h5
+                "| {name} | {:.4} | {:.4} | {:.4} | {:.2} | {:.3e} | {:.3e} | {:.3e} | {:.2} |\n",
+                d.mean_u_data,
+                d.mean_u_rollouts_h2,
+                d.mean_u_rollouts_h5,
+                d.ood_ratio_h5,
+                sd.data,
+                sd.rollouts_h2,
+                sd.rollouts_h5,
+                sd.ood_ratio_h5
             ));
         }
         md.push('\n');
