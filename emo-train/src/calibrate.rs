@@ -282,18 +282,14 @@ pub fn plot_scatter(pairs: &[Pair], horizon: usize, path: &Path) -> Result<(), C
         path: path.into(),
         reason: e.to_string(),
     };
-    let labelled = crate::curve::register_font();
     let tiny = 1e-6;
     let (umin, umax) =
         pairs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.u.max(tiny)), b.max(p.u)));
     let (emin, emax) = pairs
         .iter()
         .fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.error.max(tiny)), b.max(p.error)));
-    let tmp = path.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (900, 700)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(&e))?;
-        let mut builder = ChartBuilder::on(&root);
+    crate::curve::write_png(path, (900, 700), &err, |root, labelled| {
+        let mut builder = ChartBuilder::on(root);
         builder.margin(20);
         if labelled {
             builder
@@ -338,9 +334,8 @@ pub fn plot_scatter(pairs: &[Pair], horizon: usize, path: &Path) -> Result<(), C
                 .draw()
                 .map_err(|e| err(&e))?;
         }
-        root.present().map_err(|e| err(&e))?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| err(&e))
+        Ok(())
+    })
 }
 
 #[cfg(test)]

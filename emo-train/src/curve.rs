@@ -54,18 +54,54 @@ pub fn final_score(points: &[EvalPoint], n: usize) -> Option<f64> {
     (!tail.is_empty()).then(|| tail.iter().map(EvalPoint::value).sum::<f64>() / tail.len() as f64)
 }
 
-/// Registers DejaVu Sans for the plots' text; false where it is not installed (plots are then
-/// drawn without text rather than not at all).
+/// Registers DejaVu Sans for the plots' text, once per process; false where it is not
+/// installed (plots are then drawn without text rather than not at all).
 pub fn register_font() -> bool {
-    const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
-    match std::fs::read(FONT) {
-        Ok(bytes) => plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            Box::leak(bytes.into_boxed_slice()),
-        )
-        .is_ok(),
-        Err(_) => false,
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *REGISTERED.get_or_init(|| {
+        const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+        match std::fs::read(FONT) {
+            // Leaked once: plotters keeps the font for the process's life.
+            Ok(bytes) => plotters::style::register_font(
+                "sans-serif",
+                plotters::style::FontStyle::Normal,
+                Box::leak(bytes.into_boxed_slice()),
+            )
+            .is_ok(),
+            Err(_) => false,
+        }
+    })
+}
+
+/// The drawing area [`write_png`] hands its painter.
+pub type Canvas<'a> =
+    plotters::drawing::DrawingArea<plotters::backend::BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// Every plot's frame: a white `size` picture drawn by `draw` (given whether text can be drawn,
+/// see [`register_font`]) into a temp file beside `path`, then renamed onto it, so a reader
+/// never sees half a picture; a failed drawing leaves neither file. `err` turns a plotting or
+/// file error into the caller's error.
+pub fn write_png<E>(
+    path: &Path,
+    size: (u32, u32),
+    err: &dyn Fn(&dyn std::fmt::Display) -> E,
+    draw: impl FnOnce(&Canvas<'_>, bool) -> Result<(), E>,
+) -> Result<(), E> {
+    use plotters::prelude::*;
+    let labelled = register_font();
+    let tmp = path.with_extension("tmp.png");
+    let drawn = (|| {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        draw(&root, labelled)?;
+        root.present().map_err(|e| err(&e))
+    })();
+    match drawn {
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| err(&e)),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp); // best effort: the drawing error is the one to report
+            Err(e)
+        }
     }
 }
 
@@ -80,7 +116,6 @@ pub fn plot_curves(
         path: path.display().to_string(),
         reason: e.to_string(),
     };
-    let labelled = register_font();
     let all = || curves.iter().flat_map(|(_, p)| p.iter());
     let x_max = all().map(|p| p.step).max().unwrap_or(1).max(1) as f64;
     let (lo, hi) = all()
@@ -88,11 +123,8 @@ pub fn plot_curves(
     let (lo, hi) =
         if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.clamp(-1.0, 0.0), lo.max(0.0) + 1.0) };
     let pad = 0.05 * (hi - lo);
-    let tmp = path.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(&e))?;
-        let mut builder = ChartBuilder::on(&root);
+    crate::curve::write_png(path, (900, 600), &err, |root, labelled| {
+        let mut builder = ChartBuilder::on(root);
         builder.margin(20);
         if labelled {
             builder
@@ -134,9 +166,8 @@ pub fn plot_curves(
                 .draw()
                 .map_err(|e| err(&e))?;
         }
-        root.present().map_err(|e| err(&e))?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| err(&e))
+        Ok(())
+    })
 }
 
 /// The summary JSON of the OfflineRL-Kit MOPO runner (the reference this project measures its
@@ -189,4 +220,24 @@ pub fn plot_runs(reports: &[std::path::PathBuf], out: &Path) -> Result<(), Curve
         "return"
     };
     plot_curves(&curves, label, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_png_is_written_whole_or_not_at_all() {
+        let dir = std::env::temp_dir().join(format!("emo-png-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.png");
+        let err = |e: &dyn std::fmt::Display| e.to_string();
+        write_png(&path, (40, 30), &err, |_, _| Ok(())).unwrap();
+        assert!(std::fs::read(&path).unwrap().starts_with(b"\x89PNG"));
+        let failed = dir.join("q.png");
+        let e = write_png(&failed, (40, 30), &err, |_, _| Err("no data".to_string()));
+        assert_eq!(e, Err("no data".to_string()));
+        assert!(!failed.exists() && !failed.with_extension("tmp.png").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -341,7 +341,6 @@ impl Table {
             path: path.into(),
             reason: e.to_string(),
         };
-        let labelled = crate::curve::register_font();
         let (mut lo, mut hi) = (0.0f64, 1.0f64);
         for e in &self.entries {
             if let Some(f) = e.final_policy {
@@ -353,11 +352,8 @@ impl Table {
             (lo, hi) = (lo.min(*b), hi.max(*b));
         }
         let pad = 0.08 * (hi - lo);
-        let tmp = path.with_extension("tmp.png");
-        {
-            let root = BitMapBackend::new(&tmp, (1000, 600)).into_drawing_area();
-            root.fill(&WHITE).map_err(|e| err(&e))?;
-            let mut builder = ChartBuilder::on(&root);
+        crate::curve::write_png(path, (1000, 600), &err, |root, labelled| {
+            let mut builder = ChartBuilder::on(root);
             builder.margin(20);
             if labelled {
                 builder
@@ -435,9 +431,8 @@ impl Table {
                     .draw()
                     .map_err(|e| err(&e))?;
             }
-            root.present().map_err(|e| err(&e))?;
-        }
-        std::fs::rename(&tmp, path).map_err(|e| err(&e))?;
+            Ok(())
+        })?;
         Ok(())
     }
 }
