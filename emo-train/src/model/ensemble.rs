@@ -84,38 +84,22 @@ pub fn train_ensemble(
     let data = checked_training_data(ds, cfg)?;
     std::fs::create_dir_all(dir)
         .map_err(|err| TrainError::Checkpoint(format!("{}: {err}", dir.display())))?;
-    let mut members = Vec::new();
-    let mut files = Vec::new();
-    let mut parameter_count = 0;
+    let (mut members, mut files) = (Vec::new(), Vec::new());
     if e.stopping == EnsembleStopping::Joint {
-        (members, files, parameter_count) = train_jointly(ds, cfg, &data, dir, resume, observer)?;
+        (members, files) = train_jointly(ds, cfg, &data, dir, resume, observer)?;
     }
     for k in members.len()..e.members {
-        let (file, report_path) = member_files(dir, k);
-        if resume {
-            if let (Ok(bytes), Ok(json)) = (std::fs::read(&file), std::fs::read(&report_path)) {
-                if let Some(report) = serde_json::from_slice::<MemberReport>(&json)
-                    .ok()
-                    .filter(|r| r.recipe == recipe(ds, cfg))
-                {
-                    parameter_count += GaussianNet::from_file(
-                        &emo_core::Model::load(&bytes)?.file().dynamics,
-                        &dev,
-                    )?
-                    .parameter_count();
-                    observer.message(&format!(
-                        "member {k}: kept from the earlier run (holdout MSE {:.5})",
-                        report.holdout_mse
-                    ));
-                    members.push(report);
-                    files.push(bytes);
-                    continue;
-                }
-            }
+        if let Some((report, bytes)) = resume.then(|| kept_member(ds, cfg, dir, k)).flatten() {
+            observer.message(&format!(
+                "member {k}: kept from the earlier run (holdout MSE {:.5})",
+                report.holdout_mse
+            ));
+            members.push(report);
+            files.push(bytes);
+            continue;
         }
         let seed = cfg.seed.wrapping_add(1000 * (k as u64 + 1));
         let net = GaussianNet::new(&cfg.network, &data, &mut stream(seed, purpose::INIT), &dev)?;
-        parameter_count += net.parameter_count();
         let warm =
             warm_up(&net, &data, cfg, &mut stream(seed, purpose::WARM_UP), observer, None, None)?;
         let report = MemberReport {
@@ -132,39 +116,47 @@ pub fn train_ensemble(
         members.push(report);
         files.push(bytes);
     }
+    // Every member as the policy stage sees it: read back from its file, once (a kept member
+    // has no network in memory, and a trained one is used as exported).
+    let all = files
+        .iter()
+        .map(|b| Ok(GaussianNet::from_file(&emo_core::Model::load(b)?.file().dynamics, &dev)?))
+        .collect::<Result<Vec<_>, TrainError>>()?;
+    let parameter_count = all.iter().map(GaussianNet::parameter_count).sum();
     let mut order: Vec<usize> = (0..members.len()).collect();
     order.sort_by(|&a, &b| members[a].holdout_mse.total_cmp(&members[b].holdout_mse));
     order.truncate(e.elites);
-    let elite_files: Vec<Vec<u8>> = order.iter().map(|&i| files[i].clone()).collect();
-    let net =
-        |b: &Vec<u8>| Ok(GaussianNet::from_file(&emo_core::Model::load(b)?.file().dynamics, &dev)?);
-    let elites = elite_files.iter().map(net).collect::<Result<Vec<_>, TrainError>>()?;
-    let all = files.iter().map(net).collect::<Result<Vec<_>, TrainError>>()?;
+    // Clones share their variables with `all`: nothing trains them after this.
+    let elites = order.iter().map(|&i| all[i].clone()).collect();
+    let elite_files = order.iter().map(|&i| files[i].clone()).collect();
     Ok(Ensemble { elites, elite_files, all, members, parameter_count })
 }
 
-/// The members of a run kept on resume: every member's file of this recipe, or none.
-fn kept_members(
+/// Member `k` of an earlier run in `dir`, when its file and report are there and its recipe is
+/// this run's.
+fn kept_member(
     ds: &Dataset,
     cfg: &ModelConfig,
     dir: &Path,
-) -> Option<(Vec<MemberReport>, Vec<Vec<u8>>)> {
-    let mut reports = Vec::new();
-    let mut files = Vec::new();
-    for k in 0..cfg.ensemble.members {
-        let (file, report) = member_files(dir, k);
-        let report: MemberReport = serde_json::from_slice(&std::fs::read(report).ok()?).ok()?;
-        if report.recipe != recipe(ds, cfg) {
-            return None;
-        }
-        files.push(std::fs::read(file).ok()?);
-        reports.push(report);
-    }
-    Some((reports, files))
+    k: usize,
+) -> Option<(MemberReport, Vec<u8>)> {
+    let (file, report) = member_files(dir, k);
+    let report: MemberReport = serde_json::from_slice(&std::fs::read(report).ok()?).ok()?;
+    (report.recipe == recipe(ds, cfg)).then_some(())?;
+    Some((report, std::fs::read(file).ok()?))
 }
 
-/// Finished members: their reports, their files' bytes, and their parameter count in all.
-type Members = (Vec<MemberReport>, Vec<Vec<u8>>, usize);
+/// The members of a jointly trained run kept on resume: every member of this recipe, or none
+/// (they trained together; a part of them is not this run's ensemble).
+fn kept_members(ds: &Dataset, cfg: &ModelConfig, dir: &Path) -> Option<Members> {
+    (0..cfg.ensemble.members)
+        .map(|k| kept_member(ds, cfg, dir, k))
+        .collect::<Option<Vec<_>>>()
+        .map(|kept| kept.into_iter().unzip())
+}
+
+/// Finished members: their reports and their files' bytes.
+type Members = (Vec<MemberReport>, Vec<Vec<u8>>);
 
 /// The ensemble trained with the joint stopping rule ([`joint_warm_up`]); with `resume`, a
 /// finished ensemble of this recipe is kept, and an unfinished one continues from its
@@ -179,18 +171,9 @@ fn train_jointly(
 ) -> Result<Members, TrainError> {
     let dev = Device::Cpu;
     let e = &cfg.ensemble;
-    if resume {
-        if let Some((reports, files)) = kept_members(ds, cfg, dir) {
-            let mut count = 0;
-            for bytes in &files {
-                count +=
-                    GaussianNet::from_file(&emo_core::Model::load(bytes)?.file().dynamics, &dev)?
-                        .parameter_count();
-            }
-            observer
-                .message(&format!("ensemble: {} members kept from the earlier run", reports.len()));
-            return Ok((reports, files, count));
-        }
+    if let Some((reports, files)) = resume.then(|| kept_members(ds, cfg, dir)).flatten() {
+        observer.message(&format!("ensemble: {} members kept from the earlier run", reports.len()));
+        return Ok((reports, files));
     }
     let seeds: Vec<u64> =
         (0..e.members).map(|k| cfg.seed.wrapping_add(1000 * (k as u64 + 1))).collect();
@@ -211,7 +194,7 @@ fn train_jointly(
         resume,
         observer,
     )?;
-    let (mut reports, mut files, mut count) = (Vec::new(), Vec::new(), 0);
+    let (mut reports, mut files) = (Vec::new(), Vec::new());
     for (k, (net, o)) in nets.iter().zip(&outcomes).enumerate() {
         let report =
             MemberReport { index: k, holdout_mse: o.holdout_mse, epochs, recipe: recipe(ds, cfg) };
@@ -220,12 +203,11 @@ fn train_jointly(
             "member {k}: holdout MSE {:.5} (best at epoch {} of {epochs})",
             o.holdout_mse, o.best_epoch
         ));
-        count += net.parameter_count();
         reports.push(report);
     }
     // Only now that every member is on disk.
     checkpoint.remove();
-    Ok((reports, files, count))
+    Ok((reports, files))
 }
 
 /// The file names of member `k` in an ensemble folder: the model and its report.
