@@ -109,7 +109,7 @@ pub enum Error {
     UnsupportedVersion {
         /// The version in the file.
         found: u16,
-        /// The version this library reads.
+        /// The newest version this library reads (it reads every one from 1).
         supported: u16,
     },
     /// The checksum over the file does not match: the file is corrupt or truncated.
@@ -203,7 +203,7 @@ impl fmt::Display for Error {
             }
             Error::BadMagic { found } => write!(f, "not an .emo file: first bytes are {found:02x?}"),
             Error::UnsupportedVersion { found, supported } => {
-                write!(f, ".emo format version {found} is not supported (this library reads version {supported})")
+                write!(f, ".emo format version {found} is not supported (this library reads versions 1 to {supported})")
             }
             Error::Checksum { stored, computed } => write!(
                 f,

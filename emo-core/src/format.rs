@@ -1,4 +1,4 @@
-//! The `.emo` file, format version 1: its types, and encode/decode with postcard.
+//! The `.emo` file, format versions 1 and 2: its types, and encode/decode with postcard.
 //!
 //! Layout on disk:
 //!
@@ -11,8 +11,14 @@
 //! byte before it: a bit flipped in flash or in transit is caught at load instead of turning into
 //! a model that answers wrongly.
 //!
-//! Weights are stored as little-endian `f32` byte strings and *borrowed* from the input slice
-//! ([`F32s`]): loading copies nothing, so a model can live in an `include_bytes!` in flash.
+//! Weights are stored as little-endian byte strings and *borrowed* from the input slice
+//! ([`F32s`], [`Weights`]): loading copies nothing, so a model can live in an `include_bytes!`
+//! in flash. The two versions have one body layout and differ in one thing: in version 1 every
+//! value is `f32`; in version 2 the dense layers' weight matrices are bfloat16 (the upper half
+//! of an `f32`, rounded to nearest even), everything else (biases, statistics, bounds) still
+//! `f32`. Half the bytes of a network's weights is half the memory a query streams through,
+//! which is what bounds a batch-1 query's time; the answers move by bf16's rounding (at most
+//! 2^-8 relative per weight; docs/format.md states the measured effect).
 //! Dense layers store their weight row-major as `[fan_in][fan_out]` (`y = x W + b`): the layout
 //! the forward kernels stream through, one input at a time, with the outputs in registers.
 //!
@@ -27,8 +33,11 @@ use crate::task::Task;
 
 /// The first eight bytes of every `.emo` file (PNG-style: non-ASCII first byte, CR-LF, EOF).
 pub const MAGIC: [u8; 8] = *b"\x89EMO\r\n\x1a\n";
-/// The format version this library writes and reads.
+/// The format version of a file whose values are all `f32` (the only kind before version 2).
 pub const FORMAT_VERSION: u16 = 1;
+/// The format version of a file whose dense-layer weights are bfloat16; the newest this
+/// library reads.
+pub const FORMAT_VERSION_BF16: u16 = 2;
 /// Bytes before the postcard body: magic and version.
 pub const HEADER_LEN: usize = MAGIC.len() + 2;
 /// Bytes after the postcard body: the CRC-32.
@@ -104,6 +113,128 @@ impl<'de: 'a, 'a> Deserialize<'de> for F32s<'a> {
     }
 }
 
+/// How a dense layer's weight values are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WeightType {
+    /// Little-endian `f32`, 4 bytes a value (format version 1).
+    F32,
+    /// Little-endian bfloat16, 2 bytes a value: the upper 16 bits of the `f32` (format
+    /// version 2).
+    Bf16,
+}
+
+impl WeightType {
+    /// Bytes a value.
+    pub const fn size(self) -> usize {
+        match self {
+            WeightType::F32 => 4,
+            WeightType::Bf16 => 2,
+        }
+    }
+}
+
+/// A borrowed dense-layer weight matrix, straight from the file bytes, in the file's
+/// [`WeightType`]. A body parses every weight as `f32`; [`EmoFile::decode`] marks them bf16
+/// when the file's version says so, so a `Weights` never exists in a type its file did not
+/// declare.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct Weights<'a> {
+    bytes: &'a [u8],
+    kind: WeightType,
+}
+
+impl<'a> Weights<'a> {
+    /// Wraps little-endian values of `kind`.
+    pub const fn from_le_bytes(bytes: &'a [u8], kind: WeightType) -> Self {
+        Weights { bytes, kind }
+    }
+
+    /// The raw bytes.
+    pub const fn as_bytes(&self) -> &'a [u8] {
+        self.bytes
+    }
+
+    /// How the values are stored.
+    pub const fn kind(&self) -> WeightType {
+        self.kind
+    }
+
+    /// Number of whole values.
+    pub const fn len(&self) -> usize {
+        self.bytes.len() / self.kind.size()
+    }
+
+    /// Whether there are no whole values.
+    pub const fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Value `i` as `f32` (a bf16 value widens exactly), or `None` past the end.
+    #[inline]
+    pub fn get(&self, i: usize) -> Option<f32> {
+        let n = self.kind.size();
+        let chunk = self.bytes.get(n * i..n * i + n)?;
+        Some(match self.kind {
+            WeightType::F32 => f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]),
+            WeightType::Bf16 => bf16_to_f32(u16::from_le_bytes([chunk[0], chunk[1]])),
+        })
+    }
+
+    /// Iterates over the whole values, as `f32`.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = f32> + 'a {
+        let this = *self;
+        // `get` is Some for every index below `len`.
+        (0..self.len()).map(move |i| this.get(i).unwrap_or(f32::NAN))
+    }
+
+    /// Index of the first NaN or infinite value.
+    pub fn first_non_finite(&self) -> Option<usize> {
+        self.iter().position(|v| !v.is_finite())
+    }
+}
+
+impl<'a> From<F32s<'a>> for Weights<'a> {
+    /// `f32` weights (format version 1).
+    fn from(v: F32s<'a>) -> Self {
+        Weights { bytes: v.as_bytes(), kind: WeightType::F32 }
+    }
+}
+
+impl core::fmt::Debug for Weights<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "Weights<{:?}>[{}]", self.kind, self.len())
+    }
+}
+
+impl Serialize for Weights<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(self.bytes)
+    }
+}
+
+impl<'de: 'a, 'a> Deserialize<'de> for Weights<'a> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let bytes: &'de [u8] = Deserialize::deserialize(d)?;
+        Ok(Weights { bytes, kind: WeightType::F32 })
+    }
+}
+
+/// The bfloat16 nearest to `x` (ties to even), as its bits: what a version 2 file stores.
+pub fn f32_to_bf16(x: f32) -> u16 {
+    let bits = x.to_bits();
+    if x.is_nan() {
+        return ((bits >> 16) as u16) | 0x40; // a quiet NaN stays a NaN
+    }
+    let round = 0x7fff + ((bits >> 16) & 1);
+    (bits.wrapping_add(round) >> 16) as u16
+}
+
+/// The `f32` a bfloat16 stands for (exact).
+#[inline]
+pub fn bf16_to_f32(b: u16) -> f32 {
+    f32::from_bits(u32::from(b) << 16)
+}
+
 /// The nonlinearity between hidden layers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Activation {
@@ -122,7 +253,7 @@ pub struct Layer<'a> {
     pub fan_out: u32,
     /// `fan_in * fan_out` values, row-major `[fan_in][fan_out]`.
     #[serde(borrow)]
-    pub weight: F32s<'a>,
+    pub weight: Weights<'a>,
     /// `fan_out` values.
     #[serde(borrow)]
     pub bias: F32s<'a>,
@@ -306,6 +437,68 @@ pub struct EmoFile<'a> {
 }
 
 impl<'a> EmoFile<'a> {
+    /// Every dense layer: the dynamics' trunk and heads, then the policy's.
+    pub fn layers(&self) -> impl Iterator<Item = &Layer<'a>> {
+        let d = &self.dynamics;
+        let policy = self.policy.iter().flat_map(|p| p.trunk.iter().chain([&p.mean_head]));
+        d.trunk.iter().chain([&d.mean_head, &d.log_var_head]).chain(policy)
+    }
+
+    fn layers_mut(&mut self) -> impl Iterator<Item = &mut Layer<'a>> {
+        let d = &mut self.dynamics;
+        let policy =
+            self.policy.iter_mut().flat_map(|p| p.trunk.iter_mut().chain([&mut p.mean_head]));
+        d.trunk.iter_mut().chain([&mut d.mean_head, &mut d.log_var_head]).chain(policy)
+    }
+
+    /// The format version this file is written as: [`FORMAT_VERSION`] when every weight is
+    /// `f32`, [`FORMAT_VERSION_BF16`] when every weight is bf16. A file mixing the two has no
+    /// version (the header says how all of a file's weights are stored).
+    pub fn format_version(&self) -> Result<u16, Error> {
+        let mut kinds = self.layers().map(|l| l.weight.kind());
+        let first = kinds.next().unwrap_or(WeightType::F32);
+        if kinds.any(|k| k != first) {
+            return Err(Error::InvalidValue {
+                part: Part::File,
+                reason: "mixes f32 and bf16 weights (a file's weights are all one type)",
+            });
+        }
+        Ok(match first {
+            WeightType::F32 => FORMAT_VERSION,
+            WeightType::Bf16 => FORMAT_VERSION_BF16,
+        })
+    }
+
+    /// Bytes of scratch [`EmoFile::to_bf16`] needs: two a weight.
+    pub fn bf16_scratch_len(&self) -> usize {
+        self.layers().map(|l| 2 * l.weight.len()).sum()
+    }
+
+    /// This file with every dense layer's weights rounded to bf16 (nearest, ties to even;
+    /// [`f32_to_bf16`]), written into `scratch`, at least [`EmoFile::bf16_scratch_len`] bytes:
+    /// what format version 2 stores. Biases, statistics and bounds stay `f32`; weights already
+    /// bf16 are copied as they are. No allocation, so a device can narrow a file it received.
+    pub fn to_bf16<'c>(&self, scratch: &'c mut [u8]) -> Result<EmoFile<'c>, Error>
+    where
+        'a: 'c,
+    {
+        let needed = self.bf16_scratch_len();
+        if scratch.len() < needed {
+            return Err(Error::BufferTooSmall { needed, found: scratch.len() });
+        }
+        let mut out: EmoFile<'c> = self.clone();
+        let mut rest = scratch;
+        for layer in out.layers_mut() {
+            let (chunk, tail) = core::mem::take(&mut rest).split_at_mut(2 * layer.weight.len());
+            for (c, v) in chunk.as_chunks_mut::<2>().0.iter_mut().zip(layer.weight.iter()) {
+                *c = f32_to_bf16(v).to_le_bytes();
+            }
+            layer.weight = Weights::from_le_bytes(chunk, WeightType::Bf16);
+            rest = tail;
+        }
+        Ok(out)
+    }
+
     /// Bytes [`EmoFile::encode`] writes.
     pub fn encoded_len(&self) -> Result<usize, Error> {
         let body = postcard::serialize_with_flavor(self, postcard::ser_flavors::Size::default())?;
@@ -318,9 +511,10 @@ impl<'a> EmoFile<'a> {
         if buf.len() < needed {
             return Err(Error::BufferTooSmall { needed, found: buf.len() });
         }
+        let version = self.format_version()?;
         let (header, rest) = buf.split_at_mut(HEADER_LEN);
         header[..MAGIC.len()].copy_from_slice(&MAGIC);
-        header[MAGIC.len()..].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+        header[MAGIC.len()..].copy_from_slice(&version.to_le_bytes());
         let body_len = postcard::to_slice(self, rest)?.len();
         let end = HEADER_LEN + body_len;
         let crc = crc32(&buf[..end]);
@@ -346,8 +540,11 @@ impl<'a> EmoFile<'a> {
             return Err(Error::Truncated { needed: min, found: bytes.len() });
         }
         let version = u16::from_le_bytes([bytes[MAGIC.len()], bytes[MAGIC.len() + 1]]);
-        if version != FORMAT_VERSION {
-            return Err(Error::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
+        if version != FORMAT_VERSION && version != FORMAT_VERSION_BF16 {
+            return Err(Error::UnsupportedVersion {
+                found: version,
+                supported: FORMAT_VERSION_BF16,
+            });
         }
         // No valid file is longer: refuse before the checksum walks over gigabytes.
         if bytes.len() > MAX_FILE_LEN {
@@ -364,9 +561,14 @@ impl<'a> EmoFile<'a> {
         if stored != computed {
             return Err(Error::Checksum { stored, computed });
         }
-        let (file, rest) = postcard::take_from_bytes::<EmoFile<'a>>(&covered[HEADER_LEN..])?;
+        let (mut file, rest) = postcard::take_from_bytes::<EmoFile<'a>>(&covered[HEADER_LEN..])?;
         if !rest.is_empty() {
             return Err(Error::TrailingBytes { count: rest.len() });
+        }
+        if version == FORMAT_VERSION_BF16 {
+            for layer in file.layers_mut() {
+                layer.weight.kind = WeightType::Bf16;
+            }
         }
         Ok(file)
     }

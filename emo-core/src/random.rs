@@ -186,7 +186,7 @@ impl<'s> Arena<'s> {
         Layer {
             fan_in: fan_in as u32,
             fan_out: fan_out as u32,
-            weight: self.fill(fan_in * fan_out, |r| scale * standard_normal(r)),
+            weight: self.fill(fan_in * fan_out, |r| scale * standard_normal(r)).into(),
             bias: self.fill(fan_out, |r| 0.1 * standard_normal(r)),
         }
     }

@@ -11,7 +11,7 @@
 use crate::error::{Error, Part};
 use crate::format::{
     Dynamics, EmoFile, F32s, Layer, Normalisation, PenaltyKind, Policy, Provenance, RewardRule,
-    Rules, TerminationRule,
+    Rules, TerminationRule, Weights,
 };
 use crate::limits::{MAX_ACT, MAX_OBS, MAX_PROVENANCE, MAX_WIDTH};
 
@@ -233,7 +233,7 @@ fn layer(part: Part, l: &Layer<'_>, fan_in: usize, fan_out: Option<usize>) -> Re
         _ => dim(part, "fan_out", found_out, MAX_WIDTH)?,
     }
     // Both are <= MAX_WIDTH here, so the product cannot overflow.
-    array(part, "weight", &l.weight, found_in * found_out)?;
+    weights(part, &l.weight, found_in * found_out)?;
     array(part, "bias", &l.bias, found_out)
 }
 
@@ -257,13 +257,32 @@ fn dim(part: Part, what: &'static str, n: usize, max: usize) -> Result<(), Error
 }
 
 fn array(part: Part, what: &'static str, a: &F32s<'_>, len: usize) -> Result<(), Error> {
-    let bytes = a.as_bytes().len();
-    if bytes != 4 * len {
-        // A length that is not a multiple of 4 reports the whole values it holds, rounded up.
-        return Err(Error::Shape { part, what, expected: len, found: bytes.div_ceil(4) });
-    }
+    values(part, what, a.as_bytes().len(), 4, len)?;
     match a.first_non_finite() {
         Some(index) => Err(Error::NonFinite { part, what, index }),
         None => Ok(()),
     }
+}
+
+fn weights(part: Part, w: &Weights<'_>, len: usize) -> Result<(), Error> {
+    values(part, "weight", w.as_bytes().len(), w.kind().size(), len)?;
+    match w.first_non_finite() {
+        Some(index) => Err(Error::NonFinite { part, what: "weight", index }),
+        None => Ok(()),
+    }
+}
+
+/// `bytes` hold exactly `len` values of `size` bytes.
+fn values(
+    part: Part,
+    what: &'static str,
+    bytes: usize,
+    size: usize,
+    len: usize,
+) -> Result<(), Error> {
+    if bytes != size * len {
+        // A length that is not a whole number of values reports the values it holds, rounded up.
+        return Err(Error::Shape { part, what, expected: len, found: bytes.div_ceil(size) });
+    }
+    Ok(())
 }

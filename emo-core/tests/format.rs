@@ -4,7 +4,9 @@
 mod common;
 
 use common::model_bytes;
-use emo_core::format::{crc32, EmoFile, F32s, CHECKSUM_LEN, FORMAT_VERSION, HEADER_LEN, MAGIC};
+use emo_core::format::{
+    crc32, EmoFile, F32s, CHECKSUM_LEN, FORMAT_VERSION, FORMAT_VERSION_BF16, HEADER_LEN, MAGIC,
+};
 use emo_core::random::RandomSpec;
 use emo_core::{Error, Model, Part};
 
@@ -149,11 +151,20 @@ fn garbage_and_empty_inputs_are_refused() {
 #[test]
 fn other_versions_are_refused() {
     let mut bytes = model_bytes(&small(), 5);
-    bytes[8..10].copy_from_slice(&2u16.to_le_bytes());
+    bytes[8..10].copy_from_slice(&3u16.to_le_bytes());
     reseal(&mut bytes);
     assert_eq!(
         Model::load(&bytes).unwrap_err(),
-        Error::UnsupportedVersion { found: 2, supported: 1 }
+        Error::UnsupportedVersion { found: 3, supported: FORMAT_VERSION_BF16 }
+    );
+    // An f32 file relabelled as version 2 (bf16 weights) is refused by its weights' size, not
+    // read as bf16 garbage.
+    bytes[8..10].copy_from_slice(&FORMAT_VERSION_BF16.to_le_bytes());
+    reseal(&mut bytes);
+    assert!(
+        matches!(Model::load(&bytes).unwrap_err(), Error::Shape { what: "weight", .. }),
+        "{:?}",
+        Model::load(&bytes).unwrap_err()
     );
 }
 
@@ -183,7 +194,7 @@ fn non_finite_weights_are_refused() {
         let err = load_edited(|f| {
             let mut w = f.dynamics.trunk[1].weight.as_bytes().to_vec();
             w[4 * 5..4 * 6].copy_from_slice(&bad.to_le_bytes());
-            f.dynamics.trunk[1].weight = leak(w);
+            f.dynamics.trunk[1].weight = leak(w).into();
         })
         .unwrap_err();
         assert_eq!(err, Error::NonFinite { part: Part::Trunk(1), what: "weight", index: 5 });
@@ -261,10 +272,10 @@ fn encoding_into_a_short_buffer_is_an_error() {
 fn errors_say_what_is_wrong() {
     let e = Error::Shape { part: Part::Trunk(2), what: "fan_in", expected: 200, found: 201 };
     assert_eq!(e.to_string(), "dynamics trunk layer 2: fan_in has size 201, expected 200");
-    let e = Error::UnsupportedVersion { found: 9, supported: 1 };
+    let e = Error::UnsupportedVersion { found: 9, supported: 2 };
     assert_eq!(
         e.to_string(),
-        ".emo format version 9 is not supported (this library reads version 1)"
+        ".emo format version 9 is not supported (this library reads versions 1 to 2)"
     );
 }
 
@@ -356,7 +367,7 @@ fn bounds_at_the_limit_keep_every_answer_finite() {
             f.rules.penalty.kind = kind;
             f.dynamics.log_var_max = common::leak(&max);
             let head = &mut f.dynamics.log_var_head;
-            head.weight = common::leak(&vec![0.0; 200 * 18]);
+            head.weight = common::leak(&vec![0.0; 200 * 18]).into();
             head.bias = common::leak(&[1e30; 18]);
         });
         let mut m = Model::load(&bytes).unwrap();

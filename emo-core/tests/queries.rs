@@ -147,10 +147,10 @@ fn nan_log_variance_model() -> Vec<u8> {
     common::edited_bytes(&spec, 3, |f| {
         let n_out = 18;
         let lv = &mut f.dynamics.log_var_head;
-        lv.weight = common::with_values(lv.weight, &[(3, 1e10), (n_out + 3, -1e10)]);
+        lv.weight = common::with_weights(lv.weight, &[(3, 1e10), (n_out + 3, -1e10)]);
         let mean = &mut f.dynamics.mean_head;
         let zeros: Vec<(usize, f32)> = (0..2 * n_out).map(|i| (i, 0.0)).collect();
-        mean.weight = common::with_values(mean.weight, &zeros);
+        mean.weight = common::with_weights(mean.weight, &zeros);
     })
 }
 
@@ -193,7 +193,7 @@ fn overflowing_step_models() -> Vec<OverflowCase> {
         let head = &mut f.dynamics.mean_head;
         head.bias = common::with_values(head.bias, &[(0, 3e38)]);
         let w: Vec<(usize, f32)> = (0..200).map(|j| (18 * j, 0.0)).collect();
-        head.weight = common::with_values(head.weight, &w);
+        head.weight = common::with_weights(head.weight, &w);
     });
     let mut obs = [0.0f32; 17];
     obs[0] = 3e38;
@@ -251,7 +251,7 @@ fn an_action_that_overflows_is_an_error_and_leaves_the_buffer_unwritten() {
     let spec = RandomSpec { policy_hidden: Some(&[]), ..RandomSpec::halfcheetah() };
     let bytes = common::edited_bytes(&spec, 4, |f| {
         let head = &mut f.policy.as_mut().unwrap().mean_head;
-        head.weight = common::with_values(head.weight, &[(2, 1e10), (6 + 2, -1e10)]);
+        head.weight = common::with_weights(head.weight, &[(2, 1e10), (6 + 2, -1e10)]);
     });
     let mut m = Model::load(&bytes).unwrap();
     let mut obs = [0.0f32; 17];

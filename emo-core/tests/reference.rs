@@ -18,7 +18,9 @@
 
 mod common;
 
-use common::{input_around, model_bytes, reference_act, reference_done, reference_step, TestRng};
+use common::{
+    bf16_bytes, input_around, model_bytes, reference_act, reference_done, reference_step, TestRng,
+};
 use emo_core::format::{Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
 use emo_core::random::RandomSpec;
 use emo_core::{Model, Task};
@@ -66,7 +68,22 @@ fn specs() -> Vec<RandomSpec<'static>> {
         policy_hidden: Some(&[511]),
         ..odd
     };
-    vec![RandomSpec::halfcheetah(), hopper, walker, odd, linear, wide]
+    // Widths whose bf16 AVX-512 kernel reads pairs of columns (96 to 287) with a remainder of
+    // more than 16 columns.
+    let pairs = RandomSpec { hidden: &[120, 250], policy_hidden: Some(&[121]), ..odd };
+    vec![RandomSpec::halfcheetah(), hopper, walker, odd, linear, wide, pairs]
+}
+
+/// Every spec's file with `f32` weights (index `i`) and with bf16 weights (index `i + 100`,
+/// so a failure names which), seeded from `seed`.
+fn both_weight_types(seed: u64) -> Vec<(usize, RandomSpec<'static>, Vec<u8>)> {
+    let mut files = Vec::new();
+    for (si, spec) in specs().into_iter().enumerate() {
+        let s = seed + si as u64;
+        files.push((si, spec, model_bytes(&spec, s)));
+        files.push((si + 100, spec, bf16_bytes(&spec, s)));
+    }
+    files
 }
 
 fn rel(a: f64, b: f64, scale: f64) -> f64 {
@@ -75,8 +92,8 @@ fn rel(a: f64, b: f64, scale: f64) -> f64 {
 
 #[test]
 fn predict_matches_the_f64_reference_in_and_out_of_distribution() {
-    for (si, spec) in specs().iter().enumerate() {
-        let bytes = model_bytes(spec, 100 + si as u64);
+    // Both weight types: the reference reads a bf16 file's weights widened, as the kernels do.
+    for (si, _, bytes) in both_weight_types(100) {
         let mut model = Model::load(&bytes).unwrap();
         let file = model.file().clone();
         let (d, a) = (model.obs_dim(), model.act_dim());
@@ -149,8 +166,7 @@ fn predict_matches_the_f64_reference_in_and_out_of_distribution() {
 
 #[test]
 fn act_matches_the_f64_reference() {
-    for (si, spec) in specs().iter().enumerate() {
-        let bytes = model_bytes(spec, 200 + si as u64);
+    for (si, _, bytes) in both_weight_types(200) {
         let mut model = Model::load(&bytes).unwrap();
         let file = model.file().clone();
         let d = model.obs_dim();

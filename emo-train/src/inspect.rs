@@ -29,11 +29,12 @@ pub fn describe(path: &Path, size: usize, model: &Model<'_>) -> String {
     let d = &f.dynamics;
     let mut s = String::new();
     // Writing into a String cannot fail.
+    let version = f.format_version().map_or_else(|e| e.to_string(), |v| v.to_string());
+    let weights = f.layers().next().map_or(emo_core::format::WeightType::F32, |l| l.weight.kind());
     let _ = writeln!(
         s,
-        "{}: .emo version {}, {size} bytes",
-        path.display(),
-        emo_core::format::FORMAT_VERSION
+        "{}: .emo version {version} ({weights:?} weights), {size} bytes",
+        path.display()
     );
     let _ = writeln!(
         s,

@@ -35,6 +35,7 @@
 pub mod calibrate;
 pub mod collect;
 pub mod config;
+pub mod convert;
 pub mod curve;
 pub mod dataset;
 pub mod eval;

@@ -28,7 +28,7 @@ fn constant_policy(b: f32) -> Vec<u8> {
     let mut file = spec.build(1, &mut scratch).unwrap();
     let p = file.policy.as_mut().unwrap();
     p.obs_norm = None;
-    p.mean_head.weight = F32s::from_le_bytes(&zeros);
+    p.mean_head.weight = F32s::from_le_bytes(&zeros).into();
     p.mean_head.bias = F32s::from_le_bytes(&bias);
     let mut bytes = vec![0u8; file.encoded_len().unwrap()];
     file.encode(&mut bytes).unwrap();

@@ -14,7 +14,7 @@ mod portable;
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
-use crate::format::{Activation, F32s, Layer};
+use crate::format::{Activation, F32s, Layer, WeightType};
 
 /// A family of forward kernels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,28 +50,37 @@ impl Kernel {
     }
 
     /// `y = x W + b`. `x.len() == fan_in` and `y.len() == fan_out` (checked; a mismatch leaves
-    /// `y` untouched, which validation makes unreachable).
+    /// `y` untouched, which validation makes unreachable). `W` is read in its stored type.
     #[inline]
     pub(crate) fn dense(self, layer: &Layer<'_>, x: &[f32], y: &mut [f32]) {
         let (n_in, n_out) = (layer.fan_in as usize, layer.fan_out as usize);
         let (w, b) = (layer.weight.as_bytes(), layer.bias.as_bytes());
+        let kind = layer.weight.kind();
         if x.len() != n_in
             || y.len() != n_out
-            || w.len() != 4 * n_in * n_out
+            || w.len() != kind.size() * n_in * n_out
             || b.len() != 4 * n_out
         {
             debug_assert!(false, "dense layer called with shapes validation should have refused");
             return;
         }
-        match self {
+        let bf16 = kind == WeightType::Bf16;
+        match (self, bf16) {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: a model only holds a kernel that `is_supported` said the CPU runs
             // (`Model::set_kernel` checks), and the lengths were checked just above.
-            Kernel::Avx2Fma => unsafe { x86::dense_avx2(w, b, x, y) },
+            (Kernel::Avx2Fma, false) => unsafe { x86::dense_avx2::<false>(w, b, x, y) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
-            Kernel::Avx512 => unsafe { x86::dense_avx512(w, b, x, y) },
-            _ => portable::dense(w, b, x, y),
+            (Kernel::Avx2Fma, true) => unsafe { x86::dense_avx2::<true>(w, b, x, y) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            (Kernel::Avx512, false) => unsafe { x86::dense_avx512::<false>(w, b, x, y) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            (Kernel::Avx512, true) => unsafe { x86::dense_avx512::<true>(w, b, x, y) },
+            (_, false) => portable::dense(w, b, x, y),
+            (_, true) => portable::dense_bf16(w, b, x, y),
         }
     }
 

@@ -6,7 +6,9 @@
 //! into `S` interleaved accumulators, so there are always about 8 independent FMA chains in
 //! flight: enough to hide the FMA latency. A tail narrower than a vector uses masked loads.
 //! Weights are read with unaligned loads straight from the file bytes (x86 is little-endian,
-//! as the format is).
+//! as the format is), as `f32` or, for a version 2 file, as bf16 widened to `f32` in the
+//! register (zero-extend to 32 bits, shift left by 16: exact). Every dense kernel is generic
+//! over that choice ([`Wts`]), so both kinds run the same loops.
 #![allow(unused_unsafe)] // several intrinsics are safe inside `target_feature` functions
 
 use core::arch::x86_64::*;
@@ -56,6 +58,114 @@ pub(super) fn has_avx512f() -> bool {
     has_avx2_fma() && leaf7_ebx() & AVX512F != 0 && xcr0() & XMM_YMM_ZMM == XMM_YMM_ZMM
 }
 
+// --- weights --------------------------------------------------------------------------------
+
+/// A dense layer's weights as the kernels read them: `len` little-endian values, `f32` when
+/// `H` is false, bf16 when it is true.
+#[derive(Clone, Copy)]
+pub(super) struct Wts<const H: bool> {
+    p: *const u8,
+    len: usize,
+}
+
+impl<const H: bool> Wts<H> {
+    pub(super) fn new(bytes: &[u8]) -> Self {
+        Wts { p: bytes.as_ptr(), len: bytes.len() / if H { 2 } else { 4 } }
+    }
+
+    /// Values `i..i + 8`.
+    ///
+    /// # Safety
+    /// `i + 8 <= len`; the CPU supports AVX2.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn l8(self, i: usize) -> __m256 {
+        // SAFETY: the caller's bound.
+        unsafe {
+            if H {
+                widen8(_mm_loadu_si128(self.p.add(2 * i).cast()))
+            } else {
+                _mm256_loadu_ps(self.p.add(4 * i).cast())
+            }
+        }
+    }
+
+    /// Values `i..i + left` (`left < 8`, `mask`'s first `left` lanes set) in the first lanes;
+    /// the others are zero for `f32` and, for bf16, whatever follows (lanes no store reads).
+    ///
+    /// # Safety
+    /// `i + left <= len`; the CPU supports AVX2.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn l8_tail(self, i: usize, mask: __m256i, left: usize) -> __m256 {
+        // SAFETY: a full load only where 8 values remain; else a copy of the `left` there are.
+        unsafe {
+            if !H {
+                _mm256_maskload_ps(self.p.add(4 * i).cast(), mask)
+            } else if i + 8 <= self.len {
+                widen8(_mm_loadu_si128(self.p.add(2 * i).cast()))
+            } else {
+                let mut buf = [0u8; 16];
+                core::ptr::copy_nonoverlapping(self.p.add(2 * i), buf.as_mut_ptr(), 2 * left);
+                widen8(_mm_loadu_si128(buf.as_ptr().cast()))
+            }
+        }
+    }
+
+    /// Values `i..i + 16`.
+    ///
+    /// # Safety
+    /// `i + 16 <= len`; the CPU supports AVX-512F.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn l16(self, i: usize) -> __m512 {
+        // SAFETY: the caller's bound.
+        unsafe {
+            if H {
+                widen16(_mm256_loadu_si256(self.p.add(2 * i).cast()))
+            } else {
+                _mm512_loadu_ps(self.p.add(4 * i).cast())
+            }
+        }
+    }
+
+    /// The values under `mask` (its set lanes are the first ones) from `i`, as [`Wts::l8_tail`].
+    ///
+    /// # Safety
+    /// `i + mask.count_ones() <= len`; the CPU supports AVX-512F.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn l16_tail(self, i: usize, mask: __mmask16) -> __m512 {
+        // SAFETY: as in `l8_tail`.
+        unsafe {
+            if !H {
+                _mm512_maskz_loadu_ps(mask, self.p.add(4 * i).cast())
+            } else if i + 16 <= self.len {
+                widen16(_mm256_loadu_si256(self.p.add(2 * i).cast()))
+            } else {
+                let mut buf = [0u8; 32];
+                let left = mask.count_ones() as usize;
+                core::ptr::copy_nonoverlapping(self.p.add(2 * i), buf.as_mut_ptr(), 2 * left);
+                widen16(_mm256_loadu_si256(buf.as_ptr().cast()))
+            }
+        }
+    }
+}
+
+/// 8 bf16 values to `f32`: the bits are the upper half of the `f32`'s.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn widen8(h: __m128i) -> __m256 {
+    _mm256_castsi256_ps(_mm256_slli_epi32::<16>(_mm256_cvtepu16_epi32(h)))
+}
+
+/// 16 bf16 values to `f32`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn widen16(h: __m256i) -> __m512 {
+    _mm512_castsi512_ps(_mm512_slli_epi32::<16>(_mm512_cvtepu16_epi32(h)))
+}
+
 // --- AVX2 + FMA ------------------------------------------------------------------------------
 
 /// `y = x W + b`; `w` holds `x.len() * y.len()` values and `b` holds `y.len()` (the caller
@@ -64,39 +174,39 @@ pub(super) fn has_avx512f() -> bool {
 /// # Safety
 /// The CPU supports AVX2 and FMA.
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn dense_avx2(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) {
+pub(super) unsafe fn dense_avx2<const H: bool>(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) {
     let n_out = y.len();
-    let (w, b, out) = (w.as_ptr().cast::<f32>(), b.as_ptr().cast::<f32>(), y.as_mut_ptr());
+    let (w, b, out) = (Wts::<H>::new(w), b.as_ptr().cast::<f32>(), y.as_mut_ptr());
     let mut col = 0;
     // SAFETY (all blocks): each block touches columns [col, col + width) with
     // col + width <= n_out, of rows 0..x.len(): inside `w`, `b` and `y`.
     unsafe {
         while col + 64 <= n_out {
-            block_avx2::<8, 1>(w, b, x, out, n_out, col);
+            block_avx2::<H, 8, 1>(w, b, x, out, n_out, col);
             col += 64;
         }
         if col + 32 <= n_out {
-            block_avx2::<4, 2>(w, b, x, out, n_out, col);
+            block_avx2::<H, 4, 2>(w, b, x, out, n_out, col);
             col += 32;
         }
         if col + 16 <= n_out {
-            block_avx2::<2, 4>(w, b, x, out, n_out, col);
+            block_avx2::<H, 2, 4>(w, b, x, out, n_out, col);
             col += 16;
         }
         if col + 8 <= n_out {
-            block_avx2::<1, 8>(w, b, x, out, n_out, col);
+            block_avx2::<H, 1, 8>(w, b, x, out, n_out, col);
             col += 8;
         }
         if col < n_out {
-            tail_avx2(w, b, x, out, n_out, col);
+            tail_avx2::<H>(w, b, x, out, n_out, col);
         }
     }
 }
 
 #[inline]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn block_avx2<const R: usize, const S: usize>(
-    w: *const f32,
+unsafe fn block_avx2<const H: bool, const R: usize, const S: usize>(
+    w: Wts<H>,
     b: *const f32,
     x: &[f32],
     y: *mut f32,
@@ -111,18 +221,18 @@ unsafe fn block_avx2<const R: usize, const S: usize>(
         while j + S <= n_in {
             for (s, acc) in acc.iter_mut().enumerate() {
                 let xj = _mm256_set1_ps(*x.get_unchecked(j + s));
-                let row = w.add((j + s) * n_out + col);
+                let row = (j + s) * n_out + col;
                 for (r, a) in acc.iter_mut().enumerate() {
-                    *a = _mm256_fmadd_ps(xj, _mm256_loadu_ps(row.add(8 * r)), *a);
+                    *a = _mm256_fmadd_ps(xj, w.l8(row + 8 * r), *a);
                 }
             }
             j += S;
         }
         while j < n_in {
             let xj = _mm256_set1_ps(*x.get_unchecked(j));
-            let row = w.add(j * n_out + col);
+            let row = j * n_out + col;
             for (r, a) in acc[0].iter_mut().enumerate() {
-                *a = _mm256_fmadd_ps(xj, _mm256_loadu_ps(row.add(8 * r)), *a);
+                *a = _mm256_fmadd_ps(xj, w.l8(row + 8 * r), *a);
             }
             j += 1;
         }
@@ -138,8 +248,8 @@ unsafe fn block_avx2<const R: usize, const S: usize>(
 
 /// The last `n_out - col < 8` columns, with masked loads and stores.
 #[target_feature(enable = "avx2,fma")]
-unsafe fn tail_avx2(
-    w: *const f32,
+unsafe fn tail_avx2<const H: bool>(
+    w: Wts<H>,
     b: *const f32,
     x: &[f32],
     y: *mut f32,
@@ -156,7 +266,7 @@ unsafe fn tail_avx2(
     unsafe {
         for j in 0..n_in {
             let xj = _mm256_set1_ps(*x.get_unchecked(j));
-            let wj = _mm256_maskload_ps(w.add(j * n_out + col), mask);
+            let wj = w.l8_tail(j * n_out + col, mask, left as usize);
             acc[j % S] = _mm256_fmadd_ps(xj, wj, acc[j % S]);
         }
         let mut sum = _mm256_maskload_ps(b.add(col), mask);
@@ -274,14 +384,30 @@ const EXP_POLY: [f32; 6] =
 /// # Safety
 /// The CPU supports AVX-512F.
 #[target_feature(enable = "avx512f")]
-pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) {
+pub(super) unsafe fn dense_avx512<const H: bool>(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) {
     let n_out = y.len();
-    let (w, b, out) = (w.as_ptr().cast::<f32>(), b.as_ptr().cast::<f32>(), y.as_mut_ptr());
+    let (w, b, out) = (Wts::<H>::new(w), b.as_ptr().cast::<f32>(), y.as_mut_ptr());
     // Up to 256 outputs fit in registers at once (16 of the 32 ZMM registers): then every
     // weight row is streamed once, front to back, the pattern the prefetchers serve best.
     // Below 5 vectors there are too few independent FMA chains to hide the latency, and the
     // column blocks below, which split the inputs over several accumulators, are faster.
     let vectors = n_out.div_ceil(16);
+    if H && (3..=8).contains(&(n_out / 32)) {
+        let w = Wts::<true> { p: w.p, len: w.len };
+        // SAFETY: `rows_bf16_avx512::<P>` touches the 32 P columns and the rest < 32 of every row.
+        unsafe {
+            macro_rules! pairs {
+                ($($p:literal)*) => {
+                    match n_out / 32 {
+                        $($p => rows_bf16_avx512::<$p>(w, b, x, out, n_out),)*
+                        _ => {}
+                    }
+                };
+            }
+            pairs!(3 4 5 6 7 8);
+        }
+        return;
+    }
     if (5..=16).contains(&vectors) {
         let tail: __mmask16 =
             if n_out.is_multiple_of(16) { u16::MAX } else { (1u16 << (n_out % 16)) - 1 };
@@ -290,7 +416,7 @@ pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) 
             macro_rules! rows {
                 ($($v:literal)*) => {
                     match vectors {
-                        $($v => rows_avx512::<$v>(w, b, x, out, n_out, tail),)*
+                        $($v => rows_avx512::<H, $v>(w, b, x, out, n_out, tail),)*
                         _ => {}
                     }
                 };
@@ -303,23 +429,23 @@ pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) 
     // SAFETY: as in `dense_avx2`.
     unsafe {
         while col + 128 <= n_out {
-            block_avx512::<8, 1>(w, b, x, out, n_out, col);
+            block_avx512::<H, 8, 1>(w, b, x, out, n_out, col);
             col += 128;
         }
         if col + 64 <= n_out {
-            block_avx512::<4, 2>(w, b, x, out, n_out, col);
+            block_avx512::<H, 4, 2>(w, b, x, out, n_out, col);
             col += 64;
         }
         if col + 32 <= n_out {
-            block_avx512::<2, 4>(w, b, x, out, n_out, col);
+            block_avx512::<H, 2, 4>(w, b, x, out, n_out, col);
             col += 32;
         }
         if col + 16 <= n_out {
-            block_avx512::<1, 8>(w, b, x, out, n_out, col);
+            block_avx512::<H, 1, 8>(w, b, x, out, n_out, col);
             col += 16;
         }
         if col < n_out {
-            tail_avx512(w, b, x, out, n_out, col);
+            tail_avx512::<H>(w, b, x, out, n_out, col);
         }
     }
 }
@@ -327,8 +453,8 @@ pub(super) unsafe fn dense_avx512(w: &[u8], b: &[u8], x: &[f32], y: &mut [f32]) 
 /// All `n_out <= 16 V` outputs in `V` registers, the last vector masked by `tail`.
 #[inline]
 #[target_feature(enable = "avx512f")]
-unsafe fn rows_avx512<const V: usize>(
-    w: *const f32,
+unsafe fn rows_avx512<const H: bool, const V: usize>(
+    w: Wts<H>,
     b: *const f32,
     x: &[f32],
     y: *mut f32,
@@ -340,12 +466,11 @@ unsafe fn rows_avx512<const V: usize>(
     unsafe {
         for (j, &xj) in x.iter().enumerate() {
             let xj = _mm512_set1_ps(xj);
-            let row = w.add(j * n_out);
+            let row = j * n_out;
             for (r, a) in acc.iter_mut().enumerate().take(V - 1) {
-                *a = _mm512_fmadd_ps(xj, _mm512_loadu_ps(row.add(16 * r)), *a);
+                *a = _mm512_fmadd_ps(xj, w.l16(row + 16 * r), *a);
             }
-            acc[V - 1] =
-                _mm512_fmadd_ps(xj, _mm512_maskz_loadu_ps(tail, row.add(16 * (V - 1))), acc[V - 1]);
+            acc[V - 1] = _mm512_fmadd_ps(xj, w.l16_tail(row + 16 * (V - 1), tail), acc[V - 1]);
         }
         for (r, a) in acc.iter().enumerate().take(V - 1) {
             _mm512_storeu_ps(y.add(16 * r), _mm512_add_ps(*a, _mm512_loadu_ps(b.add(16 * r))));
@@ -355,10 +480,81 @@ unsafe fn rows_avx512<const V: usize>(
     }
 }
 
+/// bf16 weights with all `n_out` (96 to 287) outputs in registers. The first `32 P` columns
+/// are read 32 at a time as 16 `u32` lanes, a pair of bf16 weights each: `<< 16` is the even
+/// column's `f32` and `& 0xffff0000` the odd one's, two plain ALU operations where widening 16
+/// bf16 lanes is a cross-lane shuffle (one port). The even and odd accumulators are
+/// interleaved back once at the end; the last `n_out - 32 P < 32` columns are read as the
+/// other kernels read them.
 #[inline]
 #[target_feature(enable = "avx512f")]
-unsafe fn block_avx512<const R: usize, const S: usize>(
-    w: *const f32,
+unsafe fn rows_bf16_avx512<const P: usize>(
+    w: Wts<true>,
+    b: *const f32,
+    x: &[f32],
+    y: *mut f32,
+    n_out: usize,
+) {
+    let rest = n_out - 32 * P;
+    let lanes = |n: usize| -> __mmask16 {
+        if n >= 16 {
+            u16::MAX
+        } else {
+            (1u16 << n) - 1
+        }
+    };
+    let (m0, m1) = (lanes(rest), lanes(rest.saturating_sub(16)));
+    let upper = _mm512_set1_epi32(0xffff_0000u32 as i32);
+    let (mut even, mut odd) = ([_mm512_setzero_ps(); P], [_mm512_setzero_ps(); P]);
+    let (mut t0, mut t1) = (_mm512_setzero_ps(), _mm512_setzero_ps());
+    // SAFETY: every pair load is 32 columns < 32 P of row j; the rest's loads are bounded by
+    // their masks (`l16_tail`).
+    unsafe {
+        for (j, &xj) in x.iter().enumerate() {
+            let xv = _mm512_set1_ps(xj);
+            let row = j * n_out;
+            for p in 0..P {
+                let v = _mm512_loadu_si512(w.p.add(2 * (row + 32 * p)).cast());
+                let (e, o) = (_mm512_slli_epi32::<16>(v), _mm512_and_si512(v, upper));
+                even[p] = _mm512_fmadd_ps(xv, _mm512_castsi512_ps(e), even[p]);
+                odd[p] = _mm512_fmadd_ps(xv, _mm512_castsi512_ps(o), odd[p]);
+            }
+            if rest > 0 {
+                t0 = _mm512_fmadd_ps(xv, w.l16_tail(row + 32 * P, m0), t0);
+            }
+            if rest > 16 {
+                t1 = _mm512_fmadd_ps(xv, w.l16_tail(row + 32 * P + 16, m1), t1);
+            }
+        }
+        // Column 32 p + 2 k is even[p][k], 32 p + 2 k + 1 is odd[p][k].
+        let first = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
+        let second =
+            _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
+        for p in 0..P {
+            let (lo, hi) = (
+                _mm512_permutex2var_ps(even[p], first, odd[p]),
+                _mm512_permutex2var_ps(even[p], second, odd[p]),
+            );
+            let c = 32 * p;
+            _mm512_storeu_ps(y.add(c), _mm512_add_ps(lo, _mm512_loadu_ps(b.add(c))));
+            _mm512_storeu_ps(y.add(c + 16), _mm512_add_ps(hi, _mm512_loadu_ps(b.add(c + 16))));
+        }
+        let c = 32 * P;
+        if rest > 0 {
+            let v = _mm512_add_ps(t0, _mm512_maskz_loadu_ps(m0, b.add(c)));
+            _mm512_mask_storeu_ps(y.add(c), m0, v);
+        }
+        if rest > 16 {
+            let v = _mm512_add_ps(t1, _mm512_maskz_loadu_ps(m1, b.add(c + 16)));
+            _mm512_mask_storeu_ps(y.add(c + 16), m1, v);
+        }
+    }
+}
+
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn block_avx512<const H: bool, const R: usize, const S: usize>(
+    w: Wts<H>,
     b: *const f32,
     x: &[f32],
     y: *mut f32,
@@ -373,18 +569,18 @@ unsafe fn block_avx512<const R: usize, const S: usize>(
         while j + S <= n_in {
             for (s, acc) in acc.iter_mut().enumerate() {
                 let xj = _mm512_set1_ps(*x.get_unchecked(j + s));
-                let row = w.add((j + s) * n_out + col);
+                let row = (j + s) * n_out + col;
                 for (r, a) in acc.iter_mut().enumerate() {
-                    *a = _mm512_fmadd_ps(xj, _mm512_loadu_ps(row.add(16 * r)), *a);
+                    *a = _mm512_fmadd_ps(xj, w.l16(row + 16 * r), *a);
                 }
             }
             j += S;
         }
         while j < n_in {
             let xj = _mm512_set1_ps(*x.get_unchecked(j));
-            let row = w.add(j * n_out + col);
+            let row = j * n_out + col;
             for (r, a) in acc[0].iter_mut().enumerate() {
-                *a = _mm512_fmadd_ps(xj, _mm512_loadu_ps(row.add(16 * r)), *a);
+                *a = _mm512_fmadd_ps(xj, w.l16(row + 16 * r), *a);
             }
             j += 1;
         }
@@ -399,8 +595,8 @@ unsafe fn block_avx512<const R: usize, const S: usize>(
 }
 
 #[target_feature(enable = "avx512f")]
-unsafe fn tail_avx512(
-    w: *const f32,
+unsafe fn tail_avx512<const H: bool>(
+    w: Wts<H>,
     b: *const f32,
     x: &[f32],
     y: *mut f32,
@@ -415,7 +611,7 @@ unsafe fn tail_avx512(
     unsafe {
         for j in 0..n_in {
             let xj = _mm512_set1_ps(*x.get_unchecked(j));
-            let wj = _mm512_maskz_loadu_ps(mask, w.add(j * n_out + col));
+            let wj = w.l16_tail(j * n_out + col, mask);
             acc[j % S] = _mm512_fmadd_ps(xj, wj, acc[j % S]);
         }
         let mut sum = _mm512_maskz_loadu_ps(mask, b.add(col));

@@ -5,6 +5,7 @@
 
 use emo_core::format::{
     Activation, EmoFile, F32s, Layer, Normalisation, PenaltyKind, RewardRule, TerminationRule,
+    Weights,
 };
 use emo_core::random::RandomSpec;
 use emo_core::Kernel;
@@ -14,6 +15,17 @@ use nalgebra::{DMatrix, DVector};
 pub fn model_bytes(spec: &RandomSpec<'_>, seed: u64) -> Vec<u8> {
     let mut scratch = vec![0u8; spec.scratch_len()];
     let file = spec.build(seed, &mut scratch).expect("random spec builds");
+    let mut bytes = vec![0u8; file.encoded_len().expect("size")];
+    file.encode(&mut bytes).expect("encodes");
+    bytes
+}
+
+/// As [`model_bytes`], with the weights rounded to bf16 (format version 2).
+pub fn bf16_bytes(spec: &RandomSpec<'_>, seed: u64) -> Vec<u8> {
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(seed, &mut scratch).expect("random spec builds");
+    let mut narrow = vec![0u8; file.bf16_scratch_len()];
+    let file = file.to_bf16(&mut narrow).expect("scratch is large enough");
     let mut bytes = vec![0u8; file.encoded_len().expect("size")];
     file.encode(&mut bytes).expect("encodes");
     bytes
@@ -49,6 +61,11 @@ pub fn with_values(a: F32s<'_>, changes: &[(usize, f32)]) -> F32s<'static> {
     leak(&v)
 }
 
+/// Weights `w` (as `f32`) with the values at `(index, value)` replaced.
+pub fn with_weights(w: Weights<'_>, changes: &[(usize, f32)]) -> Weights<'static> {
+    with_values(leak(&w.iter().collect::<Vec<_>>()), changes).into()
+}
+
 /// The kernels this CPU runs, printed together with the ones skipped, so that a run on a CPU
 /// without AVX2 says what it did not test. On x86-64 the crate's own CPUID detection must agree
 /// with std's: a kernel the CPU has may not be skipped silently (nor one it lacks be run).
@@ -66,14 +83,14 @@ pub fn kernels_to_test() -> Vec<Kernel> {
     run
 }
 
-fn f64s(a: &F32s<'_>) -> Vec<f64> {
-    a.iter().map(f64::from).collect()
+fn f64s(a: impl Iterator<Item = f32>) -> Vec<f64> {
+    a.map(f64::from).collect()
 }
 
 /// `y = W^T x + b` with `W` stored `[fan_in][fan_out]`.
 fn dense(l: &Layer<'_>, x: &DVector<f64>) -> DVector<f64> {
-    let w = DMatrix::from_row_slice(l.fan_in as usize, l.fan_out as usize, &f64s(&l.weight));
-    w.transpose() * x + DVector::from_vec(f64s(&l.bias))
+    let w = DMatrix::from_row_slice(l.fan_in as usize, l.fan_out as usize, &f64s(l.weight.iter()));
+    w.transpose() * x + DVector::from_vec(f64s(l.bias.iter()))
 }
 
 fn activate(a: Activation, x: DVector<f64>) -> DVector<f64> {
@@ -84,7 +101,7 @@ fn activate(a: Activation, x: DVector<f64>) -> DVector<f64> {
 }
 
 fn normalise(n: &Normalisation<'_>, x: &[f64]) -> DVector<f64> {
-    let (m, s) = (f64s(&n.mean), f64s(&n.std));
+    let (m, s) = (f64s(n.mean.iter()), f64s(n.std.iter()));
     DVector::from_iterator(x.len(), x.iter().enumerate().map(|(i, v)| (v - m[i]) / s[i]))
 }
 
@@ -120,7 +137,7 @@ pub fn reference_step(file: &EmoFile<'_>, obs: &[f32], act: &[f32]) -> RefStep {
     }
     let mean = dense(&d.mean_head, &h);
     let raw = dense(&d.log_var_head, &h);
-    let (lo, hi) = (f64s(&d.log_var_min), f64s(&d.log_var_max));
+    let (lo, hi) = (f64s(d.log_var_min.iter()), f64s(d.log_var_max.iter()));
     let log_var: Vec<f64> = raw
         .iter()
         .enumerate()
@@ -175,7 +192,7 @@ pub fn reference_act(file: &EmoFile<'_>, obs: &[f32]) -> (Vec<f64>, f64) {
         h = activate(p.activation, dense(l, &h));
     }
     let mu = dense(&p.mean_head, &h);
-    let (lo, hi) = (f64s(&p.action_low), f64s(&p.action_high));
+    let (lo, hi) = (f64s(p.action_low.iter()), f64s(p.action_high.iter()));
     let act = mu
         .iter()
         .enumerate()

@@ -44,7 +44,7 @@ pub fn act_overflow_bytes(seed: u64) -> Vec<u8> {
             // Rows 0 and 1 (obs 0 and 1), column 2 (action 2): 1e30 * 1e10 overflows.
             (w[2], w[6 + 2]) = (1e10, -1e10);
             let bytes: Vec<u8> = w.iter().flat_map(|v| v.to_le_bytes()).collect();
-            p.mean_head.weight = F32s::from_le_bytes(Box::leak(bytes.into_boxed_slice()));
+            p.mean_head.weight = F32s::from_le_bytes(Box::leak(bytes.into_boxed_slice())).into();
         }
     })
 }

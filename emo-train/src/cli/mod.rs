@@ -6,6 +6,7 @@
 
 mod calibrate;
 mod collect;
+mod convert;
 mod curves;
 mod dataset_info;
 mod eval;
@@ -61,6 +62,9 @@ enum Command {
     DatasetInfo(dataset_info::DatasetInfoArgs),
     /// Print a .emo file's shapes, rules, parameter counts and provenance, and one query.
     Inspect(inspect::InspectArgs),
+    /// Rewrite a .emo file with its weights in bf16 (format version 2: half the weights' bytes,
+    /// a faster query) or back in f32, and print how much the answers move.
+    Convert(convert::ConvertArgs),
     /// Write a .emo file with random weights and the paper's halfcheetah shapes (an untrained
     /// stand-in for testing controllers and bindings).
     RandomModel(inspect::RandomModelArgs),
@@ -97,6 +101,7 @@ impl Cli {
             Command::DatasetInfo(args) => dataset_info::run(&args),
             Command::Inspect(args) => inspect::run(&args),
             Command::RandomModel(args) => inspect::random_model(&args),
+            Command::Convert(args) => convert::run(&args),
         }
     }
 }

@@ -92,7 +92,7 @@ impl LayerBytes {
         Layer {
             fan_in: self.fan_in,
             fan_out: self.fan_out,
-            weight: F32s::from_le_bytes(&self.w),
+            weight: F32s::from_le_bytes(&self.w).into(),
             bias: F32s::from_le_bytes(&self.b),
         }
     }

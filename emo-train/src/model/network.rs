@@ -78,7 +78,7 @@ impl GaussianNet {
         let v = |x: &emo_core::format::F32s<'_>| x.iter().collect::<Vec<f32>>();
         let layer = |l: &emo_core::format::Layer<'_>| {
             Dense::from_values(
-                &v(&l.weight),
+                &l.weight.iter().collect::<Vec<f32>>(),
                 &v(&l.bias),
                 l.fan_in as usize,
                 l.fan_out as usize,
