@@ -215,6 +215,14 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
             t["update_seconds"].as_f64().unwrap() > 0.0 && md.contains("SAC updates/s"),
             "{method}"
         );
+        // The model stage's rates count this process's steps: all of them in a fresh run.
+        assert_eq!(report["model_report"].is_object(), method != "mopo", "{method}");
+        if let Some(m) = report["model_report"].as_object() {
+            assert_eq!(m["warm_up"]["rate"]["steps"], m["warm_up"]["steps"], "{method}");
+            assert_eq!(m["regularise"]["rate"]["steps"], m["regularise"]["iterations"], "{method}");
+            assert!(m["warm_up"]["rate"]["seconds"].as_f64().unwrap() > 0.0, "{method}");
+            assert!(md.contains("model stage (this process) | warm-up "), "{method}");
+        }
         params.push((method, report["model_parameters"].as_u64().unwrap()));
     }
     // The curves side by side, and a file without a curve refused by name.

@@ -27,6 +27,28 @@ pub mod run;
 pub mod train;
 pub mod warm_up;
 
+/// Gradient steps this process took in a phase, and the seconds they took (not checkpointed:
+/// a resumed phase counts from its resume), for the reports' throughput.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StepRate {
+    /// Steps taken here.
+    pub steps: usize,
+    /// Seconds they took (the phase's loop, holdout checks and checkpoints included).
+    pub seconds: f64,
+}
+
+impl StepRate {
+    /// The rate from `start` with `steps` taken since.
+    pub fn since(start: std::time::Instant, steps: usize) -> StepRate {
+        StepRate { steps, seconds: start.elapsed().as_secs_f64() }
+    }
+
+    /// Steps a second, where any were timed.
+    pub fn per_second(&self) -> Option<f64> {
+        (self.seconds > 0.0 && self.steps > 0).then(|| self.steps as f64 / self.seconds)
+    }
+}
+
 /// What training can fail on.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {

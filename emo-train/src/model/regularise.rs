@@ -39,6 +39,9 @@ pub struct RegulariseReport {
     pub last_l2: f32,
     /// Holdout MSE at the end.
     pub holdout_mse: f32,
+    /// Steps a second in this process (absent, as zero, in reports written before it was).
+    #[serde(default)]
+    pub rate: super::StepRate,
 }
 
 /// Mean `u(s, a)` over rows of `x`, with emo-core's definition of `u`.
@@ -101,6 +104,7 @@ impl Regulariser {
                 last_l1: 0.0,
                 last_l2: 0.0,
                 holdout_mse: 0.0,
+                rate: super::StepRate::default(),
             },
         })
     }
@@ -203,6 +207,7 @@ pub fn regularise(
             observer.message(&format!("resumed the regularisation at step {first}"));
         }
     }
+    let started = std::time::Instant::now();
     for it in first..r.iterations {
         if it % r.refresh_every == 0 {
             // A resumed run starts here with the saved state, and regenerates the same pool.
@@ -222,5 +227,6 @@ pub fn regularise(
         }
         reg.step(it, Target { net, data, cfg }, &mut policy, rng, observer)?;
     }
+    reg.report.rate = super::StepRate::since(started, r.iterations.saturating_sub(first));
     Ok(reg.report)
 }

@@ -32,6 +32,9 @@ pub struct WarmUpReport {
     pub stopped_early: bool,
     /// Gradient steps taken.
     pub steps: usize,
+    /// Steps a second in this process (absent, as zero, in reports written before it was).
+    #[serde(default)]
+    pub rate: super::StepRate,
 }
 
 /// Mean and log-variance for `x` (row-major, `in_dim` wide) in chunks, without gradients.
@@ -170,6 +173,7 @@ pub fn warm_up(
             observer.message(&format!("resumed the warm-up after epoch {epochs}"));
         }
     }
+    let (started, first_step) = (std::time::Instant::now(), adam.t);
     while epochs < w.max_epochs && since_best < w.patience {
         epochs += 1;
         shuffle(&mut order, rng);
@@ -219,6 +223,7 @@ pub fn warm_up(
         best_holdout_mse: best_mse,
         stopped_early,
         steps: adam.t,
+        rate: super::StepRate::since(started, adam.t - first_step),
     })
 }
 

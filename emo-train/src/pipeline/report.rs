@@ -74,6 +74,13 @@ pub fn markdown(r: &PipelineReport) -> String {
     ));
     let t = &p.throughput;
     let rate = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.0}"));
+    if let Some(m) = &r.model_report {
+        md.push_str(&format!(
+            "| model stage (this process) | warm-up {} steps/s, regularisation {} steps/s |\n",
+            rate(m.warm_up.rate.per_second()),
+            rate(m.regularise.rate.per_second())
+        ));
+    }
     md.push_str(&format!(
         "| throughput (this process) | {} SAC updates/s, {} rollout rows/s, {:.2} s an evaluation episode; seconds in updates {:.0}, rollouts {:.0}, evaluations {:.0} |\n",
         rate(t.updates_per_second()),
