@@ -54,6 +54,35 @@ pub fn final_score(points: &[EvalPoint], n: usize) -> Option<f64> {
     (!tail.is_empty()).then(|| tail.iter().map(EvalPoint::value).sum::<f64>() / tail.len() as f64)
 }
 
+/// A run of consecutive evaluations: where the curve was best.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Window {
+    /// Index of its first evaluation in the curve (from 0).
+    pub first: usize,
+    /// Evaluations in it.
+    pub len: usize,
+    /// Their mean [`EvalPoint::value`].
+    pub mean: f64,
+}
+
+/// The `n` consecutive evaluations with the highest mean (the earliest of equals): with
+/// [`final_score`] over the same `n`, how much of its best a run kept at the end (the issue's
+/// late-collapse test: the last `n` within 10 points of this). `None` for fewer than `n`.
+pub fn best_window(points: &[EvalPoint], n: usize) -> Option<Window> {
+    if n == 0 || points.len() < n {
+        return None;
+    }
+    let values: Vec<f64> = points.iter().map(EvalPoint::value).collect();
+    let mut best = Window { first: 0, len: n, mean: f64::NEG_INFINITY };
+    for (first, w) in values.windows(n).enumerate() {
+        let mean = w.iter().sum::<f64>() / n as f64;
+        if mean > best.mean {
+            best = Window { first, len: n, mean };
+        }
+    }
+    Some(best)
+}
+
 /// Registers DejaVu Sans for the plots' text, once per process; false where it is not
 /// installed (plots are then drawn without text rather than not at all).
 pub fn register_font() -> bool {
@@ -225,6 +254,20 @@ pub fn plot_runs(reports: &[std::path::PathBuf], out: &Path) -> Result<(), Curve
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_best_window_is_the_highest_run_of_consecutive_evaluations() {
+        let curve: Vec<EvalPoint> = [1.0, 5.0, 9.0, 7.0, 2.0, 8.0, 8.0]
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| EvalPoint { step: i, return_mean: v, return_std: 0.0, score: None })
+            .collect();
+        assert_eq!(best_window(&curve, 2), Some(Window { first: 2, len: 2, mean: 8.0 }));
+        assert_eq!(best_window(&curve, 3).map(|w| w.first), Some(1)); // 7.0, ahead of 6.0
+        assert_eq!(best_window(&curve, 7).map(|w| w.first), Some(0));
+        assert_eq!(best_window(&curve, 8), None);
+        assert_eq!(final_score(&curve, 2), Some(8.0));
+    }
 
     #[test]
     fn a_png_is_written_whole_or_not_at_all() {

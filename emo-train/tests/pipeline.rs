@@ -216,6 +216,11 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
             "{method}"
         );
         // The model stage's rates count this process's steps: all of them in a fresh run.
+        // 4 evaluations, the score over the last 2: the best 2 consecutive are at least as good.
+        let best = &report["best_window"];
+        assert_eq!(best["len"], 2, "{method}");
+        assert!(best["mean"].as_f64().unwrap() >= report["score"].as_f64().unwrap(), "{method}");
+        assert!(md.contains("best 2 consecutive evaluations"), "{method}");
         assert_eq!(report["model_report"].is_object(), method != "mopo", "{method}");
         if let Some(m) = report["model_report"].as_object() {
             assert_eq!(m["warm_up"]["rate"]["steps"], m["warm_up"]["steps"], "{method}");

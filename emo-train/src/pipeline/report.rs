@@ -64,6 +64,17 @@ pub fn markdown(r: &PipelineReport) -> String {
         p.score_last,
         opt(p.score)
     ));
+    if let (Some(w), Some(last)) = (p.best_window, p.score) {
+        md.push_str(&format!(
+            "| best {} consecutive evaluations | {:.1} (evaluations {} to {}); the last {} are {:.1} below it |\n",
+            w.len,
+            w.mean,
+            w.first + 1,
+            w.first + w.len,
+            w.len,
+            w.mean - last
+        ));
+    }
     md.push_str(&format!(
         "| `agent.emo` through emo-core ({} episodes) | return {:.1} ± {:.1}, score {} ± {} |\n",
         r.final_eval.episodes,

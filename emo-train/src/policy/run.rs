@@ -89,6 +89,11 @@ pub struct PolicyReport {
     pub score: Option<f64>,
     /// How many evaluations `score` averages.
     pub score_last: usize,
+    /// The best `score_last` consecutive evaluations (absent in reports written before it was
+    /// measured, or where the curve is shorter): `score` against it says what the end of the run
+    /// kept of its best.
+    #[serde(default)]
+    pub best_window: Option<crate::curve::Window>,
     /// Every evaluation.
     pub curve: Vec<EvalPoint>,
     /// The last rollout round's statistics.
@@ -279,6 +284,7 @@ pub fn finish(
         rounds: learner.state.rounds,
         score: final_score(&curve, cfg.policy.score_last),
         score_last: cfg.policy.score_last,
+        best_window: crate::curve::best_window(&curve, cfg.policy.score_last),
         curve,
         last_round: learner.state.last_round,
         model_parameters: run.mdp.parameter_count(),
