@@ -1,6 +1,6 @@
 //! Writes the committed seed corpus of the `emo_load` target, `fuzz/seeds/emo_load/`: small
 //! valid `.emo` files from `emo_core::random::RandomSpec` (each rule, with and without a policy,
-//! 0 to 3 hidden layers) and truncations of one of them. Small shapes keep every seed a few KB,
+//! 0 to 3 hidden layers, two also in format version 2) and truncations of one of them. Small shapes keep every seed a few KB,
 //! which keeps libFuzzer's executions fast.
 //!
 //! ```text
@@ -108,6 +108,20 @@ fn main() {
         let bytes = encode(spec, i as u64 + 1);
         std::fs::write(dir.join(name), &bytes).expect("write seed");
         println!("{name}: {} bytes", bytes.len());
+    }
+    // Format version 2 (bf16 weights) of two of them: the readers and kernels of both versions
+    // get mutations.
+    for (i, (name, spec)) in specs.iter().enumerate().filter(|(i, _)| [0, 3].contains(i)) {
+        let bytes = encode(spec, i as u64 + 1);
+        let file = emo_core::format::EmoFile::decode(&bytes).expect("decode");
+        let mut scratch = vec![0u8; file.bf16_scratch_len()];
+        let narrow = file.to_bf16(&mut scratch).expect("to_bf16");
+        let mut out = vec![0u8; narrow.encoded_len().expect("encoded_len")];
+        let n = narrow.encode(&mut out).expect("encode").len();
+        out.truncate(n);
+        Model::load(&out).expect("a seed must load");
+        std::fs::write(dir.join(format!("{name}-bf16")), &out).expect("write seed");
+        println!("{name}-bf16: {n} bytes");
     }
     // Truncations of the first (the target reseals the last 4 bytes as a CRC, so these reach
     // the decoder's end-of-input paths): the header only, mid-body, one float short.
