@@ -37,6 +37,15 @@ fn policy(c: &mut Criterion) {
             sac.update(&batch, &mut rng).expect("update")
         })
     });
+    // `threads = 2`: the twin critics on two threads (the same agent; 2 cores' worth of work).
+    sac.parallel_critics = true;
+    g.bench_function("update (batch 256, 256-256), critics on 2 threads", |b| {
+        b.iter(|| {
+            let batch = buffer.sample(256, &mut rng, &dev).expect("batch");
+            sac.update(&batch, &mut rng).expect("update")
+        })
+    });
+    sac.parallel_critics = false;
     g.finish();
 
     let spec = RandomSpec::halfcheetah();

@@ -382,8 +382,9 @@ pub struct ModelConfig {
     /// The seed of everything random in the run.
     pub seed: u64,
     /// Threads for independent work: how many members of a jointly trained ensemble train at
-    /// once, one core each (the same members either way). candle's own operations run on one
-    /// thread ([`ModelConfig::apply_threads`]).
+    /// once, one core each, and, from 2, the twin critics of each SAC update fitted side by
+    /// side (the same members and agent either way). candle's own operations run on one thread
+    /// ([`ModelConfig::apply_threads`]).
     pub threads: usize,
     /// The network.
     pub network: NetworkConfig,

@@ -152,7 +152,10 @@ pub fn new_learner(
     let (low, high) = env.action_bounds();
     let (low, high): (Vec<f32>, Vec<f32>) =
         (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
-    Learner::new(ds, &low, &high, &cfg.sac, &cfg.policy, cfg.seed)
+    let mut learner = Learner::new(ds, &low, &high, &cfg.sac, &cfg.policy, cfg.seed)?;
+    // Two threads or more: the twin critics fit side by side (the same agent, bit for bit).
+    learner.sac.parallel_critics = cfg.threads >= 2;
+    Ok(learner)
 }
 
 /// One policy run: everything it learns in and writes to.

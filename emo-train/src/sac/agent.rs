@@ -68,6 +68,9 @@ pub struct Sac {
     pub optimisers: Optimisers,
     /// Updates done.
     pub updates: usize,
+    /// Whether each update fits the twin critics on two threads at once (the run's `threads`
+    /// of 2 or more): the same gradients, bit for bit, as one after the other (tested).
+    pub parallel_critics: bool,
     target_entropy: f64,
     cfg: SacConfig,
 }
@@ -112,6 +115,7 @@ impl Sac {
             log_alpha,
             optimisers,
             updates: 0,
+            parallel_critics: false,
             target_entropy: -cfg.target_entropy_scale * act_dim as f64,
             cfg: cfg.clone(),
         })
@@ -161,10 +165,7 @@ impl Sac {
         let not_done = batch.done.affine(-1.0, 1.0)?;
         let y = (&batch.reward + (soft_next * not_done)?.affine(self.cfg.gamma, 0.0)?)?.detach();
         let x = Tensor::cat(&[&batch.obs, &batch.act], 1)?;
-        let q1 = self.critics[0].forward(&x)?;
-        let q2 = self.critics[1].forward(&x)?;
-        let critic_loss = ((&q1 - &y)?.sqr()?.mean_all()? + (&q2 - &y)?.sqr()?.mean_all()?)?;
-        self.optimisers.critics.backward_step(&critic_loss)?;
+        let (q1, critic_loss) = self.critic_step(&x, &y)?;
 
         // Actor: its gradient reaches the critics' weights too, but only the actor's optimiser
         // steps on it.
@@ -197,6 +198,45 @@ impl Sac {
             entropy: -log_prob.mean_all()?.to_scalar::<f32>()?,
             q: q1.mean_all()?.to_scalar::<f32>()?,
         })
+    }
+
+    /// The critics' squared errors against `y` and one Adam step on their sum; returns `Q_1` and
+    /// the summed loss. Each critic's gradient is its own loss's alone, so with
+    /// `parallel_critics` the two are computed on two threads and put together for the one
+    /// optimiser (its moments and checkpoint stay as they are).
+    fn critic_step(&mut self, x: &Tensor, y: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+        let fit = |critic: &Critic| -> candle_core::Result<(Tensor, Tensor)> {
+            let q = critic.forward(x)?;
+            let loss = (&q - y)?.sqr()?.mean_all()?;
+            Ok((q, loss))
+        };
+        if !self.parallel_critics {
+            let ((q1, l1), (_, l2)) = (fit(&self.critics[0])?, fit(&self.critics[1])?);
+            let loss = (l1 + l2)?;
+            self.optimisers.critics.backward_step(&loss)?;
+            return Ok((q1, loss));
+        }
+        let with_grads = |critic: &Critic| {
+            fit(critic).and_then(|(q, loss)| {
+                let grads = loss.backward()?;
+                Ok((q, loss, grads))
+            })
+        };
+        let (first, second) = std::thread::scope(|scope| {
+            let other = scope.spawn(|| with_grads(&self.critics[1]));
+            let first = with_grads(&self.critics[0]);
+            // A panic on the other thread is a bug here, not an input: pass it on as one.
+            let second = other.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            (first, second)
+        });
+        let ((q1, l1, mut grads), (_, l2, grads2)) = (first?, second?);
+        for var in self.critics[1].vars() {
+            if let Some(g) = grads2.get(&var) {
+                grads.insert(&var, g.clone());
+            }
+        }
+        self.optimisers.critics.step(&grads)?;
+        Ok((q1, (l1 + l2)?))
     }
 
     /// The networks' variables by name, in the order checkpoints store them.
@@ -293,6 +333,49 @@ mod tests {
         cfg.max_alpha = Some(1.0);
         let sac = Sac::new(4, &low, &high, &cfg, &mut SplitMix64::new(1)).unwrap();
         assert!((sac.alpha().unwrap() - 1.0).abs() < 1e-6, "clamped to max_alpha");
+    }
+
+    #[test]
+    fn parallel_critics_give_the_same_agent_bit_for_bit() {
+        let cfg = ModelConfig::default_preset().sac;
+        let (low, high) = ([-1.0f32; 3], [1.0f32; 3]);
+        let dev = Device::Cpu;
+        let mut data = SplitMix64::new(9);
+        let mut draw = |rows: usize, cols: usize| {
+            let v: Vec<f32> =
+                (0..rows * cols).map(|_| emo_core::rng::standard_normal(&mut data)).collect();
+            Tensor::from_vec(v, (rows, cols), &dev).unwrap()
+        };
+        let batch = Batch {
+            obs: draw(64, 5),
+            act: draw(64, 3).tanh().unwrap(),
+            reward: draw(64, 1).squeeze(1).unwrap(),
+            next_obs: draw(64, 5),
+            done: Tensor::zeros(64, candle_core::DType::F32, &dev).unwrap(),
+        };
+        let mut agents = [false, true].map(|parallel| {
+            let mut sac = Sac::new(5, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap();
+            sac.parallel_critics = parallel;
+            sac
+        });
+        let mut rngs = [SplitMix64::new(4), SplitMix64::new(4)];
+        for _ in 0..3 {
+            let m: Vec<UpdateMetrics> = agents
+                .iter_mut()
+                .zip(&mut rngs)
+                .map(|(a, r)| a.update(&batch, r).unwrap())
+                .collect();
+            assert_eq!(m[0].critic_loss.to_bits(), m[1].critic_loss.to_bits());
+            assert_eq!(m[0].actor_loss.to_bits(), m[1].actor_loss.to_bits());
+        }
+        let bits = |sac: &Sac| -> Vec<u32> {
+            sac.named_tensors()
+                .iter()
+                .flat_map(|(_, t)| t.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+                .map(f32::to_bits)
+                .collect()
+        };
+        assert_eq!(bits(&agents[0]), bits(&agents[1]), "weights, targets and Adam moments");
     }
 
     #[test]
