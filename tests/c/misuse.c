@@ -240,10 +240,15 @@ static void bad_files(const char *dir, const unsigned char *good, size_t len) {
   memcpy(copy, good, len);
   copy[len - 1] ^= 0x01;
   expect_load(copy, len, EMO_STATUS_CHECKSUM, "flipped checksum bit");
-  /* Another format version (checked before the checksum). */
+  /* A format version this library does not read, 3 (checked before the checksum). */
+  memcpy(copy, good, len);
+  copy[8] = 3;
+  expect_load(copy, len, EMO_STATUS_UNSUPPORTED_VERSION, "version 3");
+  /* An f32 file relabelled version 2 (bf16 weights), resealed: refused by its weights' size. */
   memcpy(copy, good, len);
   copy[8] = 2;
-  expect_load(copy, len, EMO_STATUS_UNSUPPORTED_VERSION, "version 2");
+  reseal(copy, len);
+  expect_load(copy, len, EMO_STATUS_INVALID_MODEL, "f32 weights labelled version 2");
   /* Garbage under a valid magic, version and checksum. */
   memcpy(copy, good, 10);
   for (size_t i = 10; i < 200; i++) copy[i] = 0xFF;
