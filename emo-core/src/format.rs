@@ -131,6 +131,24 @@ impl WeightType {
             WeightType::Bf16 => 2,
         }
     }
+
+    /// The `f32` that the [`WeightType::size`] little-endian bytes in `c` stand for.
+    #[inline]
+    fn value(self, c: &[u8]) -> f32 {
+        match self {
+            WeightType::F32 => f32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+            WeightType::Bf16 => bf16_to_f32(u16::from_le_bytes([c[0], c[1]])),
+        }
+    }
+
+    /// `x` as this type's little-endian bytes (bf16: nearest, ties to even), into `c`.
+    #[inline]
+    fn store(self, x: f32, c: &mut [u8]) {
+        match self {
+            WeightType::F32 => c.copy_from_slice(&x.to_le_bytes()),
+            WeightType::Bf16 => c.copy_from_slice(&f32_to_bf16(x).to_le_bytes()),
+        }
+    }
 }
 
 /// A borrowed dense-layer weight matrix, straight from the file bytes, in the file's
@@ -173,18 +191,13 @@ impl<'a> Weights<'a> {
     #[inline]
     pub fn get(&self, i: usize) -> Option<f32> {
         let n = self.kind.size();
-        let chunk = self.bytes.get(n * i..n * i + n)?;
-        Some(match self.kind {
-            WeightType::F32 => f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]),
-            WeightType::Bf16 => bf16_to_f32(u16::from_le_bytes([chunk[0], chunk[1]])),
-        })
+        Some(self.kind.value(self.bytes.get(n * i..n * i + n)?))
     }
 
     /// Iterates over the whole values, as `f32`.
     pub fn iter(&self) -> impl ExactSizeIterator<Item = f32> + 'a {
-        let this = *self;
-        // `get` is Some for every index below `len`.
-        (0..self.len()).map(move |i| this.get(i).unwrap_or(f32::NAN))
+        let kind = self.kind;
+        self.bytes.chunks_exact(kind.size()).map(move |c| kind.value(c))
     }
 
     /// Index of the first NaN or infinite value.
@@ -469,34 +482,53 @@ impl<'a> EmoFile<'a> {
         })
     }
 
-    /// Bytes of scratch [`EmoFile::to_bf16`] needs: two a weight.
-    pub fn bf16_scratch_len(&self) -> usize {
-        self.layers().map(|l| 2 * l.weight.len()).sum()
+    /// Bytes of scratch [`EmoFile::with_weight_type`] needs for `kind`: its size a weight.
+    pub fn weights_scratch_len(&self, kind: WeightType) -> usize {
+        self.layers().map(|l| kind.size() * l.weight.len()).sum()
     }
 
-    /// This file with every dense layer's weights rounded to bf16 (nearest, ties to even;
-    /// [`f32_to_bf16`]), written into `scratch`, at least [`EmoFile::bf16_scratch_len`] bytes:
-    /// what format version 2 stores. Biases, statistics and bounds stay `f32`; weights already
-    /// bf16 are copied as they are. No allocation, so a device can narrow a file it received.
-    pub fn to_bf16<'c>(&self, scratch: &'c mut [u8]) -> Result<EmoFile<'c>, Error>
+    /// This file with every dense layer's weights stored as `kind`, written into `scratch`, at
+    /// least [`EmoFile::weights_scratch_len`] bytes: bf16 rounds each weight to nearest, ties to
+    /// even ([`f32_to_bf16`]), what format version 2 stores; `f32` widens exactly, so a bf16
+    /// file comes back as the version 1 file of the same values. Biases, statistics and bounds
+    /// stay `f32`. No allocation, so a device can narrow a file it received.
+    pub fn with_weight_type<'c>(
+        &self,
+        kind: WeightType,
+        scratch: &'c mut [u8],
+    ) -> Result<EmoFile<'c>, Error>
     where
         'a: 'c,
     {
-        let needed = self.bf16_scratch_len();
+        let needed = self.weights_scratch_len(kind);
         if scratch.len() < needed {
             return Err(Error::BufferTooSmall { needed, found: scratch.len() });
         }
         let mut out: EmoFile<'c> = self.clone();
         let mut rest = scratch;
         for layer in out.layers_mut() {
-            let (chunk, tail) = core::mem::take(&mut rest).split_at_mut(2 * layer.weight.len());
-            for (c, v) in chunk.as_chunks_mut::<2>().0.iter_mut().zip(layer.weight.iter()) {
-                *c = f32_to_bf16(v).to_le_bytes();
+            let (chunk, tail) =
+                core::mem::take(&mut rest).split_at_mut(kind.size() * layer.weight.len());
+            for (c, v) in chunk.chunks_exact_mut(kind.size()).zip(layer.weight.iter()) {
+                kind.store(v, c);
             }
-            layer.weight = Weights::from_le_bytes(chunk, WeightType::Bf16);
+            layer.weight = Weights::from_le_bytes(chunk, kind);
             rest = tail;
         }
         Ok(out)
+    }
+
+    /// [`EmoFile::weights_scratch_len`] for bf16.
+    pub fn bf16_scratch_len(&self) -> usize {
+        self.weights_scratch_len(WeightType::Bf16)
+    }
+
+    /// [`EmoFile::with_weight_type`] to bf16: the file as format version 2 stores it.
+    pub fn to_bf16<'c>(&self, scratch: &'c mut [u8]) -> Result<EmoFile<'c>, Error>
+    where
+        'a: 'c,
+    {
+        self.with_weight_type(WeightType::Bf16, scratch)
     }
 
     /// Bytes [`EmoFile::encode`] writes.

@@ -7,7 +7,7 @@
 //! norm-wise relative, as in emo-core's reference tests: an output's error over the largest
 //! `|value|` of the f32 file's answer for that output group.
 
-use emo_core::format::{EmoFile, WeightType, Weights};
+use emo_core::format::WeightType;
 use emo_core::rng::standard_normal;
 use emo_core::{Model, SplitMix64};
 use serde::Serialize;
@@ -50,45 +50,14 @@ pub fn convert(
 ) -> Result<Converted, emo_core::Error> {
     let model = Model::load(bytes)?;
     let file = model.file();
-    let mut scratch = vec![0u8; to.size() * file.layers().map(|l| l.weight.len()).sum::<usize>()];
-    let converted = with_weights(file, to, &mut scratch)?;
+    let mut scratch = vec![0u8; file.weights_scratch_len(to)];
+    let converted = file.with_weight_type(to, &mut scratch)?;
     let mut out = vec![0u8; converted.encoded_len()?];
     let len = converted.encode(&mut out)?.len();
     out.truncate(len);
     let version = converted.format_version()?;
     let accuracy = compare(&model, &Model::load(&out)?, samples, seed)?;
     Ok(Converted { bytes: out, version, accuracy })
-}
-
-/// `file` with its weights rewritten as `to` into `scratch` (sized by the caller).
-fn with_weights<'c>(
-    file: &EmoFile<'c>,
-    to: WeightType,
-    scratch: &'c mut [u8],
-) -> Result<EmoFile<'c>, emo_core::Error> {
-    if to == WeightType::Bf16 {
-        return file.to_bf16(scratch);
-    }
-    // To f32: widening is exact, so a bf16 file comes back as the version 1 file of the same
-    // values.
-    let mut f32_bytes: Vec<&'c [u8]> = Vec::new();
-    let mut rest = scratch;
-    for layer in file.layers() {
-        let (chunk, tail) = std::mem::take(&mut rest).split_at_mut(4 * layer.weight.len());
-        for (c, v) in chunk.as_chunks_mut::<4>().0.iter_mut().zip(layer.weight.iter()) {
-            *c = v.to_le_bytes();
-        }
-        f32_bytes.push(chunk);
-        rest = tail;
-    }
-    let mut out = file.clone();
-    let d = &mut out.dynamics;
-    let dynamics = d.trunk.iter_mut().chain([&mut d.mean_head, &mut d.log_var_head]);
-    let policy = out.policy.iter_mut().flat_map(|p| p.trunk.iter_mut().chain([&mut p.mean_head]));
-    for (layer, bytes) in dynamics.chain(policy).zip(f32_bytes) {
-        layer.weight = Weights::from_le_bytes(bytes, WeightType::F32);
-    }
-    Ok(out)
 }
 
 /// The largest norm-wise relative errors of `b`'s answers against `a`'s.
