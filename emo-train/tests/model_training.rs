@@ -239,6 +239,20 @@ fn model_command(cfg: &Path, out: &Path, resume: bool) -> std::process::Command 
     c
 }
 
+/// Starts `cmd`, waits (up to 2 minutes) for `marker` in its checkpoint `ckpt`, and SIGKILLs it;
+/// a run that ends first fails the test (`name` says which).
+fn kill_at_checkpoint(mut cmd: std::process::Command, ckpt: &Path, marker: &str, name: &str) {
+    let mut child = cmd.spawn().unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !std::fs::read_to_string(ckpt).is_ok_and(|t| t.contains(marker)) {
+        assert!(child.try_wait().unwrap().is_none(), "{name}: the run ended before it was killed");
+        assert!(std::time::Instant::now() < deadline, "{name}: no checkpoint seen");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
 #[test]
 fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
     let dir = std::env::temp_dir().join(format!("emo-resume-{}", std::process::id()));
@@ -261,21 +275,7 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
     ] {
         let out = dir.join(format!("{name}.emo"));
         let ckpt = dir.join(format!("{name}.checkpoint.json"));
-        let mut child = model_command(&cfg, &out, false).spawn().unwrap();
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-        loop {
-            if std::fs::read_to_string(&ckpt).is_ok_and(|t| t.contains(marker)) {
-                break;
-            }
-            assert!(
-                child.try_wait().unwrap().is_none(),
-                "{name}: the run ended before it could be killed"
-            );
-            assert!(std::time::Instant::now() < deadline, "{name}: no checkpoint seen");
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        child.kill().unwrap();
-        child.wait().unwrap();
+        kill_at_checkpoint(model_command(&cfg, &out, false), &ckpt, marker, name);
         assert!(!out.exists(), "{name}: killed before the model was written");
         let resume =
             model_command(&cfg, &out, true).stderr(std::process::Stdio::piped()).output().unwrap();
@@ -296,15 +296,8 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
     )
     .unwrap();
     let out = dir.join("extended.emo");
-    let mut child = model_command(&short, &out, false).spawn().unwrap();
-    while !std::fs::read_to_string(dir.join("extended.checkpoint.json"))
-        .is_ok_and(|t| t.contains("\"WarmUp\""))
-    {
-        assert!(child.try_wait().unwrap().is_none(), "the short run ended before it was killed");
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
+    let ckpt = dir.join("extended.checkpoint.json");
+    kill_at_checkpoint(model_command(&short, &out, false), &ckpt, "\"WarmUp\"", "extended");
     let resume =
         model_command(&cfg, &out, true).stderr(std::process::Stdio::piped()).output().unwrap();
     let text = String::from_utf8_lossy(&resume.stderr);
