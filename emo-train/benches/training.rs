@@ -1,7 +1,8 @@
 //! `cargo bench -p emo-train --bench training`: one warm-up step and one regularisation step at
-//! halfcheetah shapes (obs 17, act 6, 4 x 200 swish, heads of 18, batch 256), and the parts of a
-//! step (forward, backward, Adam) to show where the time goes. One thread, mimalloc, as the
-//! `emo-train` command runs.
+//! halfcheetah shapes (obs 17, act 6, 4 x 200 swish, heads of 18, batch 256) as the trainer
+//! takes them (the fused step), the same in candle (`candle/`, with the parts of its step), and
+//! the 7-member ensemble's step. One thread unless named, mimalloc, as the `emo-train` command
+//! runs.
 
 use candle_core::{Device, Tensor};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -10,6 +11,7 @@ use emo_core::rng::standard_normal;
 use emo_train::config::{EntropyGradient, ModelConfig};
 use emo_train::model::adam::Adam;
 use emo_train::model::data::{sample_rows, TrainingData};
+use emo_train::model::fused::FusedNet;
 use emo_train::model::network::GaussianNet;
 use emo_train::model::regularise::rollout_entropy;
 use emo_train::model::rollouts::{rollouts, UniformPolicy};
@@ -58,29 +60,52 @@ fn training(c: &mut Criterion) {
     .expect("rollouts");
     let xp = Tensor::from_slice(&pool.inputs[..256 * 23], (256, 23), &dev).expect("pool batch");
 
+    // The trainer's path: the fused step (model::fused).
+    let mut fused = FusedNet::load(&net, &adam, &cfg.network.weight_decay).expect("fused");
+    let (x, y) = data.gather(&rows);
+    let xp_rows = pool.inputs[..256 * 23].to_vec();
     c.bench_function("warm_up_step/batch256", |b| {
+        b.iter(|| {
+            fused.zero_grad();
+            fused.add_nll(&x, &y, 1.0);
+            fused.add_penalties(cfg.network.bound_loss_weight);
+            fused.adam_step();
+        })
+    });
+    c.bench_function("regularise_step/batch256+256", |b| {
+        b.iter(|| {
+            fused.zero_grad();
+            fused.add_nll(&x, &y, 1.0);
+            fused.add_entropy(&xp_rows, 0.1, false);
+            fused.add_penalties(cfg.network.bound_loss_weight);
+            fused.adam_step();
+        })
+    });
+    // The same steps as a chain of candle ops with autograd (the path before the fused one,
+    // still the tests' reference), and its parts.
+    c.bench_function("candle/warm_up_step/batch256", |b| {
         b.iter(|| {
             let (total, _) = data_loss(&net, &data, &rows, &cfg).expect("loss");
             adam.backward_step(&total).expect("step");
         })
     });
-    c.bench_function("regularise_step/batch256+256", |b| {
+    c.bench_function("candle/regularise_step/batch256+256", |b| {
         b.iter(|| {
             let (total, _) = data_loss(&net, &data, &rows, &cfg).expect("loss");
             let l2 = rollout_entropy(&net, &xp, EntropyGradient::TrunkAndHead).expect("l2");
             adam.backward_step(&(total + (l2 * 0.1).expect("scale")).expect("sum")).expect("step");
         })
     });
-    c.bench_function("parts/forward_loss", |b| {
+    c.bench_function("candle/parts/forward_loss", |b| {
         b.iter(|| data_loss(&net, &data, &rows, &cfg).expect("loss"))
     });
-    c.bench_function("parts/forward_backward", |b| {
+    c.bench_function("candle/parts/forward_backward", |b| {
         b.iter(|| {
             data_loss(&net, &data, &rows, &cfg).expect("loss").0.backward().expect("backward")
         })
     });
     let grads = data_loss(&net, &data, &rows, &cfg).expect("loss").0.backward().expect("backward");
-    c.bench_function("parts/adam_step", |b| b.iter(|| adam.step(&grads).expect("step")));
+    c.bench_function("candle/parts/adam_step", |b| b.iter(|| adam.step(&grads).expect("step")));
     c.bench_function("parts/rollouts_b2000_h5", |b| {
         b.iter(|| {
             rollouts(
@@ -96,8 +121,9 @@ fn training(c: &mut Criterion) {
     });
 }
 
-/// The 7-member ensemble's training step (MOPO's sizes, batch 256 each), member by member as
-/// the trainer runs it (a batched layout was slower in candle: docs/results.md).
+/// The 7-member ensemble's training step (MOPO's sizes, batch 256 each): each member a fused
+/// step, on one thread and with the members spread over two (as `threads = 2` trains them);
+/// and member by member in candle, the path before.
 fn ensemble(c: &mut Criterion) {
     std::env::set_var("RAYON_NUM_THREADS", "1");
     let cfg = ModelConfig::preset("halfcheetah-random").expect("preset");
@@ -110,7 +136,32 @@ fn ensemble(c: &mut Criterion) {
     let rows: Vec<Vec<usize>> = (0..7).map(|_| sample_rows(&data.train, 256, &mut rng)).collect();
     let mut adams: Vec<Adam> =
         nets.iter().map(|n| Adam::new(n.vars(), 1e-3).expect("adam")).collect();
+    let batches: Vec<(Vec<f32>, Vec<f32>)> = rows.iter().map(|r| data.gather(r)).collect();
+    let mut members: Vec<FusedNet> = nets
+        .iter()
+        .zip(&adams)
+        .map(|(n, a)| FusedNet::load(n, a, &cfg.network.weight_decay).expect("fused"))
+        .collect();
+    let step = |f: &mut FusedNet, (x, y): &(Vec<f32>, Vec<f32>)| {
+        f.zero_grad();
+        f.add_nll(x, y, 1.0);
+        f.add_penalties(cfg.network.bound_loss_weight);
+        f.adam_step();
+    };
     c.bench_function("ensemble_step/7x256", |b| {
+        b.iter(|| members.iter_mut().zip(&batches).for_each(|(f, xy)| step(f, xy)))
+    });
+    c.bench_function("ensemble_step/7x256, 2 threads", |b| {
+        b.iter(|| {
+            let (left, right) = members.split_at_mut(4);
+            let (bl, br) = batches.split_at(4);
+            std::thread::scope(|s| {
+                s.spawn(|| left.iter_mut().zip(bl).for_each(|(f, xy)| step(f, xy)));
+                right.iter_mut().zip(br).for_each(|(f, xy)| step(f, xy));
+            });
+        })
+    });
+    c.bench_function("candle/ensemble_step/7x256", |b| {
         b.iter(|| {
             for ((net, adam), r) in nets.iter().zip(adams.iter_mut()).zip(&rows) {
                 let (total, _) = data_loss(net, &data, r, &cfg).expect("loss");

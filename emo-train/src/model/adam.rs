@@ -18,9 +18,12 @@ pub struct Adam {
     pub lr: f64,
 }
 
-const BETA1: f64 = 0.9;
-const BETA2: f64 = 0.999;
-const EPS: f64 = 1e-8;
+/// The first moment's decay.
+pub const BETA1: f64 = 0.9;
+/// The second moment's decay.
+pub const BETA2: f64 = 0.999;
+/// The denominator's epsilon (before bias correction).
+pub const EPS: f64 = 1e-8;
 
 impl Adam {
     /// A fresh optimiser for `vars`.

@@ -4,6 +4,7 @@
 //! - [`network`]: the network of the spec in candle;
 //! - [`loss`]: equations 2 (NLL) and 3 (entropy), weight decay, the bound term;
 //! - [`adam`]: the optimiser, with state that can be checkpointed;
+//! - [`fused`]: the same losses' gradient step written out by hand, the path training takes;
 //! - [`warm_up`]: phase 1, NLL with early stopping;
 //! - [`rollouts`]: algorithm 1, model rollouts with an exploration policy;
 //! - [`regularise`]: phase 2, `L1 + alpha * L2`;
@@ -18,6 +19,7 @@ pub mod data;
 pub mod diagnostics;
 pub mod ensemble;
 pub mod export;
+pub mod fused;
 pub mod joint_warm_up;
 pub mod loss;
 pub mod network;

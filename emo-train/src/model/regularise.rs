@@ -17,12 +17,13 @@ use super::checkpoint::{Checkpointer, Restored, Saved};
 use super::data::{sample_rows, TrainingData};
 use super::diagnostics::Diagnostics;
 use super::export::rules;
+use super::fused::FusedNet;
 use super::loss;
 use super::network::GaussianNet;
 use super::rollouts::{rollouts, sample_pool, ExplorationPolicy, RolloutPool, UniformPolicy};
 use super::train::Observer;
 use super::warm_up::WarmUpReport;
-use super::warm_up::{data_loss, holdout_metrics, mean_u, predict_rows, HoldoutMetrics};
+use super::warm_up::{holdout_metrics, mean_u, predict_rows, HoldoutMetrics};
 use super::TrainError;
 use crate::config::{EntropyGradient, ModelConfig};
 
@@ -84,9 +85,16 @@ pub struct Target<'a> {
 /// The state of phase 2 between steps: the optimiser, the current rollout pool, the report.
 /// [`regularise`] runs all K2 steps with the uniform `pi_e`; algorithm 4 (`emo-informed`)
 /// calls [`Regulariser::step`] in blocks of K3 with the current policy as `pi_e`.
+///
+/// Steps are taken on a [`FusedNet`]; the network's variables and the optimiser are brought up
+/// to date ([`Regulariser::settle`]) before a pool refresh, a logged step, and after the last
+/// step and the step before each refresh point, so everything that reads them between steps
+/// (the checkpoint of a refresh point, the holdout checks, the export) sees every step. A caller
+/// that stops elsewhere calls `settle` itself.
 #[derive(Debug)]
 pub struct Regulariser {
     adam: Adam,
+    fused: Option<FusedNet>,
     pool: RolloutPool,
     /// What has been done so far.
     pub report: RegulariseReport,
@@ -97,6 +105,7 @@ impl Regulariser {
     pub fn new(net: &GaussianNet, cfg: &ModelConfig) -> Result<Regulariser, TrainError> {
         Ok(Regulariser {
             adam: Adam::new(net.vars(), cfg.regularise.lr)?,
+            fused: None,
             pool: RolloutPool::default(),
             report: RegulariseReport {
                 iterations: 0,
@@ -109,14 +118,24 @@ impl Regulariser {
         })
     }
 
-    /// The optimiser (for a checkpoint).
+    /// The optimiser (for a checkpoint), as of the last [`Regulariser::settle`].
     pub fn adam(&self) -> &Adam {
+        debug_assert!(self.fused.is_none(), "steps taken since the last settle");
         &self.adam
     }
 
-    /// The optimiser (to restore a checkpoint).
+    /// The optimiser (to restore a checkpoint); steps not yet settled are dropped.
     pub fn adam_mut(&mut self) -> &mut Adam {
+        self.fused = None;
         &mut self.adam
+    }
+
+    /// Writes the steps taken since the last call into `net`'s variables and the optimiser.
+    pub fn settle(&mut self, net: &GaussianNet) -> Result<(), TrainError> {
+        if let Some(fused) = self.fused.take() {
+            fused.store(net, &mut self.adam)?;
+        }
+        Ok(())
     }
 
     /// Step `it` of phase 2 on `target`: regenerates the pool with `policy` when `it` is a
@@ -133,8 +152,8 @@ impl Regulariser {
         let r = &cfg.regularise;
         let rules = rules(cfg);
         let in_dim = data.in_dim();
-        let dev = net.input_mean.device().clone();
         if it.is_multiple_of(r.refresh_every) || self.pool.rows == 0 {
+            self.settle(net)?;
             self.pool =
                 rollouts(net, data, r.rollout_starts, r.horizon, policy, rules.termination, rng)?;
             self.report.refreshes += 1;
@@ -145,18 +164,24 @@ impl Regulariser {
             }
         }
         let rows = sample_rows(&data.train, r.batch_size, rng);
-        let (data_total, l1) = data_loss(net, data, &rows, cfg)?;
-        let xp = Tensor::from_slice(
-            &sample_pool(&self.pool, in_dim, r.rollout_batch_size, rng),
-            (r.rollout_batch_size, in_dim),
-            &dev,
-        )?;
-        let l2 = rollout_entropy(net, &xp, r.entropy_gradient)?;
-        let total = (data_total + (&l2 * f64::from(r.alpha))?)?;
-        self.adam.backward_step(&total)?;
+        let (x, y) = data.gather(&rows);
+        let xp = sample_pool(&self.pool, in_dim, r.rollout_batch_size, rng);
+        let fused = match &mut self.fused {
+            Some(f) => f,
+            None => self.fused.insert(FusedNet::load(net, &self.adam, &cfg.network.weight_decay)?),
+        };
+        fused.zero_grad();
+        let l1 = fused.add_nll(&x, &y, cfg.network.nll_reduction.factor(data.out_dim()) as f32);
+        let head_only = r.entropy_gradient == EntropyGradient::HeadOnly;
+        let l2 = fused.add_entropy(&xp, r.alpha, head_only);
+        fused.add_penalties(cfg.network.bound_loss_weight);
+        fused.adam_step();
         self.report.iterations += 1;
-        if (it + 1).is_multiple_of(r.log_every) || it + 1 == r.iterations {
-            let (l1, l2) = (l1.to_scalar::<f32>()?, l2.to_scalar::<f32>()?);
+        let logged = (it + 1).is_multiple_of(r.log_every) || it + 1 == r.iterations;
+        if logged || (it + 1).is_multiple_of(r.refresh_every) {
+            self.settle(net)?;
+        }
+        if logged {
             if !(l1.is_finite() && l2.is_finite()) {
                 return Err(TrainError::Diverged(format!(
                     "regularise step {}: L1 {l1}, L2 {l2}",

@@ -13,6 +13,7 @@ use serde::Serialize;
 use super::adam::Adam;
 use super::checkpoint::{Checkpointer, Restored, Saved};
 use super::data::{shuffle, TrainingData};
+use super::fused::FusedNet;
 use super::loss;
 use super::network::GaussianNet;
 use super::train::Observer;
@@ -115,6 +116,9 @@ pub fn data_loss(
 
 /// One pass over the training rows in `order`, one Adam step a batch; returns the mean NLL
 /// (equation 2) of the batches. A non-finite NLL stops it as [`TrainError::Diverged`].
+///
+/// The steps are [`FusedNet`]'s (the gradient of [`data_loss`] written out by hand), stored
+/// back into `net` and `adam` at the end of the pass.
 pub fn train_epoch(
     net: &GaussianNet,
     adam: &mut Adam,
@@ -122,18 +126,23 @@ pub fn train_epoch(
     order: &[usize],
     cfg: &ModelConfig,
 ) -> Result<f64, TrainError> {
+    let mut fused = FusedNet::load(net, adam, &cfg.network.weight_decay)?;
+    let factor = cfg.network.nll_reduction.factor(data.out_dim()) as f32;
     let mut sum_l1 = 0.0f64;
     let batches = order.chunks(cfg.warm_up.batch_size);
     let n_batches = batches.len().max(1);
     for rows in batches {
-        let (total, l1) = data_loss(net, data, rows, cfg)?;
-        let l1 = l1.to_scalar::<f32>()?;
+        let (x, y) = data.gather(rows);
+        fused.zero_grad();
+        let l1 = fused.add_nll(&x, &y, factor);
         if !l1.is_finite() {
             return Err(TrainError::Diverged(format!("NLL is {l1}")));
         }
         sum_l1 += f64::from(l1);
-        adam.backward_step(&total)?;
+        fused.add_penalties(cfg.network.bound_loss_weight);
+        fused.adam_step();
     }
+    fused.store(net, adam)?;
     Ok(sum_l1 / n_batches as f64)
 }
 

@@ -122,6 +122,7 @@ pub fn learn_informed(
                     &mut crate::model::train::Quiet,
                 )?;
             }
+            reg.settle(&net)?;
             rng = step_rng;
             progress.model_steps = round_model_end;
             progress.adam_t = reg.adam().t;

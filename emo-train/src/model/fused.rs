@@ -1,0 +1,719 @@
+//! The dynamics network's gradient step without a graph: forward pass, backward pass and Adam on
+//! buffers allocated once (issue 11's "fused" path).
+//!
+//! The candle path ([`super::warm_up::data_loss`] then [`super::adam::Adam::step`]) builds a
+//! graph of ~40 small ops a step, each allocating its output, and runs swish, softplus and exp as
+//! scalar maps. Here the same equations are written out by hand:
+//!
+//! - forward: `z_l = h_{l-1} W_l + b_l`, `h_l = z_l sigma(z_l)` (swish, with `sigma` kept for the
+//!   backward pass), the heads, and the two soft clamps of [`GaussianNet::log_var`];
+//! - backward: `dz_l = dh_l (sigma_l + h_l (1 - sigma_l))` (swish' written with what the forward
+//!   pass kept), the matmuls by `gemm` (the kernels candle itself calls), bias sums;
+//! - the losses' gradients: equation 2 (NLL, [`FusedNet::add_nll`]), equation 3 (entropy,
+//!   [`FusedNet::add_entropy`]), weight decay and the bound term ([`FusedNet::add_penalties`]);
+//! - Adam exactly as [`super::adam::Adam`] (same constants, bias correction, epsilon).
+//!
+//! The network's candle variables stay the model of record: a [`FusedNet`] is loaded from them
+//! (and the optimiser's moments), takes steps, and is stored back before anything else reads the
+//! network (holdout checks, rollouts, snapshots, checkpoints, export). Results agree with the
+//! candle path to float rounding (tests below, and `tests/fused_step.rs`), and a seeded run is
+//! deterministic (one thread, fixed summation order).
+
+use candle_core::{Tensor, Var};
+
+use super::adam::{Adam, BETA1, BETA2, EPS};
+use super::network::GaussianNet;
+
+/// One trained variable: its value, gradient and Adam moments, flat.
+#[derive(Debug, Clone)]
+struct Param {
+    value: Vec<f32>,
+    grad: Vec<f32>,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    /// The weight-decay coefficient `wd` of `0.5 wd sum(W^2)` (0 for biases and bounds).
+    decay: f32,
+}
+
+/// A dense layer by the indices of its weight (`[fan_in, fan_out]`) and bias in the params.
+#[derive(Debug, Clone, Copy)]
+struct Layer {
+    w: usize,
+    b: usize,
+    fan_in: usize,
+    fan_out: usize,
+}
+
+/// Where a log-variance bound lives: trained (a param) or fixed.
+#[derive(Debug, Clone)]
+enum Bound {
+    Learned(usize),
+    Fixed(Vec<f32>),
+}
+
+/// Per-batch buffers, grown to the largest batch seen and then reused.
+#[derive(Debug, Default, Clone)]
+struct Workspace {
+    rows: usize,
+    /// The z-scored input, `[B, in]`.
+    x: Vec<f32>,
+    /// Per trunk layer: the activation `h_l` and `sigma(z_l)`, `[B, width_l]`.
+    h: Vec<Vec<f32>>,
+    sig: Vec<Vec<f32>>,
+    /// The heads' outputs: mean and raw log-variance, `[B, o]`; then their gradients.
+    mean: Vec<f32>,
+    raw: Vec<f32>,
+    d_mean: Vec<f32>,
+    d_raw: Vec<f32>,
+    /// Gradients flowing back through the trunk, `[B, widest]`.
+    dh: Vec<f32>,
+    dh_below: Vec<f32>,
+}
+
+/// The dynamics network's trained variables as flat buffers, with Adam's state.
+#[derive(Debug, Clone)]
+pub struct FusedNet {
+    params: Vec<Param>,
+    trunk: Vec<Layer>,
+    mean_head: Layer,
+    log_var_head: Layer,
+    min: Bound,
+    max: Bound,
+    input_mean: Vec<f32>,
+    input_std: Vec<f32>,
+    /// Adam's step count and learning rate.
+    t: usize,
+    lr: f64,
+    ws: Workspace,
+}
+
+fn values(t: &Tensor) -> candle_core::Result<Vec<f32>> {
+    t.flatten_all()?.to_vec1::<f32>()
+}
+
+impl FusedNet {
+    /// The state of `net` and its optimiser `adam` (built over `net.vars()`), with the weight
+    /// decay `wd` of [`super::loss::weight_decay`] (one value a layer, the last for both heads).
+    pub fn load(net: &GaussianNet, adam: &Adam, wd: &[f32]) -> candle_core::Result<FusedNet> {
+        let vars = net.vars();
+        let (m, v) = adam.moments();
+        if m.len() != vars.len() {
+            return Err(candle_core::Error::Msg(format!(
+                "an optimiser of {} variables for a network of {}",
+                m.len(),
+                vars.len()
+            )));
+        }
+        let mut params = Vec::with_capacity(vars.len());
+        for ((var, m), v) in vars.iter().zip(m).zip(v) {
+            let value = values(var.as_tensor())?;
+            params.push(Param {
+                grad: vec![0.0; value.len()],
+                m: values(m)?,
+                v: values(v)?,
+                value,
+                decay: 0.0,
+            });
+        }
+        let layer = |i: usize, l: &crate::nn::Dense| {
+            let (fan_in, fan_out) = l.dims();
+            Layer { w: 2 * i, b: 2 * i + 1, fan_in, fan_out }
+        };
+        let trunk: Vec<Layer> =
+            net.trunk.layers.iter().enumerate().map(|(i, l)| layer(i, l)).collect();
+        let n = trunk.len();
+        let (mean_head, log_var_head) = (layer(n, &net.mean_head), layer(n + 1, &net.log_var_head));
+        for (i, l) in trunk.iter().chain([&mean_head, &log_var_head]).enumerate() {
+            params[l.w].decay = wd.get(i.min(wd.len().saturating_sub(1))).copied().unwrap_or(0.0);
+        }
+        let mut next = 2 * (n + 2);
+        let mut bound = |learned: bool, var: &Var| -> candle_core::Result<Bound> {
+            Ok(if learned {
+                next += 1;
+                Bound::Learned(next - 1)
+            } else {
+                Bound::Fixed(values(var.as_tensor())?)
+            })
+        };
+        let min = bound(net.learn_log_var_min, &net.log_var_min)?;
+        let max = bound(net.learn_log_var_max, &net.log_var_max)?;
+        Ok(FusedNet {
+            params,
+            trunk,
+            mean_head,
+            log_var_head,
+            min,
+            max,
+            input_mean: values(&net.input_mean)?,
+            input_std: values(&net.input_std)?,
+            t: adam.t,
+            lr: adam.lr,
+            ws: Workspace::default(),
+        })
+    }
+
+    /// Writes the values back into `net`'s variables and the moments and step count into
+    /// `adam`: after this the candle path sees every step taken here.
+    pub fn store(&self, net: &GaussianNet, adam: &mut Adam) -> candle_core::Result<()> {
+        let vars = net.vars();
+        let dev = net.input_mean.device();
+        let mut m = Vec::with_capacity(vars.len());
+        let mut v = Vec::with_capacity(vars.len());
+        for (var, p) in vars.iter().zip(&self.params) {
+            let shape = var.as_tensor().shape().clone();
+            var.set(&Tensor::from_slice(&p.value, shape.clone(), dev)?)?;
+            m.push(Tensor::from_slice(&p.m, shape.clone(), dev)?);
+            v.push(Tensor::from_slice(&p.v, shape, dev)?);
+        }
+        adam.restore(m, v, self.t)
+    }
+
+    fn bound<'a>(params: &'a [Param], b: &'a Bound) -> &'a [f32] {
+        match b {
+            Bound::Learned(i) => &params[*i].value,
+            Bound::Fixed(v) => v,
+        }
+    }
+
+    /// The forward pass of raw inputs `x` (`rows` x `in`), keeping what the backward pass needs.
+    fn forward(&mut self, x: &[f32], rows: usize) {
+        let ws = &mut self.ws;
+        let n_in = self.input_mean.len();
+        ws.rows = rows;
+        ws.x.resize(rows * n_in, 0.0);
+        for (dst, src) in ws.x.chunks_exact_mut(n_in).zip(x.chunks_exact(n_in)) {
+            for ((d, s), (mu, sd)) in
+                dst.iter_mut().zip(src).zip(self.input_mean.iter().zip(&self.input_std))
+            {
+                *d = (s - mu) / sd;
+            }
+        }
+        ws.h.resize(self.trunk.len(), Vec::new());
+        ws.sig.resize(self.trunk.len(), Vec::new());
+        for (l, layer) in self.trunk.iter().enumerate() {
+            let (below, here) = ws.h.split_at_mut(l);
+            let input: &[f32] = if l == 0 { &ws.x } else { &below[l - 1] };
+            let h = &mut here[0];
+            h.resize(rows * layer.fan_out, 0.0);
+            affine(h, input, &self.params[layer.w].value, &self.params[layer.b].value, *layer);
+            let sig = &mut ws.sig[l];
+            sig.resize(rows * layer.fan_out, 0.0);
+            elementwise::swish(h, sig);
+        }
+        let last: &[f32] = ws.h.last().map_or(&ws.x, |h| h);
+        let o = self.mean_head.fan_out;
+        for (buf, head) in [(&mut ws.mean, self.mean_head), (&mut ws.raw, self.log_var_head)] {
+            buf.resize(rows * o, 0.0);
+            affine(buf, last, &self.params[head.w].value, &self.params[head.b].value, head);
+        }
+    }
+
+    /// Sets every gradient to zero (the start of a step).
+    pub fn zero_grad(&mut self) {
+        for p in &mut self.params {
+            p.grad.fill(0.0);
+        }
+    }
+
+    /// Adds the gradient of `factor * L1` (equation 2) on the rows `x`, `y` (raw inputs,
+    /// targets `[delta s, y]`) and returns `L1` as written.
+    pub fn add_nll(&mut self, x: &[f32], y: &[f32], factor: f32) -> f32 {
+        let rows = y.len() / self.mean_head.fan_out;
+        self.forward(x, rows);
+        let (g_mean, g_lv) = (factor / rows as f32, 0.5 * factor / rows as f32);
+        // Per output: lv + (mu - y)^2 e^-lv, and its derivatives in mu and lv.
+        let sum = self.through_heads(true, true, |i, mean, lv| {
+            let (err, inv_var) = (mean - y[i], (-lv).exp());
+            let sq = err * err * inv_var;
+            (g_mean * err * inv_var, g_lv * (1.0 - sq), f64::from(lv + sq))
+        });
+        (0.5 * sum / rows.max(1) as f64) as f32
+    }
+
+    /// Adds the gradient of `alpha * L2` (equation 3) on rollout inputs `x` (raw); with
+    /// `head_only` the trunk gets none (the hidden activation is held fixed, as
+    /// [`crate::config::EntropyGradient::HeadOnly`]). Returns `L2`.
+    pub fn add_entropy(&mut self, x: &[f32], alpha: f32, head_only: bool) -> f32 {
+        let rows = x.len() / self.input_mean.len();
+        self.forward(x, rows);
+        let d_lv = -0.5 * alpha / rows as f32;
+        let sum = self.through_heads(false, !head_only, |_, _, lv| (0.0, d_lv, f64::from(lv)));
+        (-0.5 * sum / rows.max(1) as f64) as f32
+    }
+
+    /// The gradient of a loss that sums `per(i, mean_i, lv_i) = (dL/dmean_i, dL/dlv_i, term_i)`
+    /// over the forward pass's outputs, back through the two clamps of the log-variance, the
+    /// heads (the mean head's only `with_mean`) and, with `trunk`, the trunk. Returns the sum
+    /// of the terms.
+    fn through_heads(
+        &mut self,
+        with_mean: bool,
+        trunk: bool,
+        per: impl Fn(usize, f32, f32) -> (f32, f32, f64),
+    ) -> f64 {
+        let o = self.mean_head.fan_out;
+        let (min, max) =
+            (Self::bound(&self.params, &self.min), Self::bound(&self.params, &self.max));
+        let ws = &mut self.ws;
+        let n = ws.rows * o;
+        ws.d_mean.resize(n, 0.0);
+        ws.d_raw.resize(n, 0.0);
+        let (mut d_min, mut d_max, mut sum) = (vec![0.0f32; o], vec![0.0f32; o], 0.0f64);
+        for i in 0..n {
+            let j = i % o;
+            let c = clamp(ws.raw[i], min[j], max[j]);
+            let (d_mean, d_lv, term) = per(i, ws.mean[i], c.lv);
+            sum += term;
+            ws.d_mean[i] = d_mean;
+            ws.d_raw[i] = d_lv * c.d_raw;
+            d_min[j] += d_lv * c.d_min;
+            d_max[j] += d_lv * c.d_max;
+        }
+        self.backward(with_mean, trunk, &d_min, &d_max);
+        sum
+    }
+
+    /// Back from the heads' gradients in the workspace (and the bounds' `d_min`, `d_max`)
+    /// into the params' gradients: the mean head's only `with_mean` (the entropy has none),
+    /// through the trunk only with `trunk`.
+    fn backward(&mut self, with_mean: bool, trunk: bool, d_min: &[f32], d_max: &[f32]) {
+        for (b, d) in [(&self.min, d_min), (&self.max, d_max)] {
+            if let Bound::Learned(i) = b {
+                self.params[*i].grad.iter_mut().zip(d).for_each(|(g, d)| *g += d);
+            }
+        }
+        let ws = &mut self.ws;
+        let rows = ws.rows;
+        let last: &[f32] = ws.h.last().map_or(&ws.x, |h| h);
+        let width = self.mean_head.fan_in;
+        let (mh, vh) = (self.mean_head, self.log_var_head);
+        let heads = [(mh, &ws.d_mean), (vh, &ws.d_raw)];
+        let heads = &heads[usize::from(!with_mean)..];
+        for (head, d) in heads {
+            weight_grad(&mut self.params[head.w].grad, last, d, rows, *head);
+            column_sums(&mut self.params[head.b].grad, d);
+        }
+        if !trunk || self.trunk.is_empty() {
+            return;
+        }
+        ws.dh.resize(rows * width, 0.0);
+        for (k, (head, d)) in heads.iter().enumerate() {
+            input_grad(&mut ws.dh, d, &self.params[head.w].value, rows, *head, k > 0);
+        }
+        for l in (0..self.trunk.len()).rev() {
+            let layer = self.trunk[l];
+            let n = rows * layer.fan_out;
+            elementwise::swish_backward(&mut ws.dh[..n], &ws.h[l], &ws.sig[l]);
+            let input: &[f32] = if l == 0 { &ws.x } else { &ws.h[l - 1] };
+            weight_grad(&mut self.params[layer.w].grad, input, &ws.dh[..n], rows, layer);
+            column_sums(&mut self.params[layer.b].grad, &ws.dh[..n]);
+            if l > 0 {
+                ws.dh_below.resize(rows * layer.fan_in, 0.0);
+                input_grad(
+                    &mut ws.dh_below,
+                    &ws.dh[..n],
+                    &self.params[layer.w].value,
+                    rows,
+                    layer,
+                    false,
+                );
+                std::mem::swap(&mut ws.dh, &mut ws.dh_below);
+            }
+        }
+    }
+
+    /// Adds the gradients of weight decay ([`super::loss::weight_decay`]) and of the bound term
+    /// `bound_weight (sum max - sum min)` ([`super::loss::bounds`]).
+    pub fn add_penalties(&mut self, bound_weight: f32) {
+        for (b, sign) in [(&self.max, 1.0f32), (&self.min, -1.0f32)] {
+            if let Bound::Learned(i) = b {
+                self.params[*i].grad.iter_mut().for_each(|g| *g += sign * bound_weight);
+            }
+        }
+        for p in self.params.iter_mut().filter(|p| p.decay != 0.0) {
+            let decay = p.decay;
+            p.grad.iter_mut().zip(&p.value).for_each(|(g, w)| *g += decay * w);
+        }
+    }
+
+    /// One Adam step over every variable with the gradients gathered since [`Self::zero_grad`].
+    pub fn adam_step(&mut self) {
+        self.t += 1;
+        let c1 = 1.0 - BETA1.powi(self.t as i32);
+        let c2 = 1.0 - BETA2.powi(self.t as i32);
+        let step = (self.lr * c2.sqrt() / c1) as f32;
+        let eps = (EPS * c2.sqrt()) as f32;
+        for p in &mut self.params {
+            elementwise::adam(p, step, eps);
+        }
+    }
+
+    /// The gradients, in the order of [`GaussianNet::vars`] (for tests against candle's).
+    #[cfg(test)]
+    fn gradients(&self) -> Vec<&[f32]> {
+        self.params.iter().map(|p| p.grad.as_slice()).collect()
+    }
+}
+
+/// The two soft clamps of [`GaussianNet::log_var`] at one output, with their derivatives.
+struct Clamped {
+    lv: f32,
+    d_raw: f32,
+    d_min: f32,
+    d_max: f32,
+}
+
+fn softplus(x: f32) -> f32 {
+    x.max(0.0) + (-x.abs()).exp().ln_1p()
+}
+
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// `lv1 = max - softplus(max - raw)`, `lv = min + softplus(lv1 - min)`.
+fn clamp(raw: f32, min: f32, max: f32) -> Clamped {
+    let upper = max - raw;
+    let lv1 = max - softplus(upper);
+    let lower = lv1 - min;
+    let lv = min + softplus(lower);
+    let (s_up, s_low) = (sigmoid(upper), sigmoid(lower));
+    Clamped { lv, d_raw: s_low * s_up, d_min: 1.0 - s_low, d_max: s_low * (1.0 - s_up) }
+}
+
+/// `y = x W + b` for `rows` rows: `y` starts as `b` and gemm adds `x W`.
+fn affine(y: &mut [f32], x: &[f32], w: &[f32], b: &[f32], l: Layer) {
+    for row in y.chunks_exact_mut(l.fan_out) {
+        row.copy_from_slice(b);
+    }
+    let rows = y.len() / l.fan_out;
+    // y[rows, out] += x[rows, in] . w[in, out], all row-major.
+    gemm_f32(
+        GemmShape { m: rows, n: l.fan_out, k: l.fan_in },
+        y,
+        true,
+        (x, 1, l.fan_in),
+        (w, 1, l.fan_out),
+    );
+}
+
+/// `g_W += x^T d` (`x` `[rows, in]`, `d` `[rows, out]`).
+fn weight_grad(g: &mut [f32], x: &[f32], d: &[f32], rows: usize, l: Layer) {
+    gemm_f32(
+        GemmShape { m: l.fan_in, n: l.fan_out, k: rows },
+        g,
+        true,
+        (x, l.fan_in, 1),
+        (d, 1, l.fan_out),
+    );
+}
+
+/// `dx (+)= d W^T` (`d` `[rows, out]`, `W` `[in, out]`, `dx` `[rows, in]`).
+fn input_grad(dx: &mut [f32], d: &[f32], w: &[f32], rows: usize, l: Layer, accumulate: bool) {
+    gemm_f32(
+        GemmShape { m: rows, n: l.fan_in, k: l.fan_out },
+        &mut dx[..rows * l.fan_in],
+        accumulate,
+        (d, 1, l.fan_out),
+        (w, l.fan_out, 1),
+    );
+}
+
+/// `g[j] += sum_r d[r, j]`.
+fn column_sums(g: &mut [f32], d: &[f32]) {
+    for row in d.chunks_exact(g.len()) {
+        g.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct GemmShape {
+    m: usize,
+    n: usize,
+    k: usize,
+}
+
+/// `dst[m, n] (+)= lhs[m, k] . rhs[k, n]`, `dst` row-major and each operand given as
+/// `(slice, column stride, row stride)`. The bounds are checked here, once, so the unsafe call
+/// below cannot read or write outside the slices.
+fn gemm_f32(
+    s: GemmShape,
+    dst: &mut [f32],
+    accumulate: bool,
+    (lhs, lhs_cs, lhs_rs): (&[f32], usize, usize),
+    (rhs, rhs_cs, rhs_rs): (&[f32], usize, usize),
+) {
+    let GemmShape { m, n, k } = s;
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            dst[..m * n].fill(0.0);
+        }
+        return;
+    }
+    let last = |cs: usize, rs: usize, rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs;
+    assert!(dst.len() >= m * n, "gemm: destination of {} for {m} x {n}", dst.len());
+    assert!(last(lhs_cs, lhs_rs, m, k) < lhs.len(), "gemm: lhs of {} for {m} x {k}", lhs.len());
+    assert!(last(rhs_cs, rhs_rs, k, n) < rhs.len(), "gemm: rhs of {} for {k} x {n}", rhs.len());
+    // SAFETY: the asserts above bound every index gemm forms from these strides and sizes
+    // within the slices; `dst` is exclusively borrowed and does not alias `lhs` or `rhs`.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            lhs.as_ptr(),
+            lhs_cs as isize,
+            lhs_rs as isize,
+            rhs.as_ptr(),
+            rhs_cs as isize,
+            rhs_rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// The element-wise loops, written so the compiler vectorises them, compiled for AVX-512 and
+/// AVX2 as well as the baseline and picked by CPUID at each call (a cached check).
+mod elementwise {
+    use super::Param;
+    use crate::model::adam::{BETA1, BETA2};
+
+    /// `e^x` for `x` in [-87, 88] (clamped there) to about 2 ulp: `x = k ln2 + f`, Cephes'
+    /// polynomial for `e^f`, `2^k` built in the exponent bits. Float-to-int rounding by the
+    /// `1.5 * 2^23` trick, so the loop has no conversion the vectoriser balks at.
+    #[inline(always)]
+    fn exp(x: f32) -> f32 {
+        const MAGIC: f32 = 12_582_912.0;
+        let x = x.clamp(-87.0, 88.0);
+        let t = x * std::f32::consts::LOG2_E + MAGIC;
+        let k = (t.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+        let kf = t - MAGIC;
+        let f = x - kf * 0.693_359_4 - kf * -2.121_944_4e-4;
+        let mut p = 1.987_569_1e-4f32;
+        for c in [1.398_2e-3, 8.333_452e-3, 4.166_579_6e-2, 0.166_666_65, 0.5] {
+            p = p * f + c;
+        }
+        let e = p * f * f + f + 1.0;
+        e * f32::from_bits(((k + 127) << 23) as u32)
+    }
+
+    #[inline(always)]
+    fn swish_body(h: &mut [f32], sig: &mut [f32]) {
+        for (z, s) in h.iter_mut().zip(sig.iter_mut()) {
+            // Below -80, sigma is under 2e-35: taken as 0 (as candle's `1 / (1 + inf)` is below
+            // -88.7), because the subnormals it would otherwise produce in this layer's
+            // activations and the backward pass's products slow every FP operation on them
+            // by ~100x (a rollout batch far from the data took 1.7x as long as a data batch).
+            let sg = if *z < -80.0 { 0.0 } else { 1.0 / (1.0 + exp(-*z)) };
+            *s = sg;
+            *z *= sg;
+        }
+    }
+
+    #[inline(always)]
+    fn swish_backward_body(d: &mut [f32], h: &[f32], sig: &[f32]) {
+        for ((d, h), s) in d.iter_mut().zip(h).zip(sig) {
+            *d *= s + h * (1.0 - s);
+        }
+    }
+
+    #[inline(always)]
+    fn adam_body(p: &mut Param, step: f32, eps: f32) {
+        let (b1, b2) = (BETA1 as f32, BETA2 as f32);
+        let it = p.value.iter_mut().zip(&p.grad).zip(p.m.iter_mut().zip(p.v.iter_mut()));
+        for ((w, &g), (m, v)) in it {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *w -= step * (*m / (v.sqrt() + eps));
+        }
+    }
+
+    macro_rules! dispatched {
+        ($name:ident, $body:ident, ($($arg:ident: $ty:ty),*)) => {
+            pub(super) fn $name($($arg: $ty),*) {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    #[target_feature(enable = "avx512f,avx2,fma")]
+                    unsafe fn wide($($arg: $ty),*) { $body($($arg),*) }
+                    #[target_feature(enable = "avx2,fma")]
+                    unsafe fn narrow($($arg: $ty),*) { $body($($arg),*) }
+                    if std::is_x86_feature_detected!("avx512f") {
+                        // SAFETY: the CPU has the features `wide` is compiled for.
+                        return unsafe { wide($($arg),*) };
+                    }
+                    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                        // SAFETY: as above, for `narrow`.
+                        return unsafe { narrow($($arg),*) };
+                    }
+                }
+                $body($($arg),*)
+            }
+        };
+    }
+
+    dispatched!(swish, swish_body, (h: &mut [f32], sig: &mut [f32]));
+    dispatched!(swish_backward, swish_backward_body, (d: &mut [f32], h: &[f32], sig: &[f32]));
+    dispatched!(adam, adam_body, (p: &mut Param, step: f32, eps: f32));
+
+    #[cfg(test)]
+    mod tests {
+        #[test]
+        fn exp_is_within_a_few_ulp_of_std_over_its_range() {
+            let mut worst = 0.0f64;
+            for i in 0..=200_000 {
+                let x = -87.0 + 175.0 * i as f32 / 200_000.0;
+                let (ours, std) = (f64::from(super::exp(x)), f64::from(x.exp()));
+                worst = worst.max((ours - std).abs() / std);
+            }
+            assert!(worst < 5e-7, "worst relative error {worst:e}");
+            assert_eq!(super::exp(-200.0), super::exp(-87.0), "clamped below");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{EntropyGradient, ModelConfig};
+    use crate::model::data::TrainingData;
+    use crate::model::regularise::rollout_entropy;
+    use crate::model::train::stream;
+    use crate::model::warm_up::data_loss;
+    use candle_core::Device;
+    use emo_core::rng::standard_normal;
+
+    fn data(n: usize) -> TrainingData {
+        let (d, a) = (5, 2);
+        let mut rng = stream(0, 9);
+        TrainingData {
+            obs_dim: d,
+            act_dim: a,
+            inputs: (0..n * (d + a)).map(|_| 2.0 * standard_normal(&mut rng) + 0.5).collect(),
+            targets: (0..n * (d + 1)).map(|_| 0.7 * standard_normal(&mut rng)).collect(),
+            train: (0..n).collect(),
+            holdout: vec![],
+            input_mean: vec![0.5; d + a],
+            input_std: vec![2.0; d + a],
+        }
+    }
+
+    /// A small config with every part switched on: learned bounds on both sides (so their
+    /// gradients are compared), narrow bounds (so both clamps bend), weight decay.
+    fn config() -> ModelConfig {
+        let mut cfg = ModelConfig::preset("default").unwrap();
+        cfg.network.hidden = vec![16, 12, 9];
+        (cfg.network.log_var_min, cfg.network.log_var_max) = (-1.5, 0.2);
+        (cfg.network.learn_log_var_min, cfg.network.learn_log_var_max) = (true, true);
+        cfg.network.weight_decay = vec![0.3, 0.2, 0.1, 0.05];
+        cfg.network.bound_loss_weight = 0.02;
+        cfg
+    }
+
+    fn assert_close(what: &str, ours: &[f32], theirs: &[f32]) {
+        assert_eq!(ours.len(), theirs.len(), "{what}: lengths");
+        let scale = theirs.iter().fold(0.0f32, |m, x| m.max(x.abs())).max(1e-6);
+        for (i, (a, b)) in ours.iter().zip(theirs).enumerate() {
+            assert!(
+                (a - b).abs() <= 2e-5 * scale,
+                "{what}[{i}]: fused {a}, candle {b} (scale {scale})"
+            );
+        }
+    }
+
+    /// The loss (to 1e-5 relative) and every variable's gradient agree with candle's.
+    fn assert_same(label: &str, (ours, theirs): (f32, f32), fused: &FusedNet, grads: &[Vec<f32>]) {
+        let close = (ours - theirs).abs() <= 1e-5 * theirs.abs().max(1.0);
+        assert!(close, "{label}: loss {ours}, candle {theirs}");
+        for (k, (a, b)) in fused.gradients().iter().zip(grads).enumerate() {
+            assert_close(&format!("{label} var {k}"), a, b);
+        }
+    }
+
+    fn candle_grads(net: &GaussianNet, loss: &Tensor) -> Vec<Vec<f32>> {
+        let grads = loss.backward().unwrap();
+        // A variable the loss does not reach has no entry: its gradient is zero.
+        let grad = |v: &Var| grads.get(v).map_or(Ok(vec![0.0; v.elem_count()]), values);
+        net.vars().iter().map(|v| grad(v).unwrap()).collect()
+    }
+
+    #[test]
+    fn the_nll_gradient_is_candles() {
+        let (cfg, data) = (config(), data(40));
+        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+        let rows: Vec<usize> = (3..40).collect();
+        let (total, l1) = data_loss(&net, &data, &rows, &cfg).unwrap();
+        let theirs = candle_grads(&net, &total);
+        let adam = Adam::new(net.vars(), 1e-3).unwrap();
+        let mut fused = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
+        let (x, y) = data.gather(&rows);
+        fused.zero_grad();
+        let ours_l1 = fused.add_nll(&x, &y, 1.0);
+        fused.add_penalties(cfg.network.bound_loss_weight);
+        assert_same("NLL", (ours_l1, l1.to_scalar::<f32>().unwrap()), &fused, &theirs);
+    }
+
+    #[test]
+    fn the_entropy_gradient_is_candles_with_and_without_the_trunk() {
+        let (cfg, data) = (config(), data(30));
+        for gradient in [EntropyGradient::TrunkAndHead, EntropyGradient::HeadOnly] {
+            let net =
+                GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+            let (x, _) = data.gather(&(0..30).collect::<Vec<_>>());
+            let xt = Tensor::from_slice(&x, (30, 7), &Device::Cpu).unwrap();
+            let l2 = rollout_entropy(&net, &xt, gradient).unwrap();
+            let theirs = candle_grads(&net, &(&l2 * 0.3).unwrap());
+            let adam = Adam::new(net.vars(), 1e-3).unwrap();
+            let mut fused = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
+            fused.zero_grad();
+            let ours_l2 = fused.add_entropy(&x, 0.3, matches!(gradient, EntropyGradient::HeadOnly));
+            let l2 = l2.to_scalar::<f32>().unwrap();
+            assert_same(&format!("{gradient:?}"), (ours_l2, l2), &fused, &theirs);
+        }
+    }
+
+    #[test]
+    fn steps_taken_here_and_stored_are_candles_steps() {
+        let (cfg, data) = (config(), data(64));
+        let dev = Device::Cpu;
+        let ours = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &dev).unwrap();
+        let theirs = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &dev).unwrap();
+        let mut adam_ours = Adam::new(ours.vars(), 1e-2).unwrap();
+        let mut adam_theirs = Adam::new(theirs.vars(), 1e-2).unwrap();
+        let mut fused = FusedNet::load(&ours, &adam_ours, &cfg.network.weight_decay).unwrap();
+        let batches: Vec<Vec<usize>> = (0..6).map(|k| (k * 8..k * 8 + 16).collect()).collect();
+        for rows in &batches {
+            let (total, _) = data_loss(&theirs, &data, rows, &cfg).unwrap();
+            adam_theirs.backward_step(&total).unwrap();
+            let (x, y) = data.gather(rows);
+            fused.zero_grad();
+            fused.add_nll(&x, &y, 1.0);
+            fused.add_penalties(cfg.network.bound_loss_weight);
+            fused.adam_step();
+        }
+        fused.store(&ours, &mut adam_ours).unwrap();
+        assert_eq!(adam_ours.t, adam_theirs.t);
+        for (k, (a, b)) in ours.vars().iter().zip(theirs.vars()).enumerate() {
+            let (a, b) = (values(a.as_tensor()).unwrap(), values(b.as_tensor()).unwrap());
+            // Six steps of 1e-2 from the same start: agreement to rounding, well below a step.
+            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                assert!((x - y).abs() <= 1e-4, "var {k}[{i}]: fused {x}, candle {y}");
+            }
+        }
+        let ((m1, v1), (m2, v2)) = (adam_ours.moments(), adam_theirs.moments());
+        for (a, b) in m1.iter().zip(m2).chain(v1.iter().zip(v2)) {
+            assert_close("moment", &values(a).unwrap(), &values(b).unwrap());
+        }
+    }
+}
