@@ -247,7 +247,12 @@ fn bad_grids_are_refused_naming_the_problem() {
 fn the_shipped_grids_expand_and_every_cell_config_resolves() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = dir("shipped");
-    for (grid, cells) in [("tune", 6 * 3), ("report", 6 * 2 * 3), ("tune-hc-medium-ratio", 2)] {
+    for (grid, cells) in [
+        ("tune", 6 * 3),
+        ("report", 6 * 2 * 3),
+        ("tune-hc-medium-ratio", 2),
+        ("tune-hc-medium-model-seeds", 2),
+    ] {
         let target = out.join(grid);
         let text = run(emo_train(&root)
             .args(["sweep", "--grid", &format!("docs/runs/grids/{grid}.toml"), "--slurm", "--out"])
