@@ -10,6 +10,7 @@ use emo_core::rng::standard_normal;
 use emo_core::SplitMix64;
 use emo_train::config::ModelConfig;
 use emo_train::policy::mdp::{EmoMdp, LearnedMdp};
+use emo_train::sac::replay::Rows;
 use emo_train::sac::{ReplayBuffer, Sac};
 
 #[global_allocator]
@@ -31,15 +32,25 @@ fn policy(c: &mut Criterion) {
     let dev = sac.device();
     let mut g = c.benchmark_group("sac");
     g.throughput(Throughput::Elements(1));
+    // The trainer's path: the fused update (sac::fused), settled as the learner settles.
     g.bench_function("update (batch 256, 256-256)", |b| {
+        b.iter(|| {
+            let mut rows = Rows::default();
+            buffer.sample_into(256, &mut rng, &mut rows);
+            sac.update_rows(rows.view(), &mut rng).expect("update")
+        })
+    });
+    sac.settle().expect("settle");
+    // The candle path (a chain of ops with autograd), and with `threads = 2` its twin critics
+    // on two threads.
+    g.bench_function("candle update (batch 256, 256-256)", |b| {
         b.iter(|| {
             let batch = buffer.sample(256, &mut rng, &dev).expect("batch");
             sac.update(&batch, &mut rng).expect("update")
         })
     });
-    // `threads = 2`: the twin critics on two threads (the same agent; 2 cores' worth of work).
     sac.parallel_critics = true;
-    g.bench_function("update (batch 256, 256-256), critics on 2 threads", |b| {
+    g.bench_function("candle update (batch 256, 256-256), critics on 2 threads", |b| {
         b.iter(|| {
             let batch = buffer.sample(256, &mut rng, &dev).expect("batch");
             sac.update(&batch, &mut rng).expect("update")

@@ -41,6 +41,7 @@ pub mod dataset;
 pub mod eval;
 pub mod files;
 pub mod inspect;
+pub mod kernels;
 pub mod model;
 pub mod nn;
 pub mod observer;

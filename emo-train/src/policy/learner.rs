@@ -10,7 +10,6 @@
 
 use std::time::Instant;
 
-use candle_core::Device;
 use emo_core::rng::Rng;
 use emo_core::SplitMix64;
 use emo_env::Env;
@@ -113,7 +112,6 @@ pub struct Learner {
     /// This process's time, by kind of work.
     pub throughput: Throughput,
     cfg: PolicyConfig,
-    dev: Device,
 }
 
 impl Learner {
@@ -140,7 +138,6 @@ impl Learner {
             state: LearnerState { rng: seed ^ 0x5ac0_5ac0, ..LearnerState::default() },
             throughput: Throughput::default(),
             cfg: cfg.clone(),
-            dev: Device::Cpu,
         })
     }
 
@@ -198,15 +195,16 @@ impl Learner {
         Ok(stats)
     }
 
-    /// One SAC update on a batch from the model buffer (and D, at the real ratio).
+    /// One SAC update on a batch from the model buffer (and D, at the real ratio), by the fused
+    /// path: [`Learner::run_epochs`] settles the agent before each rollout round and at each
+    /// epoch's end, so everything that reads it (acting, evaluation, `after`) sees every step.
     pub fn update(&mut self, rng: &mut SplitMix64) -> Result<UpdateMetrics, OnlineError> {
         let n = self.sac.batch_size();
         let n_real = (n as f64 * self.cfg.real_ratio).round() as usize;
         let mut rows = Rows::default();
         self.real.sample_into(n_real, rng, &mut rows);
         self.model_buffer.sample_into(n - n_real, rng, &mut rows);
-        let (d, a) = self.real.dims();
-        Ok(self.sac.update(&rows.into_batch(d, a, &self.dev)?, rng)?)
+        Ok(self.sac.update_rows(rows.view(), rng)?)
     }
 
     /// Runs epochs until `until` (at most `cfg.epochs`) in `mdp`, evaluating in `env`; `after`
@@ -227,6 +225,7 @@ impl Learner {
                 if self.sac.updates.is_multiple_of(self.cfg.rollout_every)
                     || self.model_buffer.is_empty()
                 {
+                    self.sac.settle()?;
                     let t = Instant::now();
                     let round = self.rollout_round(mdp, &mut rng)?;
                     self.throughput.rollout_seconds += t.elapsed().as_secs_f64();
@@ -238,6 +237,7 @@ impl Learner {
                 self.throughput.updates += 1;
                 observer.advance(1);
             }
+            self.sac.settle()?;
             self.state.epoch += 1;
             let mut record = serde_json::json!({"phase": "policy", "epoch": self.state.epoch, "updates": self.sac.updates, "sac": last, "round": self.state.last_round});
             if self.state.epoch.is_multiple_of(self.cfg.eval_every)

@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use super::actor::{noise, Actor};
 use super::critic::Critic;
+use super::fused::{BatchRows, FusedSac};
 use super::replay::Batch;
 use crate::config::SacConfig;
 use crate::model::adam::Adam;
@@ -71,6 +72,8 @@ pub struct Sac {
     /// Whether each update fits the twin critics on two threads at once (the run's `threads`
     /// of 2 or more): the same gradients, bit for bit, as one after the other (tested).
     pub parallel_critics: bool,
+    /// The fused path's state since the last [`Sac::settle`] ([`Sac::update_rows`]).
+    fused: Option<FusedSac>,
     target_entropy: f64,
     cfg: SacConfig,
 }
@@ -116,6 +119,7 @@ impl Sac {
             optimisers,
             updates: 0,
             parallel_critics: false,
+            fused: None,
             target_entropy: -cfg.target_entropy_scale * act_dim as f64,
             cfg: cfg.clone(),
         })
@@ -146,12 +150,58 @@ impl Sac {
         critics[0].forward(x)?.minimum(&critics[1].forward(x)?)
     }
 
-    /// One update on `batch`.
+    /// The agent's settings.
+    pub fn config(&self) -> &SacConfig {
+        &self.cfg
+    }
+
+    /// The entropy target of alpha's loss, `-scale |A|`.
+    pub fn target_entropy(&self) -> f64 {
+        self.target_entropy
+    }
+
+    /// One update on `rows` by the fused path ([`super::fused`]): the same update as
+    /// [`Sac::update`], without a graph. Its steps reach the agent's variables (`actor`,
+    /// `critics`, ..., the optimisers) at the next [`Sac::settle`].
+    pub fn update_rows(
+        &mut self,
+        rows: BatchRows<'_>,
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<UpdateMetrics> {
+        if self.fused.is_none() {
+            self.fused = Some(FusedSac::load(self)?);
+        }
+        let o = &self.optimisers;
+        let lrs = [o.actor.lr, o.critics.lr, o.alpha.lr];
+        let Some(fused) = self.fused.as_mut() else {
+            return Err(candle_core::Error::Msg("the fused state was not loaded".into()));
+        };
+        let metrics = fused.update(rows, lrs, rng);
+        self.updates += 1;
+        Ok(metrics)
+    }
+
+    /// Writes the steps of [`Sac::update_rows`] since the last call into the agent's variables
+    /// and optimisers: before anything reads them (acting, evaluation, checkpoints, export).
+    pub fn settle(&mut self) -> candle_core::Result<()> {
+        if let Some(fused) = self.fused.take() {
+            fused.store(self)?;
+        }
+        Ok(())
+    }
+
+    /// Whether steps of [`Sac::update_rows`] are waiting for [`Sac::settle`].
+    pub fn unsettled(&self) -> bool {
+        self.fused.is_some()
+    }
+
+    /// One update on `batch`, by a chain of candle ops (settling the fused path first).
     pub fn update(
         &mut self,
         batch: &Batch,
         rng: &mut SplitMix64,
     ) -> candle_core::Result<UpdateMetrics> {
+        self.settle()?;
         let n = batch.reward.dims1()?;
         let a = self.actor.act_dim();
         let dev = batch.obs.device().clone();
@@ -250,8 +300,10 @@ impl Sac {
         ]
     }
 
-    /// Every variable of the agent, named, for a checkpoint (optimiser moments included).
+    /// Every variable of the agent, named, for a checkpoint (optimiser moments included), as of
+    /// the last [`Sac::settle`].
     pub fn named_tensors(&self) -> Vec<(String, Tensor)> {
+        debug_assert!(self.fused.is_none(), "fused steps not settled");
         let mut out = Vec::new();
         for (name, vars) in self.groups() {
             out.extend(
@@ -281,6 +333,7 @@ impl Sac {
         steps: [usize; 3],
         updates: usize,
     ) -> candle_core::Result<()> {
+        self.fused = None;
         let get = |name: String| {
             tensors
                 .get(&name)

@@ -3,6 +3,7 @@
 //! - [`actor`]: the tanh-Gaussian policy, and its export into a `.emo` file;
 //! - [`critic`]: a Q network; the agent holds two and their target copies;
 //! - [`agent`]: one SAC update (twin critics, target networks, automatic entropy tuning);
+//! - [`fused`]: the same update written out by hand, the path the policy stage takes;
 //! - [`replay`]: the replay buffer (online data, model rollouts, dataset rows);
 //! - [`online`]: SAC on a real environment, for Pendulum and for `collect`.
 //!
@@ -13,6 +14,7 @@
 pub mod actor;
 pub mod agent;
 pub mod critic;
+pub mod fused;
 pub mod online;
 pub mod replay;
 

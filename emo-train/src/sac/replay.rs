@@ -55,6 +55,17 @@ pub struct Rows {
 }
 
 impl Rows {
+    /// The rows as flat slices, for the fused update.
+    pub fn view(&self) -> super::fused::BatchRows<'_> {
+        super::fused::BatchRows {
+            obs: &self.obs,
+            act: &self.act,
+            reward: &self.reward,
+            next_obs: &self.next_obs,
+            done: &self.done,
+        }
+    }
+
     /// The rows as a [`Batch`].
     pub fn into_batch(
         self,

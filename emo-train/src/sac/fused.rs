@@ -1,0 +1,583 @@
+//! SAC's update without a graph: [`super::agent::Sac::update`]'s four steps (critics, actor,
+//! alpha, targets) written out by hand on flat buffers (issue 11's fused path).
+//!
+//! The same equations as the candle path, with their gradients spelled out:
+//!
+//! - sampling: `u = mu + sigma eps`, `a = mid + half tanh(u)`, `log pi = sum_j (-eps_j^2 / 2 -
+//!   log sigma_j - ln(2 pi) / 2 - 2 (ln 2 - u_j - softplus(-2 u_j))) - sum_j ln half_j`, so
+//!   `d log pi / d u_j = 2 tanh(u_j)` and `d log pi / d log sigma_j = -1` (with `eps` held);
+//! - critics: `d/dQ_k mean((Q_k - y)^2) = 2 (Q_k - y) / B`, back through ReLU layers by gemm;
+//! - actor: `d/da` of `-min_k Q_k(s, a)` from the smaller critic's input gradient, then
+//!   `da/du = half (1 - tanh^2 u)`; `log sigma`'s clamp passes gradient only inside its bounds;
+//! - alpha: `d/d log alpha` of `-log alpha mean(log pi + target entropy)`;
+//! - Adam as [`crate::model::adam::Adam`] (the kernels' [`adam_step`]); targets by Polyak.
+//!
+//! The agent's candle variables stay the model of record: [`FusedSac::load`] copies them and the
+//! optimisers' moments, and [`FusedSac::store`] writes the steps back (the learner does so
+//! before every rollout round and at every epoch's end, before evaluation and checkpoints).
+//! Noise is drawn from the run's stream in the candle path's order, so both paths see the same
+//! draws; results agree to float rounding (tests below).
+
+use emo_core::rng::standard_normal;
+use emo_core::SplitMix64;
+
+use super::agent::{Sac, UpdateMetrics};
+use crate::config::SacConfig;
+use crate::kernels::{
+    adam_step, affine, column_sums, elementwise, input_grad, values, weight_grad, Layer, Param,
+};
+
+/// `ln(2 pi) / 2`.
+const HALF_LN_2PI: f32 = 0.918_938_5;
+
+/// A stack of dense layers by their indices in a param list: ReLU after each, except the last
+/// unless `relu_last`.
+#[derive(Debug, Clone)]
+struct Net {
+    layers: Vec<Layer>,
+    relu_last: bool,
+}
+
+impl Net {
+    /// The layers of `dims` (`(fan_in, fan_out)` each) whose weight and bias sit at params
+    /// `first`, `first + 1`, then two further on for each next layer.
+    fn of(dims: &[(usize, usize)], first: usize, relu_last: bool) -> Net {
+        let layers = dims
+            .iter()
+            .enumerate()
+            .map(|(i, &(fan_in, fan_out))| Layer {
+                w: first + 2 * i,
+                b: first + 2 * i + 1,
+                fan_in,
+                fan_out,
+            })
+            .collect();
+        Net { layers, relu_last }
+    }
+}
+
+/// One pass through a [`Net`]: its input and every layer's output (after its activation).
+#[derive(Debug, Default, Clone)]
+struct Pass {
+    rows: usize,
+    x: Vec<f32>,
+    outs: Vec<Vec<f32>>,
+}
+
+impl Pass {
+    fn out(&self) -> &[f32] {
+        self.outs.last().map_or(&self.x, |o| o)
+    }
+}
+
+/// `net`'s forward pass of `x` (`rows` rows), kept in `pass`.
+fn forward(params: &[Param], net: &Net, x: &[f32], rows: usize, pass: &mut Pass) {
+    pass.rows = rows;
+    pass.x.clear();
+    pass.x.extend_from_slice(x);
+    pass.outs.resize(net.layers.len(), Vec::new());
+    let last = net.layers.len().saturating_sub(1);
+    for (l, layer) in net.layers.iter().enumerate() {
+        let (below, here) = pass.outs.split_at_mut(l);
+        let input: &[f32] = if l == 0 { &pass.x } else { &below[l - 1] };
+        let out = &mut here[0];
+        out.resize(rows * layer.fan_out, 0.0);
+        affine(out, input, &params[layer.w].value, &params[layer.b].value, *layer);
+        if l < last || net.relu_last {
+            elementwise::relu(out);
+        }
+    }
+}
+
+/// Back from `d` (the gradient at `net`'s output of `pass`) through the layers: into the
+/// params' gradients when `param_grads`, and the gradient at the input into `d_input` when
+/// given. `d` and `scratch` are used up as buffers.
+fn backward(
+    params: &mut [Param],
+    net: &Net,
+    pass: &Pass,
+    d: &mut Vec<f32>,
+    scratch: &mut Vec<f32>,
+    param_grads: bool,
+    d_input: Option<&mut Vec<f32>>,
+) {
+    let rows = pass.rows;
+    let last = net.layers.len().saturating_sub(1);
+    let want_input = d_input.is_some();
+    for l in (0..net.layers.len()).rev() {
+        let layer = net.layers[l];
+        if l < last || net.relu_last {
+            elementwise::relu_backward(d, &pass.outs[l]);
+        }
+        let input: &[f32] = if l == 0 { &pass.x } else { &pass.outs[l - 1] };
+        if param_grads {
+            weight_grad(&mut params[layer.w].grad, input, d, rows, layer);
+            column_sums(&mut params[layer.b].grad, d);
+        }
+        if l > 0 || want_input {
+            scratch.resize(rows * layer.fan_in, 0.0);
+            input_grad(scratch, d, &params[layer.w].value, rows, layer, false);
+            std::mem::swap(d, scratch);
+        }
+    }
+    if let Some(out) = d_input {
+        std::mem::swap(out, d);
+    }
+}
+
+fn softplus(x: f32) -> f32 {
+    x.max(0.0) + (-x.abs()).exp().ln_1p()
+}
+
+/// `[s, a]` rows from `s` (`d` wide) and `a` (`a` wide).
+fn concat(out: &mut Vec<f32>, s: &[f32], act: &[f32], d: usize, a: usize) {
+    out.clear();
+    for (s, act) in s.chunks_exact(d).zip(act.chunks_exact(a)) {
+        out.extend_from_slice(s);
+        out.extend_from_slice(act);
+    }
+}
+
+/// A batch as flat rows: what [`crate::sac::replay::Rows`] holds.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchRows<'a> {
+    /// `[B, d]`.
+    pub obs: &'a [f32],
+    /// `[B, a]`.
+    pub act: &'a [f32],
+    /// `[B]`.
+    pub reward: &'a [f32],
+    /// `[B, d]`.
+    pub next_obs: &'a [f32],
+    /// `[B]`, 1 where the transition ended the episode.
+    pub done: &'a [f32],
+}
+
+/// The actor's sampled actions for a batch, with what the backward pass needs.
+#[derive(Debug, Default, Clone)]
+struct Sample {
+    trunk: Pass,
+    mean: Vec<f32>,
+    log_std: Vec<f32>,
+    /// 1 where `log sigma` is inside its clamp (the gradient passes), else 0.
+    inside: Vec<f32>,
+    eps: Vec<f32>,
+    tanh_u: Vec<f32>,
+    action: Vec<f32>,
+    log_prob: Vec<f32>,
+}
+
+/// SAC's variables and optimiser state as flat buffers, with the buffers of one update.
+#[derive(Debug, Clone)]
+pub struct FusedSac {
+    actor: Vec<Param>,
+    actor_trunk: Net,
+    mean_head: Layer,
+    log_std_head: Layer,
+    /// Both critics' params, critic 0's first (the order of their one optimiser).
+    critics: Vec<Param>,
+    critic_nets: [Net; 2],
+    /// The targets' values (same layout as `critics`; no moments).
+    targets: Vec<Param>,
+    log_alpha: Param,
+    /// Adam's step counts: actor, critics, alpha.
+    steps: [usize; 3],
+    mid: Vec<f32>,
+    half: Vec<f32>,
+    log_half_sum: f32,
+    log_std_bounds: (f32, f32),
+    obs_dim: usize,
+    act_dim: usize,
+    target_entropy: f32,
+    cfg: SacConfig,
+    // Buffers of an update.
+    sample: Sample,
+    x: Vec<f32>,
+    passes: [Pass; 2],
+    d: Vec<f32>,
+    scratch: Vec<f32>,
+    d_input: Vec<f32>,
+    d_action: Vec<f32>,
+    d_heads: [Vec<f32>; 2],
+}
+
+fn layer_dims(layers: &[&crate::nn::Dense]) -> Vec<(usize, usize)> {
+    layers.iter().map(|l| l.dims()).collect()
+}
+
+impl FusedSac {
+    /// The state of `sac`: its variables and its optimisers' moments and step counts.
+    pub fn load(sac: &Sac) -> candle_core::Result<FusedSac> {
+        let actor = &sac.actor;
+        let actor_params = Param::all(&actor.vars(), &sac.optimisers.actor)?;
+        let trunk: Vec<&crate::nn::Dense> = actor.trunk.layers.iter().collect();
+        let n = trunk.len();
+        let actor_trunk = Net::of(&layer_dims(&trunk), 0, true);
+        let head = |i: usize, l: &crate::nn::Dense| {
+            let (fan_in, fan_out) = l.dims();
+            Layer { w: 2 * i, b: 2 * i + 1, fan_in, fan_out }
+        };
+        let (mean_head, log_std_head) =
+            (head(n, &actor.mean_head), head(n + 1, &actor.log_std_head));
+        let critic_vars: Vec<_> = sac.critics.iter().flat_map(|c| c.vars()).collect();
+        let critics = Param::all(&critic_vars, &sac.optimisers.critics)?;
+        let dims = |c: &super::critic::Critic| {
+            let mut l: Vec<&crate::nn::Dense> = c.trunk.layers.iter().collect();
+            l.push(&c.head);
+            layer_dims(&l)
+        };
+        let per_critic = 2 * (sac.critics[0].trunk.layers.len() + 1);
+        let critic_nets = [
+            Net::of(&dims(&sac.critics[0]), 0, false),
+            Net::of(&dims(&sac.critics[1]), per_critic, false),
+        ];
+        let targets = sac
+            .targets
+            .iter()
+            .flat_map(|c| c.vars())
+            .map(|v| {
+                Ok(Param {
+                    value: values(v.as_tensor())?,
+                    grad: vec![],
+                    m: vec![],
+                    v: vec![],
+                    decay: 0.0,
+                })
+            })
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        // One variable in, one param out (`Param::all` refuses a length mismatch): `remove(0)`
+        // cannot panic.
+        let log_alpha =
+            Param::all(std::slice::from_ref(&sac.log_alpha), &sac.optimisers.alpha)?.remove(0);
+        let mid: Vec<f32> = actor.low.iter().zip(&actor.high).map(|(l, h)| 0.5 * (l + h)).collect();
+        let half: Vec<f32> =
+            actor.low.iter().zip(&actor.high).map(|(l, h)| 0.5 * (h - l)).collect();
+        let cfg = sac.config().clone();
+        let act_dim = actor.act_dim();
+        Ok(FusedSac {
+            actor: actor_params,
+            actor_trunk,
+            mean_head,
+            log_std_head,
+            critics,
+            critic_nets,
+            targets,
+            log_alpha,
+            steps: sac.optimiser_steps(),
+            log_half_sum: half.iter().map(|h| h.ln()).sum(),
+            mid,
+            half,
+            log_std_bounds: (cfg.log_std_min, cfg.log_std_max),
+            obs_dim: sac.critics[0].trunk.layers.first().map_or(0, |l| l.dims().0) - act_dim,
+            act_dim,
+            target_entropy: sac.target_entropy() as f32,
+            cfg,
+            sample: Sample::default(),
+            x: Vec::new(),
+            passes: [Pass::default(), Pass::default()],
+            d: Vec::new(),
+            scratch: Vec::new(),
+            d_input: Vec::new(),
+            d_action: Vec::new(),
+            d_heads: [Vec::new(), Vec::new()],
+        })
+    }
+
+    /// Writes every value, moment and step count back into `sac`.
+    pub fn store(&self, sac: &mut Sac) -> candle_core::Result<()> {
+        let critic_vars: Vec<_> = sac.critics.iter().flat_map(|c| c.vars()).collect();
+        let actor_vars = sac.actor.vars();
+        let o = &mut sac.optimisers;
+        Param::store_all(&self.actor, &actor_vars, &mut o.actor, self.steps[0])?;
+        Param::store_all(&self.critics, &critic_vars, &mut o.critics, self.steps[1])?;
+        let alpha_var = [sac.log_alpha.clone()];
+        Param::store_all(
+            std::slice::from_ref(&self.log_alpha),
+            &alpha_var,
+            &mut o.alpha,
+            self.steps[2],
+        )?;
+        for (var, p) in sac.targets.iter().flat_map(|c| c.vars()).zip(&self.targets) {
+            let t = var.as_tensor();
+            var.set(&candle_core::Tensor::from_slice(&p.value, t.shape().clone(), t.device())?)?;
+        }
+        Ok(())
+    }
+
+    /// `e^log_alpha`, clamped to `max_alpha` where the config sets one.
+    fn used_alpha(&self) -> f32 {
+        let alpha = self.log_alpha.value[0].exp();
+        match self.cfg.max_alpha {
+            Some(max) => alpha.clamp(0.0, max as f32),
+            None => alpha,
+        }
+    }
+
+    /// The actor's reparameterised samples for `obs` with noise drawn from `rng` (as
+    /// [`super::actor::noise`] draws it), into `self.sample`.
+    fn sample(&mut self, obs: &[f32], rows: usize, rng: &mut SplitMix64) {
+        let a = self.act_dim;
+        let s = &mut self.sample;
+        s.eps.clear();
+        s.eps.extend((0..rows * a).map(|_| standard_normal(rng)));
+        forward(&self.actor, &self.actor_trunk, obs, rows, &mut s.trunk);
+        let h = s.trunk.out();
+        for (buf, head) in [(&mut s.mean, self.mean_head), (&mut s.log_std, self.log_std_head)] {
+            buf.resize(rows * a, 0.0);
+            affine(buf, h, &self.actor[head.w].value, &self.actor[head.b].value, head);
+        }
+        let (lo, hi) = self.log_std_bounds;
+        let n = rows * a;
+        for v in [&mut s.inside, &mut s.tanh_u, &mut s.action] {
+            v.resize(n, 0.0);
+        }
+        s.log_prob.clear();
+        s.log_prob.resize(rows, -self.log_half_sum);
+        for i in 0..n {
+            let j = i % a;
+            let raw = s.log_std[i];
+            s.inside[i] = if raw > lo && raw < hi { 1.0 } else { 0.0 };
+            let log_std = raw.clamp(lo, hi);
+            s.log_std[i] = log_std;
+            let eps = s.eps[i];
+            let u = s.mean[i] + log_std.exp() * eps;
+            let th = u.tanh();
+            s.tanh_u[i] = th;
+            s.action[i] = self.mid[j] + th * self.half[j];
+            let gaussian = -0.5 * eps * eps - log_std - HALF_LN_2PI;
+            let log_det = 2.0 * (std::f32::consts::LN_2 - u - softplus(-2.0 * u));
+            s.log_prob[i / a] += gaussian - log_det;
+        }
+    }
+
+    /// One update on `batch` at the optimisers' learning rates `[actor, critics, alpha]` (the
+    /// actor's is the schedule's rate of this epoch); noise from `rng`.
+    pub fn update(
+        &mut self,
+        batch: BatchRows<'_>,
+        [actor_lr, critic_lr, alpha_lr]: [f64; 3],
+        rng: &mut SplitMix64,
+    ) -> UpdateMetrics {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        let n = batch.reward.len();
+        let alpha = self.used_alpha();
+        let inv_n = 1.0 / n as f32;
+
+        // Critics: y = r + gamma (1 - done) (min_k Q'_k(s', a') - alpha log pi(a' | s')).
+        self.sample(batch.next_obs, n, rng);
+        concat(&mut self.x, batch.next_obs, &self.sample.action, d, a);
+        for k in 0..2 {
+            forward(&self.targets, &self.critic_nets[k], &self.x, n, &mut self.passes[k]);
+        }
+        let gamma = self.cfg.gamma as f32;
+        let y: Vec<f32> = (0..n)
+            .map(|i| {
+                let q = self.passes[0].out()[i].min(self.passes[1].out()[i]);
+                let soft = q - alpha * self.sample.log_prob[i];
+                batch.reward[i] + gamma * (1.0 - batch.done[i]) * soft
+            })
+            .collect();
+        concat(&mut self.x, batch.obs, batch.act, d, a);
+        self.critics.iter_mut().for_each(|p| p.grad.fill(0.0));
+        let mut critic_loss = 0.0f64;
+        let mut q_mean = 0.0f64;
+        for k in 0..2 {
+            forward(&self.critics, &self.critic_nets[k], &self.x, n, &mut self.passes[k]);
+            let q = self.passes[k].out();
+            self.d.clear();
+            let mut sq = 0.0f64;
+            for (q, y) in q.iter().zip(&y) {
+                sq += f64::from((q - y) * (q - y));
+                self.d.push(2.0 * (q - y) * inv_n);
+            }
+            critic_loss += sq / n as f64;
+            if k == 0 {
+                q_mean = q.iter().map(|&q| f64::from(q)).sum::<f64>() / n as f64;
+            }
+            let pass = &self.passes[k];
+            backward(
+                &mut self.critics,
+                &self.critic_nets[k],
+                pass,
+                &mut self.d,
+                &mut self.scratch,
+                true,
+                None,
+            );
+        }
+        self.steps[1] += 1;
+        adam_step(&mut self.critics, self.steps[1], critic_lr);
+
+        // Actor: mean(alpha log pi(a~ | s) - min_k Q_k(s, a~)) with the updated critics.
+        self.sample(batch.obs, n, rng);
+        concat(&mut self.x, batch.obs, &self.sample.action, d, a);
+        for k in 0..2 {
+            forward(&self.critics, &self.critic_nets[k], &self.x, n, &mut self.passes[k]);
+        }
+        let (q0, q1) = (self.passes[0].out(), self.passes[1].out());
+        let mut actor_loss = 0.0f64;
+        // The smaller critic takes the gradient (the first on a tie).
+        let pick: Vec<usize> = (0..n).map(|i| usize::from(q1[i] < q0[i])).collect();
+        for i in 0..n {
+            actor_loss += f64::from(alpha * self.sample.log_prob[i] - q0[i].min(q1[i]));
+        }
+        self.d_action.clear();
+        self.d_action.resize(n * a, 0.0);
+        for k in 0..2 {
+            if !pick.contains(&k) {
+                continue;
+            }
+            self.d.clear();
+            self.d.extend(pick.iter().map(|&p| if p == k { -inv_n } else { 0.0 }));
+            let pass = &self.passes[k];
+            let net = &self.critic_nets[k];
+            backward(
+                &mut self.critics,
+                net,
+                pass,
+                &mut self.d,
+                &mut self.scratch,
+                false,
+                Some(&mut self.d_input),
+            );
+            for (da, row) in self.d_action.chunks_exact_mut(a).zip(self.d_input.chunks_exact(d + a))
+            {
+                da.iter_mut().zip(&row[d..]).for_each(|(g, x)| *g += x);
+            }
+        }
+        let s = &self.sample;
+        let [d_mean, d_log_std] = &mut self.d_heads;
+        d_mean.resize(n * a, 0.0);
+        d_log_std.resize(n * a, 0.0);
+        let g_log_prob = alpha * inv_n;
+        for i in 0..n * a {
+            let (th, j) = (s.tanh_u[i], i % a);
+            let g_u = self.d_action[i] * self.half[j] * (1.0 - th * th) + g_log_prob * 2.0 * th;
+            d_mean[i] = g_u;
+            d_log_std[i] = (g_u * s.log_std[i].exp() * s.eps[i] - g_log_prob) * s.inside[i];
+        }
+        self.actor.iter_mut().for_each(|p| p.grad.fill(0.0));
+        let h = s.trunk.out();
+        let width = self.mean_head.fan_in;
+        self.d.clear();
+        self.d.resize(n * width, 0.0);
+        for (k, (head, g)) in
+            [(self.mean_head, &*d_mean), (self.log_std_head, &*d_log_std)].into_iter().enumerate()
+        {
+            weight_grad(&mut self.actor[head.w].grad, h, g, n, head);
+            column_sums(&mut self.actor[head.b].grad, g);
+            input_grad(&mut self.d, g, &self.actor[head.w].value, n, head, k > 0);
+        }
+        backward(
+            &mut self.actor,
+            &self.actor_trunk,
+            &s.trunk,
+            &mut self.d,
+            &mut self.scratch,
+            true,
+            None,
+        );
+        self.steps[0] += 1;
+        adam_step(&mut self.actor, self.steps[0], actor_lr);
+
+        // Alpha: minimise -log alpha (log pi + target entropy).
+        let mean_log_prob = s.log_prob.iter().map(|&l| f64::from(l)).sum::<f64>() / n as f64;
+        if self.cfg.auto_alpha {
+            self.log_alpha.grad[0] = -((mean_log_prob + f64::from(self.target_entropy)) as f32);
+            self.steps[2] += 1;
+            adam_step(std::slice::from_mut(&mut self.log_alpha), self.steps[2], alpha_lr);
+        }
+
+        // Targets.
+        let tau = self.cfg.tau as f32;
+        for (t, o) in self.targets.iter_mut().zip(&self.critics) {
+            t.value.iter_mut().zip(&o.value).for_each(|(t, o)| *t = *t * (1.0 - tau) + o * tau);
+        }
+        UpdateMetrics {
+            critic_loss: critic_loss as f32,
+            actor_loss: (actor_loss / n as f64) as f32,
+            alpha: self.used_alpha(),
+            entropy: -mean_log_prob as f32,
+            q: q_mean as f32,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ModelConfig;
+    use crate::sac::replay::Batch;
+    use candle_core::{Device, Tensor};
+
+    /// A batch of random rows (some terminal), flat and as candle tensors.
+    fn batch(n: usize, d: usize, a: usize) -> (Vec<Vec<f32>>, Batch) {
+        let mut rng = SplitMix64::new(9);
+        let mut draw = |k: usize| (0..k).map(|_| standard_normal(&mut rng)).collect::<Vec<f32>>();
+        let (obs, act, reward, next_obs) = (draw(n * d), draw(n * a), draw(n), draw(n * d));
+        let act: Vec<f32> = act.iter().map(|x| 0.9 * x.tanh()).collect();
+        let done: Vec<f32> = (0..n).map(|i| f32::from(i % 7 == 0)).collect();
+        let dev = Device::Cpu;
+        let t = |v: &[f32], shape: &[usize]| Tensor::from_slice(v, shape, &dev).unwrap();
+        let b = Batch {
+            obs: t(&obs, &[n, d]),
+            act: t(&act, &[n, a]),
+            reward: t(&reward, &[n]),
+            next_obs: t(&next_obs, &[n, d]),
+            done: t(&done, &[n]),
+        };
+        (vec![obs, act, reward, next_obs, done], b)
+    }
+
+    fn rows(v: &[Vec<f32>]) -> BatchRows<'_> {
+        BatchRows { obs: &v[0], act: &v[1], reward: &v[2], next_obs: &v[3], done: &v[4] }
+    }
+
+    fn close(what: &str, ours: f32, theirs: f32, tol: f32) {
+        assert!(
+            (ours - theirs).abs() <= tol * theirs.abs().max(1.0),
+            "{what}: fused {ours}, candle {theirs}"
+        );
+    }
+
+    /// Both paths from the same agent and the same noise stream, for a few updates: the same
+    /// metrics and the same variables, optimiser moments and targets, to float rounding.
+    #[test]
+    fn fused_updates_are_the_candle_updates() {
+        let (d, a, n) = (5, 3, 64);
+        let mut cfg = ModelConfig::default_preset().sac;
+        cfg.hidden = vec![32, 24];
+        // Rates large enough that the steps move the nets, so a wrong gradient shows.
+        (cfg.actor_lr, cfg.critic_lr, cfg.alpha_lr) = (3e-3, 3e-3, 3e-2);
+        // Bounds the fresh log-std head crosses on some rows, so the clamp's gradient shows.
+        (cfg.log_std_min, cfg.log_std_max) = (-0.1, 0.1);
+        let (low, high) = ([-1.0f32, -2.0, 0.0], [1.0f32, 2.0, 0.5]);
+        let mut agents =
+            [0, 1].map(|_| Sac::new(d, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap());
+        let (flat, b) = batch(n, d, a);
+        let mut rngs = [SplitMix64::new(4), SplitMix64::new(4)];
+        for step in 0..4 {
+            let theirs = agents[0].update(&b, &mut rngs[0]).unwrap();
+            let ours = agents[1].update_rows(rows(&flat), &mut rngs[1]).unwrap();
+            assert_eq!(rngs[0].state(), rngs[1].state(), "the same draws");
+            let what = |m: &str| format!("update {step}: {m}");
+            close(&what("critic loss"), ours.critic_loss, theirs.critic_loss, 1e-4);
+            close(&what("actor loss"), ours.actor_loss, theirs.actor_loss, 1e-4);
+            close(&what("alpha"), ours.alpha, theirs.alpha, 1e-5);
+            close(&what("entropy"), ours.entropy, theirs.entropy, 1e-4);
+            close(&what("q"), ours.q, theirs.q, 1e-4);
+        }
+        assert!(agents[1].unsettled());
+        agents[1].settle().unwrap();
+        assert_eq!(agents[0].updates, agents[1].updates);
+        assert_eq!(agents[0].optimiser_steps(), agents[1].optimiser_steps());
+        let (t0, t1) = (agents[0].named_tensors(), agents[1].named_tensors());
+        for ((name, x), (_, y)) in t0.iter().zip(&t1) {
+            let (x, y) = (values(x).unwrap(), values(y).unwrap());
+            let scale = x.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-3);
+            for (i, (p, q)) in x.iter().zip(&y).enumerate() {
+                assert!((p - q).abs() <= 1e-4 * scale, "{name}[{i}]: candle {p}, fused {q}");
+            }
+        }
+    }
+}
