@@ -1,7 +1,8 @@
 //! `cargo bench -p emo-train --bench policy`: the two costs of algorithm 5 at halfcheetah shapes
 //! (obs 17, act 6): one SAC update (batch 256, 256-256 actor and critics, the default preset's
 //! settings) and one pessimistic rollout step of a batch of 50,000 states (the policy's
-//! stochastic actions, the 4 x 200 model's forward, emo-core's rules per row). One thread,
+//! stochastic actions, the 4 x 200 model's forward, emo-core's rules per row), each as the
+//! policy stage runs it (the fused paths), and the SAC update by candle's ops too. One thread,
 //! mimalloc, as the `emo-train` command runs.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -10,6 +11,7 @@ use emo_core::rng::standard_normal;
 use emo_core::SplitMix64;
 use emo_train::config::ModelConfig;
 use emo_train::policy::mdp::{EmoMdp, LearnedMdp};
+use emo_train::sac::fused::Policy;
 use emo_train::sac::replay::Rows;
 use emo_train::sac::{ReplayBuffer, Sac};
 
@@ -70,7 +72,9 @@ fn policy(c: &mut Criterion) {
     g.throughput(Throughput::Elements(n as u64));
     g.bench_function("batch 50000: policy actions + model step", |b| {
         b.iter(|| {
-            let actions = sac.actor.act(&states, n, true, &mut rng).expect("actions");
+            // As a rollout round acts: the actor copied once (sac::fused::Policy), then its draws.
+            let policy = Policy::of(&sac.actor, None).expect("policy");
+            let actions = policy.act(&states, n, true, &mut rng);
             mdp.step(&states, &actions, &mut rng).expect("step")
         })
     });

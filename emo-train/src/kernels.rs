@@ -28,6 +28,12 @@ impl Param {
         Ok(Param { grad: vec![0.0; value.len()], m: values(m)?, v: values(v)?, value, decay: 0.0 })
     }
 
+    /// A value without moments (a network that is only run, or a target that only moves by
+    /// Polyak averaging).
+    pub fn value_only(value: &Tensor) -> candle_core::Result<Param> {
+        Ok(Param { value: values(value)?, grad: vec![], m: vec![], v: vec![], decay: 0.0 })
+    }
+
     /// The params of `vars` with the moments of `adam` (built over the same variables).
     pub fn all(vars: &[Var], adam: &Adam) -> candle_core::Result<Vec<Param>> {
         let (m, v) = adam.moments();
@@ -220,6 +226,54 @@ pub(crate) mod elementwise {
         e * f32::from_bits(((k + 127) << 23) as u32)
     }
 
+    /// `ln x` for positive normal `x` to about 2 ulp: `x = m 2^e` with `m` in
+    /// `[sqrt(1/2), sqrt(2))` from the exponent bits, Cephes' polynomial for `ln m`; bit
+    /// operations only, so the loop vectorises.
+    #[inline(always)]
+    pub(crate) fn ln(x: f32) -> f32 {
+        let bits = x.to_bits();
+        let mut e = ((bits >> 23) & 0xff) as i32 - 126;
+        let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f00_0000);
+        let small = m < std::f32::consts::FRAC_1_SQRT_2;
+        e -= i32::from(small);
+        let f = if small { m + m } else { m } - 1.0;
+        let z = f * f;
+        let mut y = 7.037_683_6e-2f32;
+        for c in [
+            -1.151_461e-1,
+            1.167_699_9e-1,
+            -1.242_014_1e-1,
+            1.424_932_3e-1,
+            -1.666_805_8e-1,
+            2.000_071_4e-1,
+            -2.499_999_4e-1,
+            3.333_333e-1,
+        ] {
+            y = y * f + c;
+        }
+        let ef = e as f32;
+        let y = y * f * z - 2.121_944_4e-4 * ef - 0.5 * z;
+        f + y + 0.693_359_4 * ef
+    }
+
+    /// `ln(1 + e^x) = max(x, 0) + ln(1 + e^-|x|)`, the argument of `ln` in `(1, 2]`.
+    #[inline(always)]
+    fn softplus(x: f32) -> f32 {
+        x.max(0.0) + ln(1.0 + exp(-x.abs()))
+    }
+
+    /// `emo_core::network::bound_log_var` on rows of `raw` (as many outputs as `min` has):
+    /// `lv = min + softplus(max - softplus(max - raw) - min)`.
+    #[inline(always)]
+    fn bound_log_var_body(raw: &mut [f32], min: &[f32], max: &[f32]) {
+        for row in raw.chunks_exact_mut(min.len()) {
+            for ((r, lo), hi) in row.iter_mut().zip(min).zip(max) {
+                let upper = hi - softplus(hi - *r);
+                *r = lo + softplus(upper - lo);
+            }
+        }
+    }
+
     #[inline(always)]
     fn swish_body(h: &mut [f32], sig: &mut [f32]) {
         for (z, s) in h.iter_mut().zip(sig.iter_mut()) {
@@ -286,6 +340,7 @@ pub(crate) mod elementwise {
     }
 
     dispatched!(relu, relu_body, (h: &mut [f32]));
+    dispatched!(bound_log_var, bound_log_var_body, (raw: &mut [f32], min: &[f32], max: &[f32]));
     dispatched!(relu_backward, relu_backward_body, (d: &mut [f32], h: &[f32]));
     dispatched!(swish, swish_body, (h: &mut [f32], sig: &mut [f32]));
     dispatched!(swish_backward, swish_backward_body, (d: &mut [f32], h: &[f32], sig: &[f32]));
@@ -303,6 +358,17 @@ pub(crate) mod elementwise {
             }
             assert!(worst < 5e-7, "worst relative error {worst:e}");
             assert_eq!(super::exp(-200.0), super::exp(-87.0), "clamped below");
+        }
+
+        #[test]
+        fn ln_is_within_a_few_ulp_of_std_over_many_octaves() {
+            let mut worst = 0.0f64;
+            for i in 0..=200_000 {
+                let x = (1e-30f64 * 1e60f64.powf(f64::from(i) / 200_000.0)) as f32;
+                let (ours, std) = (f64::from(super::ln(x)), f64::from(x.ln()));
+                worst = worst.max((ours - std).abs() / std.abs().max(1.0));
+            }
+            assert!(worst < 5e-7, "worst error {worst:e}");
         }
     }
 }

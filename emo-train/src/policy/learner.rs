@@ -20,6 +20,7 @@ use crate::config::{PolicyConfig, SacConfig};
 use crate::curve::EvalPoint;
 use crate::dataset::Dataset;
 use crate::model::train::Observer;
+use crate::sac::fused::Policy;
 use crate::sac::online::{evaluate_sac, OnlineError};
 use crate::sac::replay::Rows;
 use crate::sac::{ReplayBuffer, Sac, UpdateMetrics};
@@ -155,13 +156,15 @@ impl Learner {
             states.extend_from_slice(self.real.row(i).0);
         }
         let mut stats = RoundStats::default();
+        // The actor's values, copied once for the round's forward passes (the fused path).
+        let policy = Policy::of(&self.sac.actor, None)?;
         let (mut u_sum, mut pr_sum, mut r_sum) = (0.0f64, 0.0f64, 0.0f64);
         for _ in 0..self.cfg.horizon {
             let n = states.len() / d;
             if n == 0 {
                 break;
             }
-            let actions = self.sac.actor.act(&states, n, true, rng)?;
+            let actions = policy.act(&states, n, true, rng);
             let t = mdp.step(&states, &actions, rng)?;
             let mut alive = Vec::with_capacity(states.len());
             for i in 0..n {

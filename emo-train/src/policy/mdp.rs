@@ -8,17 +8,15 @@
 //! Two models: [`EmoMdp`], the paper's single Gaussian network, and [`EnsembleMdp`], the MOPO
 //! baseline (a random elite's mean as the next state, `u = max_k u_k` over the elites).
 
-use candle_core::{Device, Tensor};
+use candle_core::Device;
 use emo_core::format::Rules;
 use emo_core::pessimistic_mdp::{penalised_reward, reward, terminated, uncertainty, Step};
 use emo_core::rng::{standard_normal, Rng};
 use emo_core::SplitMix64;
 
 use super::PolicyError;
+use crate::model::fused::Predictor;
 use crate::model::network::GaussianNet;
-
-/// Rows per forward pass: bounds the activations' memory (about 200 floats a row per layer).
-const CHUNK: usize = 10_000;
 
 /// One batch of steps.
 #[derive(Debug, Default, Clone, PartialEq)]
@@ -68,29 +66,24 @@ pub trait LearnedMdp {
     fn rules(&self) -> &Rules;
 }
 
-/// Mean and log-variance rows of `net` for `[s, a]`, in chunks.
+/// Mean and log-variance rows of `net` (its current values) for `[s, a]`, by the fused
+/// forward pass ([`Predictor`]).
 fn gaussian_rows(
     net: &GaussianNet,
     obs: &[f32],
     act: &[f32],
     d: usize,
     a: usize,
-    dev: &Device,
 ) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
     let n = obs.len() / d;
+    let mut x = Vec::with_capacity(n * (d + a));
+    for (s, act) in obs.chunks_exact(d).zip(act.chunks_exact(a)) {
+        x.extend_from_slice(s);
+        x.extend_from_slice(act);
+    }
     let (mut means, mut log_vars) =
         (Vec::with_capacity(n * (d + 1)), Vec::with_capacity(n * (d + 1)));
-    for start in (0..n).step_by(CHUNK) {
-        let end = (start + CHUNK).min(n);
-        let mut x = Vec::with_capacity((end - start) * (d + a));
-        for i in start..end {
-            x.extend_from_slice(&obs[i * d..(i + 1) * d]);
-            x.extend_from_slice(&act[i * a..(i + 1) * a]);
-        }
-        let (mean, lv) = net.forward(&Tensor::from_vec(x, (end - start, d + a), dev)?)?;
-        means.extend(mean.flatten_all()?.to_vec1::<f32>()?);
-        log_vars.extend(lv.flatten_all()?.to_vec1::<f32>()?);
-    }
+    Predictor::of(net)?.predict(&x, &mut means, &mut log_vars);
     Ok((means, log_vars))
 }
 
@@ -173,8 +166,7 @@ impl LearnedMdp for EmoMdp {
         rng: &mut SplitMix64,
     ) -> candle_core::Result<Transitions> {
         let (d, a) = (self.obs_dim, self.act_dim);
-        let (mut means, log_vars) =
-            gaussian_rows(&self.net, obs, act, d, a, self.net.input_mean.device())?;
+        let (mut means, log_vars) = gaussian_rows(&self.net, obs, act, d, a)?;
         let mut out = Transitions::default();
         let mut next = vec![0.0f32; d];
         for i in 0..obs.len() / d {
@@ -263,7 +255,7 @@ impl LearnedMdp for EnsembleMdp {
         let (d, a) = (self.obs_dim, self.act_dim);
         let rows = |nets: &[GaussianNet]| {
             nets.iter()
-                .map(|m| gaussian_rows(m, obs, act, d, a, m.input_mean.device()))
+                .map(|m| gaussian_rows(m, obs, act, d, a))
                 .collect::<candle_core::Result<Vec<_>>>()
         };
         let outputs = rows(&self.members)?;

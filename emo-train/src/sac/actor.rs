@@ -72,6 +72,11 @@ impl Actor {
         })
     }
 
+    /// The clamp of `log sigma(s)`: `(min, max)`.
+    pub fn log_std_bounds(&self) -> (f64, f64) {
+        (self.log_std_min, self.log_std_max)
+    }
+
     /// Action dimension.
     pub fn act_dim(&self) -> usize {
         self.low.len()

@@ -21,11 +21,13 @@
 use emo_core::rng::standard_normal;
 use emo_core::SplitMix64;
 
+use super::actor::Actor;
 use super::agent::{Sac, UpdateMetrics};
 use crate::config::SacConfig;
 use crate::kernels::{
-    adam_step, affine, column_sums, elementwise, input_grad, values, weight_grad, Layer, Param,
+    adam_step, affine, column_sums, elementwise, input_grad, weight_grad, Layer, Param,
 };
+use crate::model::adam::Adam;
 
 /// `ln(2 pi) / 2`.
 const HALF_LN_2PI: f32 = 0.918_938_5;
@@ -167,164 +169,66 @@ struct Sample {
     log_prob: Vec<f32>,
 }
 
-/// SAC's variables and optimiser state as flat buffers, with the buffers of one update.
+/// The actor as flat buffers: what sampling needs (the update's actor, and the rollouts').
 #[derive(Debug, Clone)]
-pub struct FusedSac {
-    actor: Vec<Param>,
-    actor_trunk: Net,
+pub struct Policy {
+    params: Vec<Param>,
+    trunk: Net,
     mean_head: Layer,
     log_std_head: Layer,
-    /// Both critics' params, critic 0's first (the order of their one optimiser).
-    critics: Vec<Param>,
-    critic_nets: [Net; 2],
-    /// The targets' values (same layout as `critics`; no moments).
-    targets: Vec<Param>,
-    log_alpha: Param,
-    /// Adam's step counts: actor, critics, alpha.
-    steps: [usize; 3],
     mid: Vec<f32>,
     half: Vec<f32>,
     log_half_sum: f32,
     log_std_bounds: (f32, f32),
-    obs_dim: usize,
     act_dim: usize,
-    target_entropy: f32,
-    cfg: SacConfig,
-    // Buffers of an update.
-    sample: Sample,
-    x: Vec<f32>,
-    passes: [Pass; 2],
-    d: Vec<f32>,
-    scratch: Vec<f32>,
-    d_input: Vec<f32>,
-    d_action: Vec<f32>,
-    d_heads: [Vec<f32>; 2],
 }
 
-fn layer_dims(layers: &[&crate::nn::Dense]) -> Vec<(usize, usize)> {
-    layers.iter().map(|l| l.dims()).collect()
-}
-
-impl FusedSac {
-    /// The state of `sac`: its variables and its optimisers' moments and step counts.
-    pub fn load(sac: &Sac) -> candle_core::Result<FusedSac> {
-        let actor = &sac.actor;
-        let actor_params = Param::all(&actor.vars(), &sac.optimisers.actor)?;
+impl Policy {
+    /// `actor`'s current values, with the moments of `adam` when given (for the update) or
+    /// none (for acting only).
+    pub fn of(actor: &Actor, adam: Option<&Adam>) -> candle_core::Result<Policy> {
+        let vars = actor.vars();
+        let params = match adam {
+            Some(adam) => Param::all(&vars, adam)?,
+            None => vars
+                .iter()
+                .map(|v| Param::value_only(v.as_tensor()))
+                .collect::<candle_core::Result<_>>()?,
+        };
         let trunk: Vec<&crate::nn::Dense> = actor.trunk.layers.iter().collect();
         let n = trunk.len();
-        let actor_trunk = Net::of(&layer_dims(&trunk), 0, true);
         let head = |i: usize, l: &crate::nn::Dense| {
             let (fan_in, fan_out) = l.dims();
             Layer { w: 2 * i, b: 2 * i + 1, fan_in, fan_out }
         };
-        let (mean_head, log_std_head) =
-            (head(n, &actor.mean_head), head(n + 1, &actor.log_std_head));
-        let critic_vars: Vec<_> = sac.critics.iter().flat_map(|c| c.vars()).collect();
-        let critics = Param::all(&critic_vars, &sac.optimisers.critics)?;
-        let dims = |c: &super::critic::Critic| {
-            let mut l: Vec<&crate::nn::Dense> = c.trunk.layers.iter().collect();
-            l.push(&c.head);
-            layer_dims(&l)
-        };
-        let per_critic = 2 * (sac.critics[0].trunk.layers.len() + 1);
-        let critic_nets = [
-            Net::of(&dims(&sac.critics[0]), 0, false),
-            Net::of(&dims(&sac.critics[1]), per_critic, false),
-        ];
-        let targets = sac
-            .targets
-            .iter()
-            .flat_map(|c| c.vars())
-            .map(|v| {
-                Ok(Param {
-                    value: values(v.as_tensor())?,
-                    grad: vec![],
-                    m: vec![],
-                    v: vec![],
-                    decay: 0.0,
-                })
-            })
-            .collect::<candle_core::Result<Vec<_>>>()?;
-        // One variable in, one param out (`Param::all` refuses a length mismatch): `remove(0)`
-        // cannot panic.
-        let log_alpha =
-            Param::all(std::slice::from_ref(&sac.log_alpha), &sac.optimisers.alpha)?.remove(0);
         let mid: Vec<f32> = actor.low.iter().zip(&actor.high).map(|(l, h)| 0.5 * (l + h)).collect();
         let half: Vec<f32> =
             actor.low.iter().zip(&actor.high).map(|(l, h)| 0.5 * (h - l)).collect();
-        let cfg = sac.config().clone();
-        let act_dim = actor.act_dim();
-        Ok(FusedSac {
-            actor: actor_params,
-            actor_trunk,
-            mean_head,
-            log_std_head,
-            critics,
-            critic_nets,
-            targets,
-            log_alpha,
-            steps: sac.optimiser_steps(),
+        let (lo, hi) = actor.log_std_bounds();
+        Ok(Policy {
+            params,
+            trunk: Net::of(&layer_dims(&trunk), 0, true),
+            mean_head: head(n, &actor.mean_head),
+            log_std_head: head(n + 1, &actor.log_std_head),
             log_half_sum: half.iter().map(|h| h.ln()).sum(),
             mid,
             half,
-            log_std_bounds: (cfg.log_std_min, cfg.log_std_max),
-            obs_dim: sac.critics[0].trunk.layers.first().map_or(0, |l| l.dims().0) - act_dim,
-            act_dim,
-            target_entropy: sac.target_entropy() as f32,
-            cfg,
-            sample: Sample::default(),
-            x: Vec::new(),
-            passes: [Pass::default(), Pass::default()],
-            d: Vec::new(),
-            scratch: Vec::new(),
-            d_input: Vec::new(),
-            d_action: Vec::new(),
-            d_heads: [Vec::new(), Vec::new()],
+            log_std_bounds: (lo as f32, hi as f32),
+            act_dim: actor.act_dim(),
         })
     }
 
-    /// Writes every value, moment and step count back into `sac`.
-    pub fn store(&self, sac: &mut Sac) -> candle_core::Result<()> {
-        let critic_vars: Vec<_> = sac.critics.iter().flat_map(|c| c.vars()).collect();
-        let actor_vars = sac.actor.vars();
-        let o = &mut sac.optimisers;
-        Param::store_all(&self.actor, &actor_vars, &mut o.actor, self.steps[0])?;
-        Param::store_all(&self.critics, &critic_vars, &mut o.critics, self.steps[1])?;
-        let alpha_var = [sac.log_alpha.clone()];
-        Param::store_all(
-            std::slice::from_ref(&self.log_alpha),
-            &alpha_var,
-            &mut o.alpha,
-            self.steps[2],
-        )?;
-        for (var, p) in sac.targets.iter().flat_map(|c| c.vars()).zip(&self.targets) {
-            let t = var.as_tensor();
-            var.set(&candle_core::Tensor::from_slice(&p.value, t.shape().clone(), t.device())?)?;
-        }
-        Ok(())
-    }
-
-    /// `e^log_alpha`, clamped to `max_alpha` where the config sets one.
-    fn used_alpha(&self) -> f32 {
-        let alpha = self.log_alpha.value[0].exp();
-        match self.cfg.max_alpha {
-            Some(max) => alpha.clamp(0.0, max as f32),
-            None => alpha,
-        }
-    }
-
-    /// The actor's reparameterised samples for `obs` with noise drawn from `rng` (as
-    /// [`super::actor::noise`] draws it), into `self.sample`.
-    fn sample(&mut self, obs: &[f32], rows: usize, rng: &mut SplitMix64) {
+    /// Reparameterised samples for `obs` (`rows` rows) with noise drawn from `rng` as
+    /// [`super::actor::noise`] draws it, into `s`.
+    fn sample(&self, obs: &[f32], rows: usize, rng: &mut SplitMix64, s: &mut Sample) {
         let a = self.act_dim;
-        let s = &mut self.sample;
         s.eps.clear();
         s.eps.extend((0..rows * a).map(|_| standard_normal(rng)));
-        forward(&self.actor, &self.actor_trunk, obs, rows, &mut s.trunk);
+        forward(&self.params, &self.trunk, obs, rows, &mut s.trunk);
         let h = s.trunk.out();
         for (buf, head) in [(&mut s.mean, self.mean_head), (&mut s.log_std, self.log_std_head)] {
             buf.resize(rows * a, 0.0);
-            affine(buf, h, &self.actor[head.w].value, &self.actor[head.b].value, head);
+            affine(buf, h, &self.params[head.w].value, &self.params[head.b].value, head);
         }
         let (lo, hi) = self.log_std_bounds;
         let n = rows * a;
@@ -350,6 +254,144 @@ impl FusedSac {
         }
     }
 
+    /// Actions for `n` states (`obs` row-major), as [`Actor::act`] gives them: stochastic
+    /// draws from `rng` (the same draws: row-major, chunk after chunk), or
+    /// `mid + half tanh(mu(s))`. In chunks of rows whose activations stay in cache.
+    pub fn act(&self, obs: &[f32], n: usize, stochastic: bool, rng: &mut SplitMix64) -> Vec<f32> {
+        const ROWS: usize = 1024;
+        let d = obs.len() / n.max(1);
+        let mut out = Vec::with_capacity(n * self.act_dim);
+        let mut s = Sample::default();
+        for chunk in obs.chunks(ROWS * d.max(1)) {
+            let rows = chunk.len() / d.max(1);
+            if stochastic {
+                self.sample(chunk, rows, rng, &mut s);
+                out.extend_from_slice(&s.action);
+                continue;
+            }
+            forward(&self.params, &self.trunk, chunk, rows, &mut s.trunk);
+            let head = self.mean_head;
+            s.mean.resize(rows * self.act_dim, 0.0);
+            let (w, b) = (&self.params[head.w].value, &self.params[head.b].value);
+            affine(&mut s.mean, s.trunk.out(), w, b, head);
+            out.extend(s.mean.iter().enumerate().map(|(i, m)| {
+                let j = i % self.act_dim;
+                self.mid[j] + m.tanh() * self.half[j]
+            }));
+        }
+        out
+    }
+}
+
+/// SAC's variables and optimiser state as flat buffers, with the buffers of one update.
+#[derive(Debug, Clone)]
+pub struct FusedSac {
+    policy: Policy,
+    /// Both critics' params, critic 0's first (the order of their one optimiser).
+    critics: Vec<Param>,
+    critic_nets: [Net; 2],
+    /// The targets' values (same layout as `critics`; no moments).
+    targets: Vec<Param>,
+    log_alpha: Param,
+    /// Adam's step counts: actor, critics, alpha.
+    steps: [usize; 3],
+    obs_dim: usize,
+    target_entropy: f32,
+    cfg: SacConfig,
+    // Buffers of an update.
+    sample: Sample,
+    x: Vec<f32>,
+    passes: [Pass; 2],
+    d: Vec<f32>,
+    scratch: Vec<f32>,
+    d_input: Vec<f32>,
+    d_action: Vec<f32>,
+    d_heads: [Vec<f32>; 2],
+}
+
+fn layer_dims(layers: &[&crate::nn::Dense]) -> Vec<(usize, usize)> {
+    layers.iter().map(|l| l.dims()).collect()
+}
+
+impl FusedSac {
+    /// The state of `sac`: its variables and its optimisers' moments and step counts.
+    pub fn load(sac: &Sac) -> candle_core::Result<FusedSac> {
+        let policy = Policy::of(&sac.actor, Some(&sac.optimisers.actor))?;
+        let critic_vars: Vec<_> = sac.critics.iter().flat_map(|c| c.vars()).collect();
+        let critics = Param::all(&critic_vars, &sac.optimisers.critics)?;
+        let dims = |c: &super::critic::Critic| {
+            let mut l: Vec<&crate::nn::Dense> = c.trunk.layers.iter().collect();
+            l.push(&c.head);
+            layer_dims(&l)
+        };
+        let per_critic = 2 * (sac.critics[0].trunk.layers.len() + 1);
+        let critic_nets = [
+            Net::of(&dims(&sac.critics[0]), 0, false),
+            Net::of(&dims(&sac.critics[1]), per_critic, false),
+        ];
+        let targets = sac
+            .targets
+            .iter()
+            .flat_map(|c| c.vars())
+            .map(|v| Param::value_only(v.as_tensor()))
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        // One variable in, one param out (`Param::all` refuses a length mismatch): `remove(0)`
+        // cannot panic.
+        let log_alpha =
+            Param::all(std::slice::from_ref(&sac.log_alpha), &sac.optimisers.alpha)?.remove(0);
+        let cfg = sac.config().clone();
+        let act_dim = sac.actor.act_dim();
+        Ok(FusedSac {
+            policy,
+            critics,
+            critic_nets,
+            targets,
+            log_alpha,
+            steps: sac.optimiser_steps(),
+            obs_dim: sac.critics[0].trunk.layers.first().map_or(0, |l| l.dims().0) - act_dim,
+            target_entropy: sac.target_entropy() as f32,
+            cfg,
+            sample: Sample::default(),
+            x: Vec::new(),
+            passes: [Pass::default(), Pass::default()],
+            d: Vec::new(),
+            scratch: Vec::new(),
+            d_input: Vec::new(),
+            d_action: Vec::new(),
+            d_heads: [Vec::new(), Vec::new()],
+        })
+    }
+
+    /// Writes every value, moment and step count back into `sac`.
+    pub fn store(&self, sac: &mut Sac) -> candle_core::Result<()> {
+        let critic_vars: Vec<_> = sac.critics.iter().flat_map(|c| c.vars()).collect();
+        let actor_vars = sac.actor.vars();
+        let o = &mut sac.optimisers;
+        Param::store_all(&self.policy.params, &actor_vars, &mut o.actor, self.steps[0])?;
+        Param::store_all(&self.critics, &critic_vars, &mut o.critics, self.steps[1])?;
+        let alpha_var = [sac.log_alpha.clone()];
+        Param::store_all(
+            std::slice::from_ref(&self.log_alpha),
+            &alpha_var,
+            &mut o.alpha,
+            self.steps[2],
+        )?;
+        for (var, p) in sac.targets.iter().flat_map(|c| c.vars()).zip(&self.targets) {
+            let t = var.as_tensor();
+            var.set(&candle_core::Tensor::from_slice(&p.value, t.shape().clone(), t.device())?)?;
+        }
+        Ok(())
+    }
+
+    /// `e^log_alpha`, clamped to `max_alpha` where the config sets one.
+    fn used_alpha(&self) -> f32 {
+        let alpha = self.log_alpha.value[0].exp();
+        match self.cfg.max_alpha {
+            Some(max) => alpha.clamp(0.0, max as f32),
+            None => alpha,
+        }
+    }
+
     /// One update on `batch` at the optimisers' learning rates `[actor, critics, alpha]` (the
     /// actor's is the schedule's rate of this epoch); noise from `rng`.
     pub fn update(
@@ -358,13 +400,13 @@ impl FusedSac {
         [actor_lr, critic_lr, alpha_lr]: [f64; 3],
         rng: &mut SplitMix64,
     ) -> UpdateMetrics {
-        let (d, a) = (self.obs_dim, self.act_dim);
+        let (d, a) = (self.obs_dim, self.policy.act_dim);
         let n = batch.reward.len();
         let alpha = self.used_alpha();
         let inv_n = 1.0 / n as f32;
 
         // Critics: y = r + gamma (1 - done) (min_k Q'_k(s', a') - alpha log pi(a' | s')).
-        self.sample(batch.next_obs, n, rng);
+        self.policy.sample(batch.next_obs, n, rng, &mut self.sample);
         concat(&mut self.x, batch.next_obs, &self.sample.action, d, a);
         for k in 0..2 {
             forward(&self.targets, &self.critic_nets[k], &self.x, n, &mut self.passes[k]);
@@ -409,7 +451,7 @@ impl FusedSac {
         adam_step(&mut self.critics, self.steps[1], critic_lr);
 
         // Actor: mean(alpha log pi(a~ | s) - min_k Q_k(s, a~)) with the updated critics.
-        self.sample(batch.obs, n, rng);
+        self.policy.sample(batch.obs, n, rng, &mut self.sample);
         concat(&mut self.x, batch.obs, &self.sample.action, d, a);
         for k in 0..2 {
             forward(&self.critics, &self.critic_nets[k], &self.x, n, &mut self.passes[k]);
@@ -452,25 +494,28 @@ impl FusedSac {
         let g_log_prob = alpha * inv_n;
         for i in 0..n * a {
             let (th, j) = (s.tanh_u[i], i % a);
-            let g_u = self.d_action[i] * self.half[j] * (1.0 - th * th) + g_log_prob * 2.0 * th;
+            let g_u =
+                self.d_action[i] * self.policy.half[j] * (1.0 - th * th) + g_log_prob * 2.0 * th;
             d_mean[i] = g_u;
             d_log_std[i] = (g_u * s.log_std[i].exp() * s.eps[i] - g_log_prob) * s.inside[i];
         }
-        self.actor.iter_mut().for_each(|p| p.grad.fill(0.0));
+        self.policy.params.iter_mut().for_each(|p| p.grad.fill(0.0));
         let h = s.trunk.out();
-        let width = self.mean_head.fan_in;
+        let width = self.policy.mean_head.fan_in;
         self.d.clear();
         self.d.resize(n * width, 0.0);
         for (k, (head, g)) in
-            [(self.mean_head, &*d_mean), (self.log_std_head, &*d_log_std)].into_iter().enumerate()
+            [(self.policy.mean_head, &*d_mean), (self.policy.log_std_head, &*d_log_std)]
+                .into_iter()
+                .enumerate()
         {
-            weight_grad(&mut self.actor[head.w].grad, h, g, n, head);
-            column_sums(&mut self.actor[head.b].grad, g);
-            input_grad(&mut self.d, g, &self.actor[head.w].value, n, head, k > 0);
+            weight_grad(&mut self.policy.params[head.w].grad, h, g, n, head);
+            column_sums(&mut self.policy.params[head.b].grad, g);
+            input_grad(&mut self.d, g, &self.policy.params[head.w].value, n, head, k > 0);
         }
         backward(
-            &mut self.actor,
-            &self.actor_trunk,
+            &mut self.policy.params,
+            &self.policy.trunk,
             &s.trunk,
             &mut self.d,
             &mut self.scratch,
@@ -478,7 +523,7 @@ impl FusedSac {
             None,
         );
         self.steps[0] += 1;
-        adam_step(&mut self.actor, self.steps[0], actor_lr);
+        adam_step(&mut self.policy.params, self.steps[0], actor_lr);
 
         // Alpha: minimise -log alpha (log pi + target entropy).
         let mean_log_prob = s.log_prob.iter().map(|&l| f64::from(l)).sum::<f64>() / n as f64;
@@ -507,6 +552,7 @@ impl FusedSac {
 mod tests {
     use super::*;
     use crate::config::ModelConfig;
+    use crate::kernels::values;
     use crate::sac::replay::Batch;
     use candle_core::{Device, Tensor};
 
@@ -577,6 +623,28 @@ mod tests {
             let scale = x.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-3);
             for (i, (p, q)) in x.iter().zip(&y).enumerate() {
                 assert!((p - q).abs() <= 1e-4 * scale, "{name}[{i}]: candle {p}, fused {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_policy_acts_as_the_actor_with_the_same_draws() {
+        let cfg = ModelConfig::default_preset().sac;
+        let (low, high) = ([-1.0f32, -2.0, 0.0], [1.0f32, 2.0, 0.5]);
+        let sac = Sac::new(5, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap();
+        let policy = Policy::of(&sac.actor, None).unwrap();
+        let obs: Vec<f32> = {
+            let mut rng = SplitMix64::new(3);
+            (0..2100 * 5).map(|_| 3.0 * standard_normal(&mut rng)).collect()
+        };
+        // 2,100 rows: three chunks of `act`, whose draws must follow one another as candle's.
+        for stochastic in [false, true] {
+            let (mut r1, mut r2) = (SplitMix64::new(7), SplitMix64::new(7));
+            let theirs = sac.actor.act(&obs, 2100, stochastic, &mut r1).unwrap();
+            let ours = policy.act(&obs, 2100, stochastic, &mut r2);
+            assert_eq!(r1.state(), r2.state(), "the same draws");
+            for (i, (x, y)) in ours.iter().zip(&theirs).enumerate() {
+                close(&format!("stochastic {stochastic} action {i}"), *x, *y, 1e-5);
             }
         }
     }

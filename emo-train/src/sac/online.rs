@@ -13,6 +13,7 @@ use emo_env::Env;
 use serde::{Deserialize, Serialize};
 
 use super::agent::Sac;
+use super::fused::Policy;
 use super::replay::ReplayBuffer;
 use crate::collect::writer::{D4rlRows, Row};
 use crate::config::OnlineConfig;
@@ -92,8 +93,9 @@ pub fn evaluate_sac(
     step: usize,
 ) -> Result<EvalPoint, OnlineError> {
     let mut rng = SplitMix64::new(0);
+    let policy = Policy::of(&sac.actor, None)?;
     let report = run_episodes(env, episodes, EVAL_SEED, &mut |s, a| {
-        a.copy_from_slice(&sac.actor.act(s, 1, false, &mut rng)?);
+        a.copy_from_slice(&policy.act(s, 1, false, &mut rng));
         Ok(())
     })?;
     let score = task_of(env.name(), env.obs_dim(), env.act_dim())
