@@ -42,6 +42,16 @@ fn policy(c: &mut Criterion) {
             sac.update_rows(rows.view(), &mut rng).expect("update")
         })
     });
+    // `threads = 2`: the twin critics' passes on two threads (the same agent).
+    sac.parallel_critics = true;
+    g.bench_function("update (batch 256, 256-256), critics on 2 threads", |b| {
+        b.iter(|| {
+            let mut rows = Rows::default();
+            buffer.sample_into(256, &mut rng, &mut rows);
+            sac.update_rows(rows.view(), &mut rng).expect("update")
+        })
+    });
+    sac.parallel_critics = false;
     sac.settle().expect("settle");
     // The candle path (a chain of ops with autograd), and with `threads = 2` its twin critics
     // on two threads.

@@ -277,10 +277,9 @@ pub(crate) mod elementwise {
     #[inline(always)]
     fn swish_body(h: &mut [f32], sig: &mut [f32]) {
         for (z, s) in h.iter_mut().zip(sig.iter_mut()) {
-            // Below -80, sigma is under 2e-35: taken as 0 (as candle's `1 / (1 + inf)` is below
-            // -88.7), because the subnormals it would otherwise produce in this layer's
-            // activations and the backward pass's products slow every FP operation on them
-            // by ~100x (a rollout batch far from the data took 1.7x as long as a data batch).
+            // Below -80, sigma is under 2e-35 and is taken as 0 (candle's `1 / (1 + inf)` is 0
+            // below -88.7): the subnormals it would otherwise leave in the activations and in
+            // the backward pass's products are slow on every FP operation that touches them.
             let sg = if *z < -80.0 { 0.0 } else { 1.0 / (1.0 + exp(-*z)) };
             *s = sg;
             *z *= sg;

@@ -251,7 +251,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("tune", 6 * 3),
         ("report", 6 * 2 * 3),
         ("tune-hc-medium-ratio", 2),
-        ("tune-hc-medium-model-seeds", 2),
+        ("tune-hc-medium-model-seeds", 3),
     ] {
         let target = out.join(grid);
         let text = run(emo_train(&root)

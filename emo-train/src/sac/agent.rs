@@ -176,6 +176,7 @@ impl Sac {
         let Some(fused) = self.fused.as_mut() else {
             return Err(candle_core::Error::Msg("the fused state was not loaded".into()));
         };
+        fused.parallel = self.parallel_critics;
         let metrics = fused.update(rows, lrs, rng);
         self.updates += 1;
         Ok(metrics)

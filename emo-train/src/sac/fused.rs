@@ -169,6 +169,39 @@ struct Sample {
     log_prob: Vec<f32>,
 }
 
+/// One critic's buffers in an update: its pass, the gradient flowing back, scratch, and the
+/// gradient at its input.
+#[derive(Debug, Default, Clone)]
+struct Lane {
+    pass: Pass,
+    d: Vec<f32>,
+    scratch: Vec<f32>,
+    d_input: Vec<f32>,
+}
+
+/// `work(k, critic k's params, critic k's lane)` for both critics (`params` holds critic 0's
+/// `per` params, then critic 1's), on two threads when `parallel`. The critics share nothing, so
+/// the results are the same either way.
+fn per_critic<R: Send>(
+    parallel: bool,
+    params: &mut [Param],
+    per: usize,
+    lanes: &mut [Lane; 2],
+    work: impl Fn(usize, &mut [Param], &mut Lane) -> R + Sync,
+) -> [R; 2] {
+    let (p0, p1) = params.split_at_mut(per);
+    let [l0, l1] = lanes;
+    if !parallel {
+        return [work(0, p0, l0), work(1, p1, l1)];
+    }
+    std::thread::scope(|scope| {
+        let other = scope.spawn(|| work(1, p1, l1));
+        let first = work(0, p0, l0);
+        // A panic on the other thread is a bug here, not an input: pass it on as one.
+        [first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e))]
+    })
+}
+
 /// The actor as flat buffers: what sampling needs (the update's actor, and the rollouts').
 #[derive(Debug, Clone)]
 pub struct Policy {
@@ -289,7 +322,12 @@ pub struct FusedSac {
     policy: Policy,
     /// Both critics' params, critic 0's first (the order of their one optimiser).
     critics: Vec<Param>,
-    critic_nets: [Net; 2],
+    /// One critic's layers (both have the same), as indices into its half of `critics`.
+    critic_net: Net,
+    /// Params per critic: critic 1's start here in `critics` and `targets`.
+    per_critic: usize,
+    /// Whether the two critics' passes run on two threads (the agent's `parallel_critics`).
+    pub parallel: bool,
     /// The targets' values (same layout as `critics`; no moments).
     targets: Vec<Param>,
     log_alpha: Param,
@@ -301,10 +339,9 @@ pub struct FusedSac {
     // Buffers of an update.
     sample: Sample,
     x: Vec<f32>,
-    passes: [Pass; 2],
+    lanes: [Lane; 2],
     d: Vec<f32>,
     scratch: Vec<f32>,
-    d_input: Vec<f32>,
     d_action: Vec<f32>,
     d_heads: [Vec<f32>; 2],
 }
@@ -325,10 +362,11 @@ impl FusedSac {
             layer_dims(&l)
         };
         let per_critic = 2 * (sac.critics[0].trunk.layers.len() + 1);
-        let critic_nets = [
-            Net::of(&dims(&sac.critics[0]), 0, false),
-            Net::of(&dims(&sac.critics[1]), per_critic, false),
-        ];
+        let layers = dims(&sac.critics[0]);
+        if dims(&sac.critics[1]) != layers {
+            return Err(candle_core::Error::Msg("twin critics of different shapes".into()));
+        }
+        let critic_net = Net::of(&layers, 0, false);
         let targets = sac
             .targets
             .iter()
@@ -344,7 +382,9 @@ impl FusedSac {
         Ok(FusedSac {
             policy,
             critics,
-            critic_nets,
+            critic_net,
+            per_critic,
+            parallel: sac.parallel_critics,
             targets,
             log_alpha,
             steps: sac.optimiser_steps(),
@@ -353,10 +393,9 @@ impl FusedSac {
             cfg,
             sample: Sample::default(),
             x: Vec::new(),
-            passes: [Pass::default(), Pass::default()],
+            lanes: [Lane::default(), Lane::default()],
             d: Vec::new(),
             scratch: Vec::new(),
-            d_input: Vec::new(),
             d_action: Vec::new(),
             d_heads: [Vec::new(), Vec::new()],
         })
@@ -408,81 +447,71 @@ impl FusedSac {
         // Critics: y = r + gamma (1 - done) (min_k Q'_k(s', a') - alpha log pi(a' | s')).
         self.policy.sample(batch.next_obs, n, rng, &mut self.sample);
         concat(&mut self.x, batch.next_obs, &self.sample.action, d, a);
-        for k in 0..2 {
-            forward(&self.targets, &self.critic_nets[k], &self.x, n, &mut self.passes[k]);
-        }
+        let (net, x, par, per) = (&self.critic_net, &self.x, self.parallel, self.per_critic);
+        per_critic(par, &mut self.targets, per, &mut self.lanes, |_, p, lane| {
+            forward(p, net, x, n, &mut lane.pass);
+        });
         let gamma = self.cfg.gamma as f32;
+        let [t0, t1] = &self.lanes;
         let y: Vec<f32> = (0..n)
             .map(|i| {
-                let q = self.passes[0].out()[i].min(self.passes[1].out()[i]);
+                let q = t0.pass.out()[i].min(t1.pass.out()[i]);
                 let soft = q - alpha * self.sample.log_prob[i];
                 batch.reward[i] + gamma * (1.0 - batch.done[i]) * soft
             })
             .collect();
         concat(&mut self.x, batch.obs, batch.act, d, a);
         self.critics.iter_mut().for_each(|p| p.grad.fill(0.0));
-        let mut critic_loss = 0.0f64;
-        let mut q_mean = 0.0f64;
-        for k in 0..2 {
-            forward(&self.critics, &self.critic_nets[k], &self.x, n, &mut self.passes[k]);
-            let q = self.passes[k].out();
-            self.d.clear();
-            let mut sq = 0.0f64;
-            for (q, y) in q.iter().zip(&y) {
+        let (net, x, y) = (&self.critic_net, &self.x, &y);
+        // Each critic: sum (Q - y)^2 and sum Q, and its gradient of mean (Q - y)^2.
+        let fits = per_critic(par, &mut self.critics, per, &mut self.lanes, |_, p, lane| {
+            forward(p, net, x, n, &mut lane.pass);
+            let Lane { pass, d, scratch, .. } = lane;
+            d.clear();
+            let (mut sq, mut sum) = (0.0f64, 0.0f64);
+            for (q, y) in pass.out().iter().zip(y) {
                 sq += f64::from((q - y) * (q - y));
-                self.d.push(2.0 * (q - y) * inv_n);
+                sum += f64::from(*q);
+                d.push(2.0 * (q - y) * inv_n);
             }
-            critic_loss += sq / n as f64;
-            if k == 0 {
-                q_mean = q.iter().map(|&q| f64::from(q)).sum::<f64>() / n as f64;
-            }
-            let pass = &self.passes[k];
-            backward(
-                &mut self.critics,
-                &self.critic_nets[k],
-                pass,
-                &mut self.d,
-                &mut self.scratch,
-                true,
-                None,
-            );
-        }
+            backward(p, net, pass, d, scratch, true, None);
+            (sq, sum)
+        });
+        let critic_loss = (fits[0].0 + fits[1].0) / n as f64;
+        let q_mean = fits[0].1 / n as f64;
         self.steps[1] += 1;
         adam_step(&mut self.critics, self.steps[1], critic_lr);
 
         // Actor: mean(alpha log pi(a~ | s) - min_k Q_k(s, a~)) with the updated critics.
         self.policy.sample(batch.obs, n, rng, &mut self.sample);
         concat(&mut self.x, batch.obs, &self.sample.action, d, a);
-        for k in 0..2 {
-            forward(&self.critics, &self.critic_nets[k], &self.x, n, &mut self.passes[k]);
-        }
-        let (q0, q1) = (self.passes[0].out(), self.passes[1].out());
+        let (net, x) = (&self.critic_net, &self.x);
+        per_critic(par, &mut self.critics, per, &mut self.lanes, |_, p, lane| {
+            forward(p, net, x, n, &mut lane.pass);
+        });
+        let (q0, q1) = (self.lanes[0].pass.out(), self.lanes[1].pass.out());
         let mut actor_loss = 0.0f64;
         // The smaller critic takes the gradient (the first on a tie).
         let pick: Vec<usize> = (0..n).map(|i| usize::from(q1[i] < q0[i])).collect();
         for i in 0..n {
             actor_loss += f64::from(alpha * self.sample.log_prob[i] - q0[i].min(q1[i]));
         }
+        let pick = &pick;
+        // Each critic's gradient at its input for the rows it is the smaller on (none: skipped).
+        per_critic(par, &mut self.critics, per, &mut self.lanes, |k, p, lane| {
+            let Lane { pass, d, scratch, d_input } = lane;
+            d_input.clear();
+            if !pick.contains(&k) {
+                return;
+            }
+            d.clear();
+            d.extend(pick.iter().map(|&p| if p == k { -inv_n } else { 0.0 }));
+            backward(p, net, pass, d, scratch, false, Some(d_input));
+        });
         self.d_action.clear();
         self.d_action.resize(n * a, 0.0);
-        for k in 0..2 {
-            if !pick.contains(&k) {
-                continue;
-            }
-            self.d.clear();
-            self.d.extend(pick.iter().map(|&p| if p == k { -inv_n } else { 0.0 }));
-            let pass = &self.passes[k];
-            let net = &self.critic_nets[k];
-            backward(
-                &mut self.critics,
-                net,
-                pass,
-                &mut self.d,
-                &mut self.scratch,
-                false,
-                Some(&mut self.d_input),
-            );
-            for (da, row) in self.d_action.chunks_exact_mut(a).zip(self.d_input.chunks_exact(d + a))
+        for lane in self.lanes.iter().filter(|l| !l.d_input.is_empty()) {
+            for (da, row) in self.d_action.chunks_exact_mut(a).zip(lane.d_input.chunks_exact(d + a))
             {
                 da.iter_mut().zip(&row[d..]).for_each(|(g, x)| *g += x);
             }
@@ -647,5 +676,34 @@ mod tests {
                 close(&format!("stochastic {stochastic} action {i}"), *x, *y, 1e-5);
             }
         }
+    }
+
+    #[test]
+    fn critics_on_two_threads_give_the_same_agent_bit_for_bit() {
+        let (d, a, n) = (5, 3, 64);
+        let mut cfg = ModelConfig::default_preset().sac;
+        cfg.hidden = vec![32, 24];
+        let (low, high) = ([-1.0f32; 3], [1.0f32; 3]);
+        let mut agents = [false, true].map(|parallel| {
+            let mut sac = Sac::new(d, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap();
+            sac.parallel_critics = parallel;
+            sac
+        });
+        let (flat, _) = batch(n, d, a);
+        for agent in &mut agents {
+            let mut rng = SplitMix64::new(4);
+            for _ in 0..3 {
+                agent.update_rows(rows(&flat), &mut rng).unwrap();
+            }
+            agent.settle().unwrap();
+        }
+        let bits = |sac: &Sac| -> Vec<u32> {
+            sac.named_tensors()
+                .iter()
+                .flat_map(|(_, t)| values(t).unwrap())
+                .map(f32::to_bits)
+                .collect()
+        };
+        assert_eq!(bits(&agents[0]), bits(&agents[1]), "weights, targets and Adam moments");
     }
 }
