@@ -252,6 +252,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("report", 6 * 2 * 3),
         ("tune-hc-medium-ratio", 2),
         ("tune-hc-medium-model-seeds", 3),
+        ("tune-emo-kit-stage", 2),
     ] {
         let target = out.join(grid);
         let text = run(emo_train(&root)
