@@ -72,15 +72,17 @@ fn training(c: &mut Criterion) {
             fused.adam_step();
         })
     });
-    c.bench_function("regularise_step/batch256+256", |b| {
-        b.iter(|| {
-            fused.zero_grad();
-            fused.add_nll(&x, &y, 1.0);
-            fused.add_entropy(&xp_rows, 0.1, false);
-            fused.add_penalties(cfg.network.bound_loss_weight);
-            fused.adam_step();
-        })
-    });
+    for (name, parallel) in
+        [("regularise_step/batch256+256", false), ("regularise_step/batch256+256, 2 threads", true)]
+    {
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                fused.set_regularise_gradient((&x, &y, 1.0), (&xp_rows, 0.1, false), parallel);
+                fused.add_penalties(cfg.network.bound_loss_weight);
+                fused.adam_step();
+            })
+        });
+    }
     // The same steps as a chain of candle ops with autograd (the path before the fused one,
     // still the tests' reference), and its parts.
     c.bench_function("candle/warm_up_step/batch256", |b| {

@@ -286,10 +286,17 @@ pub(crate) mod elementwise {
         }
     }
 
+    /// `d *= swish'(z)`, written with what the forward pass kept: `sigma + h (1 - sigma)`.
+    /// A product below the smallest normal float is flushed to 0: gradients that shrink layer
+    /// by layer (a log-variance saturated at its bound passes back ~1e-30) would otherwise go
+    /// subnormal, and every multiply on a subnormal takes a microcode assist (with them the
+    /// regularisation step took 6.6 ms, flushed 4.7 ms; the change to the gradient is below
+    /// 1.2e-38).
     #[inline(always)]
     fn swish_backward_body(d: &mut [f32], h: &[f32], sig: &[f32]) {
         for ((d, h), s) in d.iter_mut().zip(h).zip(sig) {
-            *d *= s + h * (1.0 - s);
+            let v = *d * (s + h * (1.0 - s));
+            *d = if v.abs() < f32::MIN_POSITIVE { 0.0 } else { v };
         }
     }
 

@@ -53,10 +53,10 @@ struct Workspace {
     dh_below: Vec<f32>,
 }
 
-/// The dynamics network's trained variables as flat buffers, with Adam's state.
+/// What does not change within a step: the layers (as indices into the params), where the
+/// bounds live, the input statistics.
 #[derive(Debug, Clone)]
-pub struct FusedNet {
-    params: Vec<Param>,
+struct Layout {
     trunk: Vec<Layer>,
     mean_head: Layer,
     log_var_head: Layer,
@@ -64,10 +64,27 @@ pub struct FusedNet {
     max: Bound,
     input_mean: Vec<f32>,
     input_std: Vec<f32>,
+}
+
+/// One pass's own state: its buffers and the gradient it computes (one vector a param), so two
+/// passes can run at once over the same params and be summed in a fixed order.
+#[derive(Debug, Default, Clone)]
+struct Shard {
+    ws: Workspace,
+    grads: Vec<Vec<f32>>,
+}
+
+/// The dynamics network's trained variables as flat buffers, with Adam's state.
+#[derive(Debug, Clone)]
+pub struct FusedNet {
+    params: Vec<Param>,
+    layout: Layout,
+    /// The regularisation step's two passes (the NLL's on D, the entropy's on rollouts); the
+    /// warm-up uses the first.
+    shards: [Shard; 2],
     /// Adam's step count and learning rate.
     t: usize,
     lr: f64,
-    ws: Workspace,
 }
 
 impl FusedNet {
@@ -97,18 +114,25 @@ impl FusedNet {
         };
         let min = bound(net.learn_log_var_min, &net.log_var_min)?;
         let max = bound(net.learn_log_var_max, &net.log_var_max)?;
+        let shard = || Shard {
+            ws: Workspace::default(),
+            grads: params.iter().map(|p| vec![0.0; p.value.len()]).collect(),
+        };
+        let shards = [shard(), shard()];
         Ok(FusedNet {
+            layout: Layout {
+                trunk,
+                mean_head,
+                log_var_head,
+                min,
+                max,
+                input_mean: values(&net.input_mean)?,
+                input_std: values(&net.input_std)?,
+            },
+            shards,
             params,
-            trunk,
-            mean_head,
-            log_var_head,
-            min,
-            max,
-            input_mean: values(&net.input_mean)?,
-            input_std: values(&net.input_std)?,
             t: adam.t,
             lr: adam.lr,
-            ws: Workspace::default(),
         })
     }
 
@@ -116,46 +140,6 @@ impl FusedNet {
     /// `adam`: after this the candle path sees every step taken here.
     pub fn store(&self, net: &GaussianNet, adam: &mut Adam) -> candle_core::Result<()> {
         Param::store_all(&self.params, &net.vars(), adam, self.t)
-    }
-
-    fn bound<'a>(params: &'a [Param], b: &'a Bound) -> &'a [f32] {
-        match b {
-            Bound::Learned(i) => &params[*i].value,
-            Bound::Fixed(v) => v,
-        }
-    }
-
-    /// The forward pass of raw inputs `x` (`rows` x `in`), keeping what the backward pass needs.
-    fn forward(&mut self, x: &[f32], rows: usize) {
-        let ws = &mut self.ws;
-        let n_in = self.input_mean.len();
-        ws.rows = rows;
-        ws.x.resize(rows * n_in, 0.0);
-        for (dst, src) in ws.x.chunks_exact_mut(n_in).zip(x.chunks_exact(n_in)) {
-            for ((d, s), (mu, sd)) in
-                dst.iter_mut().zip(src).zip(self.input_mean.iter().zip(&self.input_std))
-            {
-                *d = (s - mu) / sd;
-            }
-        }
-        ws.h.resize(self.trunk.len(), Vec::new());
-        ws.sig.resize(self.trunk.len(), Vec::new());
-        for (l, layer) in self.trunk.iter().enumerate() {
-            let (below, here) = ws.h.split_at_mut(l);
-            let input: &[f32] = if l == 0 { &ws.x } else { &below[l - 1] };
-            let h = &mut here[0];
-            h.resize(rows * layer.fan_out, 0.0);
-            affine(h, input, &self.params[layer.w].value, &self.params[layer.b].value, *layer);
-            let sig = &mut ws.sig[l];
-            sig.resize(rows * layer.fan_out, 0.0);
-            elementwise::swish(h, sig);
-        }
-        let last: &[f32] = ws.h.last().map_or(&ws.x, |h| h);
-        let o = self.mean_head.fan_out;
-        for (buf, head) in [(&mut ws.mean, self.mean_head), (&mut ws.raw, self.log_var_head)] {
-            buf.resize(rows * o, 0.0);
-            affine(buf, last, &self.params[head.w].value, &self.params[head.b].value, head);
-        }
     }
 
     /// Sets every gradient to zero (the start of a step).
@@ -168,114 +152,57 @@ impl FusedNet {
     /// Adds the gradient of `factor * L1` (equation 2) on the rows `x`, `y` (raw inputs,
     /// targets `[delta s, y]`) and returns `L1` as written.
     pub fn add_nll(&mut self, x: &[f32], y: &[f32], factor: f32) -> f32 {
-        let rows = y.len() / self.mean_head.fan_out;
-        self.forward(x, rows);
-        let (g_mean, g_lv) = (factor / rows as f32, 0.5 * factor / rows as f32);
-        // Per output: lv + (mu - y)^2 e^-lv, and its derivatives in mu and lv.
-        let sum = self.through_heads(true, true, |i, mean, lv| {
-            let (err, inv_var) = (mean - y[i], (-lv).exp());
-            let sq = err * err * inv_var;
-            (g_mean * err * inv_var, g_lv * (1.0 - sq), f64::from(lv + sq))
-        });
-        (0.5 * sum / rows.max(1) as f64) as f32
+        let shard = &mut self.shards[0];
+        let l1 = nll(&self.layout, &self.params, shard, x, y, factor);
+        add_into(&mut self.params, &[&shard.grads]);
+        l1
     }
 
     /// Adds the gradient of `alpha * L2` (equation 3) on rollout inputs `x` (raw); with
     /// `head_only` the trunk gets none (the hidden activation is held fixed, as
     /// [`crate::config::EntropyGradient::HeadOnly`]). Returns `L2`.
     pub fn add_entropy(&mut self, x: &[f32], alpha: f32, head_only: bool) -> f32 {
-        let rows = x.len() / self.input_mean.len();
-        self.forward(x, rows);
-        let d_lv = -0.5 * alpha / rows as f32;
-        let sum = self.through_heads(false, !head_only, |_, _, lv| (0.0, d_lv, f64::from(lv)));
-        (-0.5 * sum / rows.max(1) as f64) as f32
+        let shard = &mut self.shards[0];
+        let l2 = entropy(&self.layout, &self.params, shard, x, alpha, head_only);
+        add_into(&mut self.params, &[&shard.grads]);
+        l2
     }
 
-    /// The gradient of a loss that sums `per(i, mean_i, lv_i) = (dL/dmean_i, dL/dlv_i, term_i)`
-    /// over the forward pass's outputs, back through the two clamps of the log-variance, the
-    /// heads (the mean head's only `with_mean`) and, with `trunk`, the trunk. Returns the sum
-    /// of the terms.
-    fn through_heads(
+    /// Sets the gradient to that of `factor * L1` on `(x, y)` plus `alpha * L2` on rollout
+    /// inputs `xp` (equation 4), the two passes on two threads when `parallel`; returns
+    /// `(L1, L2)`. Each pass has its own gradient and the two are summed in one order, so the
+    /// result is the same bit for bit on one thread or two.
+    pub fn set_regularise_gradient(
         &mut self,
-        with_mean: bool,
-        trunk: bool,
-        per: impl Fn(usize, f32, f32) -> (f32, f32, f64),
-    ) -> f64 {
-        let o = self.mean_head.fan_out;
-        let (min, max) =
-            (Self::bound(&self.params, &self.min), Self::bound(&self.params, &self.max));
-        let ws = &mut self.ws;
-        let n = ws.rows * o;
-        ws.d_mean.resize(n, 0.0);
-        ws.d_raw.resize(n, 0.0);
-        let (mut d_min, mut d_max, mut sum) = (vec![0.0f32; o], vec![0.0f32; o], 0.0f64);
-        for i in 0..n {
-            let j = i % o;
-            let c = clamp(ws.raw[i], min[j], max[j]);
-            let (d_mean, d_lv, term) = per(i, ws.mean[i], c.lv);
-            sum += term;
-            ws.d_mean[i] = d_mean;
-            ws.d_raw[i] = d_lv * c.d_raw;
-            d_min[j] += d_lv * c.d_min;
-            d_max[j] += d_lv * c.d_max;
-        }
-        self.backward(with_mean, trunk, &d_min, &d_max);
-        sum
-    }
-
-    /// Back from the heads' gradients in the workspace (and the bounds' `d_min`, `d_max`)
-    /// into the params' gradients: the mean head's only `with_mean` (the entropy has none),
-    /// through the trunk only with `trunk`.
-    fn backward(&mut self, with_mean: bool, trunk: bool, d_min: &[f32], d_max: &[f32]) {
-        for (b, d) in [(&self.min, d_min), (&self.max, d_max)] {
-            if let Bound::Learned(i) = b {
-                self.params[*i].grad.iter_mut().zip(d).for_each(|(g, d)| *g += d);
-            }
-        }
-        let ws = &mut self.ws;
-        let rows = ws.rows;
-        let last: &[f32] = ws.h.last().map_or(&ws.x, |h| h);
-        let width = self.mean_head.fan_in;
-        let (mh, vh) = (self.mean_head, self.log_var_head);
-        let heads = [(mh, &ws.d_mean), (vh, &ws.d_raw)];
-        let heads = &heads[usize::from(!with_mean)..];
-        for (head, d) in heads {
-            weight_grad(&mut self.params[head.w].grad, last, d, rows, *head);
-            column_sums(&mut self.params[head.b].grad, d);
-        }
-        if !trunk || self.trunk.is_empty() {
-            return;
-        }
-        ws.dh.resize(rows * width, 0.0);
-        for (k, (head, d)) in heads.iter().enumerate() {
-            input_grad(&mut ws.dh, d, &self.params[head.w].value, rows, *head, k > 0);
-        }
-        for l in (0..self.trunk.len()).rev() {
-            let layer = self.trunk[l];
-            let n = rows * layer.fan_out;
-            elementwise::swish_backward(&mut ws.dh[..n], &ws.h[l], &ws.sig[l]);
-            let input: &[f32] = if l == 0 { &ws.x } else { &ws.h[l - 1] };
-            weight_grad(&mut self.params[layer.w].grad, input, &ws.dh[..n], rows, layer);
-            column_sums(&mut self.params[layer.b].grad, &ws.dh[..n]);
-            if l > 0 {
-                ws.dh_below.resize(rows * layer.fan_in, 0.0);
-                input_grad(
-                    &mut ws.dh_below,
-                    &ws.dh[..n],
-                    &self.params[layer.w].value,
-                    rows,
-                    layer,
-                    false,
-                );
-                std::mem::swap(&mut ws.dh, &mut ws.dh_below);
-            }
-        }
+        (x, y, factor): (&[f32], &[f32], f32),
+        (xp, alpha, head_only): (&[f32], f32, bool),
+        parallel: bool,
+    ) -> (f32, f32) {
+        let (layout, params) = (&self.layout, &self.params);
+        let [s0, s1] = &mut self.shards;
+        let (l1, l2) = if parallel {
+            std::thread::scope(|scope| {
+                let other = scope.spawn(|| entropy(layout, params, s1, xp, alpha, head_only));
+                let l1 = nll(layout, params, s0, x, y, factor);
+                // A panic on the other thread is a bug here, not an input: pass it on as one.
+                (l1, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            })
+        } else {
+            (
+                nll(layout, params, s0, x, y, factor),
+                entropy(layout, params, s1, xp, alpha, head_only),
+            )
+        };
+        self.zero_grad();
+        let [s0, s1] = &self.shards;
+        add_into(&mut self.params, &[&s0.grads, &s1.grads]);
+        (l1, l2)
     }
 
     /// Adds the gradients of weight decay ([`super::loss::weight_decay`]) and of the bound term
     /// `bound_weight (sum max - sum min)` ([`super::loss::bounds`]).
     pub fn add_penalties(&mut self, bound_weight: f32) {
-        for (b, sign) in [(&self.max, 1.0f32), (&self.min, -1.0f32)] {
+        for (b, sign) in [(&self.layout.max, 1.0f32), (&self.layout.min, -1.0f32)] {
             if let Bound::Learned(i) = b {
                 self.params[*i].grad.iter_mut().for_each(|g| *g += sign * bound_weight);
             }
@@ -296,6 +223,179 @@ impl FusedNet {
     #[cfg(test)]
     fn gradients(&self) -> Vec<&[f32]> {
         self.params.iter().map(|p| p.grad.as_slice()).collect()
+    }
+}
+
+/// `params[i].grad += sum_k shards[k][i]`, the shards in order.
+fn add_into(params: &mut [Param], shards: &[&Vec<Vec<f32>>]) {
+    for (i, p) in params.iter_mut().enumerate() {
+        for g in shards {
+            p.grad.iter_mut().zip(&g[i]).for_each(|(a, b)| *a += b);
+        }
+    }
+}
+
+fn bound<'a>(params: &'a [Param], b: &'a Bound) -> &'a [f32] {
+    match b {
+        Bound::Learned(i) => &params[*i].value,
+        Bound::Fixed(v) => v,
+    }
+}
+
+/// The gradient of `factor * L1` (equation 2) on `(x, y)` into `shard`; returns `L1`.
+fn nll(
+    layout: &Layout,
+    params: &[Param],
+    shard: &mut Shard,
+    x: &[f32],
+    y: &[f32],
+    factor: f32,
+) -> f32 {
+    let rows = y.len() / layout.mean_head.fan_out;
+    forward(layout, params, &mut shard.ws, x, rows);
+    let (g_mean, g_lv) = (factor / rows as f32, 0.5 * factor / rows as f32);
+    // Per output: lv + (mu - y)^2 e^-lv, and its derivatives in mu and lv.
+    let sum = through_heads(layout, params, shard, true, true, |i, mean, lv| {
+        let (err, inv_var) = (mean - y[i], (-lv).exp());
+        let sq = err * err * inv_var;
+        (g_mean * err * inv_var, g_lv * (1.0 - sq), f64::from(lv + sq))
+    });
+    (0.5 * sum / rows.max(1) as f64) as f32
+}
+
+/// The gradient of `alpha * L2` (equation 3) on rollout inputs `x` into `shard` (the trunk's
+/// only without `head_only`); returns `L2`.
+fn entropy(
+    layout: &Layout,
+    params: &[Param],
+    shard: &mut Shard,
+    x: &[f32],
+    alpha: f32,
+    head_only: bool,
+) -> f32 {
+    let rows = x.len() / layout.input_mean.len();
+    forward(layout, params, &mut shard.ws, x, rows);
+    let d_lv = -0.5 * alpha / rows as f32;
+    let sum = through_heads(layout, params, shard, false, !head_only, |_, _, lv| {
+        (0.0, d_lv, f64::from(lv))
+    });
+    (-0.5 * sum / rows.max(1) as f64) as f32
+}
+
+/// The forward pass of raw inputs `x` (`rows` x `in`), keeping what the backward pass needs.
+fn forward(layout: &Layout, params: &[Param], ws: &mut Workspace, x: &[f32], rows: usize) {
+    let n_in = layout.input_mean.len();
+    ws.rows = rows;
+    ws.x.resize(rows * n_in, 0.0);
+    let norm = || layout.input_mean.iter().zip(&layout.input_std);
+    for (dst, src) in ws.x.chunks_exact_mut(n_in).zip(x.chunks_exact(n_in)) {
+        for ((d, s), (mu, sd)) in dst.iter_mut().zip(src).zip(norm()) {
+            *d = (s - mu) / sd;
+        }
+    }
+    ws.h.resize(layout.trunk.len(), Vec::new());
+    ws.sig.resize(layout.trunk.len(), Vec::new());
+    for (l, layer) in layout.trunk.iter().enumerate() {
+        let (below, here) = ws.h.split_at_mut(l);
+        let input: &[f32] = if l == 0 { &ws.x } else { &below[l - 1] };
+        let h = &mut here[0];
+        h.resize(rows * layer.fan_out, 0.0);
+        affine(h, input, &params[layer.w].value, &params[layer.b].value, *layer);
+        let sig = &mut ws.sig[l];
+        sig.resize(rows * layer.fan_out, 0.0);
+        elementwise::swish(h, sig);
+    }
+    let last: &[f32] = ws.h.last().map_or(&ws.x, |h| h);
+    let o = layout.mean_head.fan_out;
+    for (buf, head) in [(&mut ws.mean, layout.mean_head), (&mut ws.raw, layout.log_var_head)] {
+        buf.resize(rows * o, 0.0);
+        affine(buf, last, &params[head.w].value, &params[head.b].value, head);
+    }
+}
+
+/// The gradient of a loss that sums `per(i, mean_i, lv_i) = (dL/dmean_i, dL/dlv_i, term_i)`
+/// over the shard's forward pass, back through the two clamps of the log-variance, the heads
+/// (the mean head's only `with_mean`) and, with `trunk`, the trunk, into the shard's gradient
+/// (set, not added). Returns the sum of the terms.
+fn through_heads(
+    layout: &Layout,
+    params: &[Param],
+    shard: &mut Shard,
+    with_mean: bool,
+    trunk: bool,
+    per: impl Fn(usize, f32, f32) -> (f32, f32, f64),
+) -> f64 {
+    let o = layout.mean_head.fan_out;
+    let (min, max) = (bound(params, &layout.min), bound(params, &layout.max));
+    let ws = &mut shard.ws;
+    let n = ws.rows * o;
+    ws.d_mean.resize(n, 0.0);
+    ws.d_raw.resize(n, 0.0);
+    let (mut d_min, mut d_max, mut sum) = (vec![0.0f32; o], vec![0.0f32; o], 0.0f64);
+    for i in 0..n {
+        let j = i % o;
+        let c = clamp(ws.raw[i], min[j], max[j]);
+        let (d_mean, d_lv, term) = per(i, ws.mean[i], c.lv);
+        sum += term;
+        // Subnormals flushed to 0, as in the trunk's backward pass (kernels::elementwise).
+        let flush = |v: f32| if v.abs() < f32::MIN_POSITIVE { 0.0 } else { v };
+        ws.d_mean[i] = flush(d_mean);
+        ws.d_raw[i] = flush(d_lv * c.d_raw);
+        d_min[j] += d_lv * c.d_min;
+        d_max[j] += d_lv * c.d_max;
+    }
+    shard.grads.iter_mut().for_each(|g| g.fill(0.0));
+    backward(layout, params, shard, with_mean, trunk, &d_min, &d_max);
+    sum
+}
+
+/// Back from the heads' gradients in the shard's workspace (and the bounds' `d_min`, `d_max`)
+/// into its gradient: the mean head's only `with_mean` (the entropy has none), through the
+/// trunk only with `trunk`.
+fn backward(
+    layout: &Layout,
+    params: &[Param],
+    shard: &mut Shard,
+    with_mean: bool,
+    trunk: bool,
+    d_min: &[f32],
+    d_max: &[f32],
+) {
+    let Shard { ws, grads } = shard;
+    for (b, d) in [(&layout.min, d_min), (&layout.max, d_max)] {
+        if let Bound::Learned(i) = b {
+            grads[*i].iter_mut().zip(d).for_each(|(g, d)| *g += d);
+        }
+    }
+    let rows = ws.rows;
+    let last: &[f32] = ws.h.last().map_or(&ws.x, |h| h);
+    let width = layout.mean_head.fan_in;
+    let (mh, vh) = (layout.mean_head, layout.log_var_head);
+    let heads = [(mh, &ws.d_mean), (vh, &ws.d_raw)];
+    let heads = &heads[usize::from(!with_mean)..];
+    for (head, d) in heads {
+        weight_grad(&mut grads[head.w], last, d, rows, *head);
+        column_sums(&mut grads[head.b], d);
+    }
+    if !trunk || layout.trunk.is_empty() {
+        return;
+    }
+    ws.dh.resize(rows * width, 0.0);
+    for (k, (head, d)) in heads.iter().enumerate() {
+        input_grad(&mut ws.dh, d, &params[head.w].value, rows, *head, k > 0);
+    }
+    for l in (0..layout.trunk.len()).rev() {
+        let layer = layout.trunk[l];
+        let n = rows * layer.fan_out;
+        elementwise::swish_backward(&mut ws.dh[..n], &ws.h[l], &ws.sig[l]);
+        let input: &[f32] = if l == 0 { &ws.x } else { &ws.h[l - 1] };
+        weight_grad(&mut grads[layer.w], input, &ws.dh[..n], rows, layer);
+        column_sums(&mut grads[layer.b], &ws.dh[..n]);
+        if l > 0 {
+            ws.dh_below.resize(rows * layer.fan_in, 0.0);
+            input_grad(&mut ws.dh_below, &ws.dh[..n], &params[layer.w].value, rows, layer, false);
+            std::mem::swap(&mut ws.dh, &mut ws.dh_below);
+        }
     }
 }
 
@@ -558,5 +658,34 @@ mod tests {
             net.forward(&Tensor::from_slice(&rows, (n, 7), &Device::Cpu).unwrap()).unwrap();
         assert_close("mean", &mean, &values(&m).unwrap());
         assert_close("log-variance", &lv, &values(&l).unwrap());
+    }
+
+    #[test]
+    fn the_regularisation_gradient_is_the_sum_of_its_passes_on_one_thread_or_two() {
+        let (cfg, data) = (config(), data(48));
+        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+        let adam = Adam::new(net.vars(), 1e-3).unwrap();
+        let (x, y) = data.gather(&(0..24).collect::<Vec<_>>());
+        let (xp, _) = data.gather(&(24..48).collect::<Vec<_>>());
+        let mut separate = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
+        separate.zero_grad();
+        let l1 = separate.add_nll(&x, &y, 1.0);
+        let l2 = separate.add_entropy(&xp, 0.3, false);
+        let mut runs = [false, true].map(|parallel| {
+            let mut f = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
+            let losses = f.set_regularise_gradient((&x, &y, 1.0), (&xp, 0.3, false), parallel);
+            (f, losses)
+        });
+        let bits = |f: &FusedNet| -> Vec<u32> {
+            f.gradients().iter().flat_map(|g| g.iter().map(|v| v.to_bits())).collect()
+        };
+        assert_eq!(bits(&runs[0].0), bits(&runs[1].0), "one thread or two: the same bits");
+        assert_eq!(runs[0].1, runs[1].1);
+        assert_eq!(runs[0].1, (l1, l2), "the losses of the two passes");
+        let reference: Vec<Vec<f32>> = separate.gradients().iter().map(|g| g.to_vec()).collect();
+        let (f, _) = &mut runs[0];
+        for (k, (a, b)) in f.gradients().iter().zip(&reference).enumerate() {
+            assert_close(&format!("var {k}"), a, b);
+        }
     }
 }

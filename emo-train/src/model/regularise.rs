@@ -170,10 +170,15 @@ impl Regulariser {
             Some(f) => f,
             None => self.fused.insert(FusedNet::load(net, &self.adam, &cfg.network.weight_decay)?),
         };
-        fused.zero_grad();
-        let l1 = fused.add_nll(&x, &y, cfg.network.nll_reduction.factor(data.out_dim()) as f32);
+        let factor = cfg.network.nll_reduction.factor(data.out_dim()) as f32;
         let head_only = r.entropy_gradient == EntropyGradient::HeadOnly;
-        let l2 = fused.add_entropy(&xp, r.alpha, head_only);
+        // With two threads or more, the NLL's pass and the entropy's run at once (the same
+        // gradient bit for bit).
+        let (l1, l2) = fused.set_regularise_gradient(
+            (&x, &y, factor),
+            (&xp, r.alpha, head_only),
+            cfg.threads >= 2,
+        );
         fused.add_penalties(cfg.network.bound_loss_weight);
         fused.adam_step();
         self.report.iterations += 1;
