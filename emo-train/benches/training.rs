@@ -64,14 +64,17 @@ fn training(c: &mut Criterion) {
     let mut fused = FusedNet::load(&net, &adam, &cfg.network.weight_decay).expect("fused");
     let (x, y) = data.gather(&rows);
     let xp_rows = pool.inputs[..256 * 23].to_vec();
-    c.bench_function("warm_up_step/batch256", |b| {
-        b.iter(|| {
-            fused.zero_grad();
-            fused.add_nll(&x, &y, 1.0);
-            fused.add_penalties(cfg.network.bound_loss_weight);
-            fused.adam_step();
-        })
-    });
+    for (name, parallel) in
+        [("warm_up_step/batch256", false), ("warm_up_step/batch256, 2 threads", true)]
+    {
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                fused.set_nll_gradient(&x, &y, 1.0, parallel);
+                fused.add_penalties(cfg.network.bound_loss_weight);
+                fused.adam_step();
+            })
+        });
+    }
     for (name, parallel) in
         [("regularise_step/batch256+256", false), ("regularise_step/batch256+256, 2 threads", true)]
     {

@@ -103,11 +103,15 @@ fn exported_model_predicts_what_the_candle_network_does_in_and_far_out_of_the_da
 
 #[test]
 fn regularisation_raises_ood_uncertainty_relative_to_the_data() {
-    let ds = load("hopper-random-5k.hdf5");
+    let mut ds = load("hopper-random-5k.hdf5");
+    // A narrow behaviour policy: the data's actions scaled into [-0.2, 0.2], so the uniform
+    // exploration policy's rollouts leave the data at their first step. On the random data as it
+    // is, rollouts stay in distribution and the OOD/data ratio is noise around 1 either side of
+    // the regularisation (docs/training.md), which no assertion can rest on.
+    ds.actions.iter_mut().for_each(|a| *a *= 0.2);
     let mut cfg = ModelConfig::preset("hopper-random").unwrap();
     cfg.warm_up.max_epochs = 25;
     cfg.regularise.iterations = 800;
-    cfg.regularise.alpha = 1.0; // strong, for a clear margin on random data (docs/training.md)
     cfg.regularise.rollout_starts = 2000;
     cfg.regularise.log_every = 400;
     cfg.diagnostics.samples = 1000;

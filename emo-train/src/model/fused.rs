@@ -158,6 +158,28 @@ impl FusedNet {
         l1
     }
 
+    /// Sets the gradient to that of `factor * L1` on `(x, y)` (the warm-up's step) and returns
+    /// `L1`. The batch is taken in two halves, each pass with its own gradient, summed in one
+    /// order: with `parallel` the halves run on two threads, and the result is the same bit for
+    /// bit on one thread or two.
+    pub fn set_nll_gradient(&mut self, x: &[f32], y: &[f32], factor: f32, parallel: bool) -> f32 {
+        let (n_in, o) = (self.layout.input_mean.len(), self.layout.mean_head.fan_out);
+        let rows = y.len() / o;
+        let half = rows.div_ceil(2);
+        let ((x0, x1), (y0, y1)) = (x.split_at(half * n_in), y.split_at(half * o));
+        let (layout, params) = (&self.layout, &self.params);
+        let [s0, s1] = &mut self.shards;
+        let (a, b) = both(
+            parallel,
+            || nll_part(layout, params, s0, x0, y0, factor, rows),
+            || nll_part(layout, params, s1, x1, y1, factor, rows),
+        );
+        self.zero_grad();
+        let [s0, s1] = &self.shards;
+        add_into(&mut self.params, &[&s0.grads, &s1.grads]);
+        (0.5 * (a + b) / rows.max(1) as f64) as f32
+    }
+
     /// Adds the gradient of `alpha * L2` (equation 3) on rollout inputs `x` (raw); with
     /// `head_only` the trunk gets none (the hidden activation is held fixed, as
     /// [`crate::config::EntropyGradient::HeadOnly`]). Returns `L2`.
@@ -180,19 +202,11 @@ impl FusedNet {
     ) -> (f32, f32) {
         let (layout, params) = (&self.layout, &self.params);
         let [s0, s1] = &mut self.shards;
-        let (l1, l2) = if parallel {
-            std::thread::scope(|scope| {
-                let other = scope.spawn(|| entropy(layout, params, s1, xp, alpha, head_only));
-                let l1 = nll(layout, params, s0, x, y, factor);
-                // A panic on the other thread is a bug here, not an input: pass it on as one.
-                (l1, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-            })
-        } else {
-            (
-                nll(layout, params, s0, x, y, factor),
-                entropy(layout, params, s1, xp, alpha, head_only),
-            )
-        };
+        let (l1, l2) = both(
+            parallel,
+            || nll(layout, params, s0, x, y, factor),
+            || entropy(layout, params, s1, xp, alpha, head_only),
+        );
         self.zero_grad();
         let [s0, s1] = &self.shards;
         add_into(&mut self.params, &[&s0.grads, &s1.grads]);
@@ -226,6 +240,23 @@ impl FusedNet {
     }
 }
 
+/// `(a(), b())`, on two threads when `parallel`.
+fn both<A: Send, B: Send>(
+    parallel: bool,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if !parallel {
+        return (a(), b());
+    }
+    std::thread::scope(|scope| {
+        let other = scope.spawn(b);
+        let first = a();
+        // A panic on the other thread is a bug here, not an input: pass it on as one.
+        (first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+    })
+}
+
 /// `params[i].grad += sum_k shards[k][i]`, the shards in order.
 fn add_into(params: &mut [Param], shards: &[&Vec<Vec<f32>>]) {
     for (i, p) in params.iter_mut().enumerate() {
@@ -252,15 +283,29 @@ fn nll(
     factor: f32,
 ) -> f32 {
     let rows = y.len() / layout.mean_head.fan_out;
+    (0.5 * nll_part(layout, params, shard, x, y, factor, rows) / rows.max(1) as f64) as f32
+}
+
+/// The gradient of `factor * L1` of a batch of `batch_rows` rows, of which `(x, y)` is a part,
+/// into `shard`; returns the part's sum of `lv + (mu - y)^2 e^-lv`.
+fn nll_part(
+    layout: &Layout,
+    params: &[Param],
+    shard: &mut Shard,
+    x: &[f32],
+    y: &[f32],
+    factor: f32,
+    batch_rows: usize,
+) -> f64 {
+    let rows = y.len() / layout.mean_head.fan_out;
     forward(layout, params, &mut shard.ws, x, rows);
-    let (g_mean, g_lv) = (factor / rows as f32, 0.5 * factor / rows as f32);
+    let (g_mean, g_lv) = (factor / batch_rows as f32, 0.5 * factor / batch_rows as f32);
     // Per output: lv + (mu - y)^2 e^-lv, and its derivatives in mu and lv.
-    let sum = through_heads(layout, params, shard, true, true, |i, mean, lv| {
+    through_heads(layout, params, shard, true, true, |i, mean, lv| {
         let (err, inv_var) = (mean - y[i], (-lv).exp());
         let sq = err * err * inv_var;
         (g_mean * err * inv_var, g_lv * (1.0 - sq), f64::from(lv + sq))
-    });
-    (0.5 * sum / rows.max(1) as f64) as f32
+    })
 }
 
 /// The gradient of `alpha * L2` (equation 3) on rollout inputs `x` into `shard` (the trunk's
@@ -685,6 +730,32 @@ mod tests {
         let reference: Vec<Vec<f32>> = separate.gradients().iter().map(|g| g.to_vec()).collect();
         let (f, _) = &mut runs[0];
         for (k, (a, b)) in f.gradients().iter().zip(&reference).enumerate() {
+            assert_close(&format!("var {k}"), a, b);
+        }
+    }
+
+    #[test]
+    fn the_warm_up_gradient_in_two_halves_is_the_whole_batchs_on_one_thread_or_two() {
+        let (cfg, data) = (config(), data(41));
+        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+        let adam = Adam::new(net.vars(), 1e-3).unwrap();
+        // 41 rows: halves of 21 and 20.
+        let (x, y) = data.gather(&(0..41).collect::<Vec<_>>());
+        let mut whole = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
+        whole.zero_grad();
+        let l1 = whole.add_nll(&x, &y, 0.7);
+        let runs = [false, true].map(|parallel| {
+            let mut f = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
+            let l = f.set_nll_gradient(&x, &y, 0.7, parallel);
+            (f, l)
+        });
+        let bits = |f: &FusedNet| -> Vec<u32> {
+            f.gradients().iter().flat_map(|g| g.iter().map(|v| v.to_bits())).collect()
+        };
+        assert_eq!(bits(&runs[0].0), bits(&runs[1].0), "one thread or two: the same bits");
+        assert_eq!(runs[0].1.to_bits(), runs[1].1.to_bits());
+        assert!((runs[0].1 - l1).abs() <= 1e-5 * l1.abs().max(1.0), "{} vs {l1}", runs[0].1);
+        for (k, (a, b)) in runs[0].0.gradients().iter().zip(whole.gradients()).enumerate() {
             assert_close(&format!("var {k}"), a, b);
         }
     }

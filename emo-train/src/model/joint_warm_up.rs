@@ -198,7 +198,8 @@ fn member_epochs(
 ) -> Result<Vec<(f64, f32)>, TrainError> {
     let one = |net: &GaussianNet, adam: &mut Adam, m: &mut Member, rng: &mut SplitMix64| {
         shuffle(&mut m.order, rng);
-        let nll = train_epoch(net, adam, data, &m.order, cfg)?;
+        // The threads go to the members (below), so each member's batches run on one.
+        let nll = train_epoch(net, adam, data, &m.order, cfg, false)?;
         if let Some(c) = net.crossed_bounds()? {
             return Err(TrainError::crossed("a member", c));
         }

@@ -117,14 +117,16 @@ pub fn data_loss(
 /// One pass over the training rows in `order`, one Adam step a batch; returns the mean NLL
 /// (equation 2) of the batches. A non-finite NLL stops it as [`TrainError::Diverged`].
 ///
-/// The steps are [`FusedNet`]'s (the gradient of [`data_loss`] written out by hand), stored
-/// back into `net` and `adam` at the end of the pass.
+/// The steps are [`FusedNet`]'s (the gradient of [`data_loss`] written out by hand), each
+/// batch's two halves on two threads with `parallel` (the same bits either way), stored back
+/// into `net` and `adam` at the end of the pass.
 pub fn train_epoch(
     net: &GaussianNet,
     adam: &mut Adam,
     data: &TrainingData,
     order: &[usize],
     cfg: &ModelConfig,
+    parallel: bool,
 ) -> Result<f64, TrainError> {
     let mut fused = FusedNet::load(net, adam, &cfg.network.weight_decay)?;
     let factor = cfg.network.nll_reduction.factor(data.out_dim()) as f32;
@@ -133,8 +135,7 @@ pub fn train_epoch(
     let n_batches = batches.len().max(1);
     for rows in batches {
         let (x, y) = data.gather(rows);
-        fused.zero_grad();
-        let l1 = fused.add_nll(&x, &y, factor);
+        let l1 = fused.set_nll_gradient(&x, &y, factor, parallel);
         if !l1.is_finite() {
             return Err(TrainError::Diverged(format!("NLL is {l1}")));
         }
@@ -186,8 +187,8 @@ pub fn warm_up(
     while epochs < w.max_epochs && since_best < w.patience {
         epochs += 1;
         shuffle(&mut order, rng);
-        let train_nll =
-            train_epoch(net, &mut adam, data, &order, cfg).map_err(|e| e.in_epoch(epochs))?;
+        let train_nll = train_epoch(net, &mut adam, data, &order, cfg, cfg.threads >= 2)
+            .map_err(|e| e.in_epoch(epochs))?;
         if let Some(c) = net.crossed_bounds()? {
             return Err(TrainError::crossed("the network", c).in_epoch(epochs));
         }
