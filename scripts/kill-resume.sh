@@ -27,9 +27,11 @@ log_every = 10
 hidden = [32, 32]
 batch_size = 64
 [policy]
-epochs = 8
-steps_per_epoch = 60
-rollout_every = 60
+# Long enough that a run cannot finish inside a kill's wait: the markers go up to epoch 7, then
+# up to 80 ms, and the fused updates of these 32-32 nets take well under a millisecond.
+epochs = 12
+steps_per_epoch = 300
+rollout_every = 300
 rollout_starts = 200
 eval_episodes = 1
 score_last = 2

@@ -83,6 +83,14 @@ impl Task {
         self.ctrl_cost_weight() * act.iter().map(|a| a * a).sum::<f32>()
     }
 
+    /// Whether the real task ends episodes on its own: hopper and walker2d fall; halfcheetah
+    /// never ends (Gymnasium's v4 has no terminal state), so its [`Task::terminated`] is only a
+    /// guard against a model that blew up, and policy learning treats it as a cut, not an end
+    /// with no future (`emo-train`'s rollouts).
+    pub fn ends_episodes(self) -> bool {
+        !matches!(self, Task::HalfCheetah)
+    }
+
     /// Whether the episode ends in `next_obs` (the model-rollout form of the v4 rules).
     ///
     /// Every comparison is written so that NaN makes the state unhealthy.

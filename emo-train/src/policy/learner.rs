@@ -158,6 +158,7 @@ impl Learner {
         let mut stats = RoundStats::default();
         // The actor's values, copied once for the round's forward passes (the fused path).
         let policy = Policy::of(&self.sac.actor, None)?;
+        let terminal = ends_episodes(mdp.rules().termination);
         let (mut u_sum, mut pr_sum, mut r_sum) = (0.0f64, 0.0f64, 0.0f64);
         for _ in 0..self.cfg.horizon {
             let n = states.len() / d;
@@ -177,7 +178,7 @@ impl Learner {
                     &actions[i * a..(i + 1) * a],
                     t.penalised_reward[i],
                     next,
-                    t.done[i],
+                    t.done[i] && terminal,
                 );
                 stats.transitions += 1;
                 u_sum += f64::from(t.uncertainty[i]);
@@ -265,5 +266,104 @@ impl Learner {
             after(self)?;
         }
         Ok(())
+    }
+}
+
+/// Whether a rollout's `done` under `rule` is an end with no future (SAC's target drops
+/// `gamma Q(s')`) or only a cut: the rule's guard against a model that blew up (`|s'| >= 100`,
+/// non-finite), in a task that never ends on its own (halfcheetah) or a generic one. A cut
+/// stops the row's rollout but keeps its bootstrap: with the penalised reward negative far from
+/// the data, a free end would pay the policy to drive the model into a blow-up (a halfcheetah run
+/// of EMO did exactly that: its rollouts' survival fell from 100 % to 29 % in one epoch and its
+/// score to -2.4).
+pub fn ends_episodes(rule: emo_core::format::TerminationRule) -> bool {
+    match rule {
+        emo_core::format::TerminationRule::Task(task) => task.ends_episodes(),
+        emo_core::format::TerminationRule::Generic { .. } => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::mdp::Transitions;
+    use emo_core::format::{Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
+    use emo_core::Task;
+
+    /// A model whose every step blows up: `done` by the termination rule's guard, every row.
+    struct BlowUp(Rules);
+
+    impl LearnedMdp for BlowUp {
+        fn obs_dim(&self) -> usize {
+            2
+        }
+        fn act_dim(&self) -> usize {
+            1
+        }
+        fn step(
+            &self,
+            obs: &[f32],
+            _act: &[f32],
+            _rng: &mut SplitMix64,
+        ) -> candle_core::Result<Transitions> {
+            let n = obs.len() / 2;
+            Ok(Transitions {
+                next_obs: obs.iter().map(|x| x + 1e3).collect(),
+                penalised_reward: vec![-5.0; n],
+                reward: vec![1.0; n],
+                uncertainty: vec![1.2; n],
+                done: vec![true; n],
+                finite: vec![true; n],
+            })
+        }
+        fn parameter_count(&self) -> usize {
+            0
+        }
+        fn rules(&self) -> &Rules {
+            &self.0
+        }
+    }
+
+    fn dataset() -> Dataset {
+        let n = 8;
+        Dataset {
+            path: "blow-up".into(),
+            sha256: String::new(),
+            format: crate::dataset::Format::D4rlHdf5,
+            obs_dim: 2,
+            act_dim: 1,
+            observations: (0..2 * n).map(|i| i as f32 * 0.1).collect(),
+            actions: vec![0.0; n],
+            rewards: vec![0.0; n],
+            next_observations: (0..2 * n).map(|i| i as f32 * 0.1 + 0.05).collect(),
+            terminals: vec![false; n],
+            timeouts: vec![false; n],
+            qpos: None,
+            qvel: None,
+            warnings: vec![],
+        }
+    }
+
+    #[test]
+    fn a_blow_up_ends_the_episode_only_in_a_task_that_can_end() {
+        let cfg = crate::config::ModelConfig::default_preset();
+        let mut policy_cfg = cfg.policy.clone();
+        (policy_cfg.rollout_starts, policy_cfg.horizon) = (16, 3);
+        for (task, stored_done) in [(Task::HalfCheetah, false), (Task::Hopper, true)] {
+            let rules = Rules {
+                penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
+                reward: RewardRule::Learned,
+                termination: TerminationRule::Task(task),
+            };
+            let mut learner =
+                Learner::new(&dataset(), &[-1.0], &[1.0], &cfg.sac, &policy_cfg, 1).unwrap();
+            let stats = learner.rollout_round(&BlowUp(rules), &mut SplitMix64::new(2)).unwrap();
+            // Either way the row's rollout stops at the blow-up: one step from each start.
+            assert_eq!(stats.transitions, 16, "{task:?}");
+            assert_eq!(stats.alive, 0.0, "{task:?}");
+            let done: Vec<bool> =
+                (0..learner.model_buffer.len()).map(|i| learner.model_buffer.row(i).4).collect();
+            assert!(done.iter().all(|&d| d == stored_done), "{task:?}: stored done {done:?}");
+        }
     }
 }
