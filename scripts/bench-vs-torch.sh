@@ -73,7 +73,8 @@ rows = [
     ("7-member ensemble train step", "ensemble7_train_step_ms", pick(r"^ensemble_step")),
     ("SAC update, 256-256, batch 256", "sac_update_ms", pick(r"^sac/update")),
     ("model step, batch 50,000 (with rules)", "predict_batch50k_ms", pick(r"model step only")),
-    ("rollout step, batch 50,000 (policy + model + rules)", "predict_batch50k_ms", pick(r"policy actions \+ model step")),
+    ("rollout step, batch 50,000 (policy + model + rules)", "predict_batch50k_ms", pick(r"policy actions \+ model step(, F32, 2 threads)?$")),
+    ("rollout step, batch 50,000, bf16 (rollout_precision)", "predict_batch50k_ms", pick(r"policy actions \+ model step, Bf16")),
     ("model predict, batch 1 (emo-core, best kernel)", "predict_batch1_us", pick(r"^predict/halfcheetah")),
     # The same steps by chains of candle ops (the path before the fused one), for the record.
     ("model train step, candle path", "train_step_ms", pick(r"^candle/warm_up_step")),

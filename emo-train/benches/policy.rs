@@ -2,15 +2,16 @@
 //! (obs 17, act 6): one SAC update (batch 256, 256-256 actor and critics, the default preset's
 //! settings) and one pessimistic rollout step of a batch of 50,000 states (the policy's
 //! stochastic actions, the 4 x 200 model's forward, emo-core's rules per row), each as the
-//! policy stage runs it (the fused paths), and the SAC update by candle's ops too. One thread,
-//! mimalloc, as the `emo-train` command runs.
+//! policy stage runs it (the fused paths), and the SAC update by candle's ops too. One thread
+//! unless named (the rollout step also at bf16: `[policy] rollout_precision`), mimalloc, as
+//! the `emo-train` command runs.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use emo_core::random::RandomSpec;
 use emo_core::rng::standard_normal;
 use emo_core::SplitMix64;
-use emo_train::config::ModelConfig;
-use emo_train::policy::mdp::{EmoMdp, LearnedMdp};
+use emo_train::config::{ModelConfig, Precision};
+use emo_train::policy::mdp::{EmoMdp, Forward, LearnedMdp};
 use emo_train::sac::fused::Policy;
 use emo_train::sac::replay::Rows;
 use emo_train::sac::{ReplayBuffer, Sac};
@@ -80,14 +81,26 @@ fn policy(c: &mut Criterion) {
     let mut g = c.benchmark_group("pessimistic rollout step");
     g.sample_size(10);
     g.throughput(Throughput::Elements(n as u64));
-    g.bench_function("batch 50000: policy actions + model step", |b| {
-        b.iter(|| {
-            // As a rollout round acts: the actor copied once (sac::fused::Policy), then its draws.
-            let policy = Policy::of(&sac.actor, None).expect("policy");
-            let actions = policy.act(&states, n, true, &mut rng);
-            mdp.step(&states, &actions, &mut rng).expect("step")
-        })
-    });
+    // As a rollout round acts: the actor copied once (sac::fused::Policy), then its draws and
+    // the model's step; at each precision, on one thread and two (`threads = 2`).
+    for precision in [Precision::F32, Precision::Bf16] {
+        for threads in [1, 2] {
+            let how = Forward { precision, threads };
+            let name = match (precision, threads) {
+                (Precision::F32, 1) => "batch 50000: policy actions + model step".to_string(),
+                _ => format!(
+                    "batch 50000: policy actions + model step, {precision:?}, {threads} threads"
+                ),
+            };
+            g.bench_function(name, |b| {
+                b.iter(|| {
+                    let policy = Policy::acting(&sac.actor, precision).expect("policy");
+                    let actions = policy.act_on(&states, n, &mut rng, threads);
+                    mdp.step_with(&states, &actions, &mut rng, how).expect("step")
+                })
+            });
+        }
+    }
     g.bench_function("batch 50000: model step only", |b| {
         let actions: Vec<f32> = (0..n * a).map(|_| standard_normal(&mut rng).tanh()).collect();
         b.iter(|| mdp.step(&states, &actions, &mut rng).expect("step"))

@@ -127,8 +127,8 @@ fn training(c: &mut Criterion) {
 }
 
 /// The 7-member ensemble's training step (MOPO's sizes, batch 256 each): each member a fused
-/// step, on one thread and with the members spread over two (as `threads = 2` trains them);
-/// and member by member in candle, the path before.
+/// step, on one thread and spread over two as `threads = 2` trains them; and member by member
+/// in candle, the path before.
 fn ensemble(c: &mut Criterion) {
     std::env::set_var("RAYON_NUM_THREADS", "1");
     let cfg = ModelConfig::preset("halfcheetah-random").expect("preset");
@@ -147,23 +147,28 @@ fn ensemble(c: &mut Criterion) {
         .zip(&adams)
         .map(|(n, a)| FusedNet::load(n, a, &cfg.network.weight_decay).expect("fused"))
         .collect();
-    let step = |f: &mut FusedNet, (x, y): &(Vec<f32>, Vec<f32>)| {
-        f.zero_grad();
-        f.add_nll(x, y, 1.0);
+    // As the warm-up's epoch takes a batch (`train_epoch`): the batch in two halves, on two
+    // threads when `parallel`.
+    let step = |f: &mut FusedNet, (x, y): &(Vec<f32>, Vec<f32>), parallel: bool| {
+        f.set_nll_gradient(x, y, 1.0, parallel);
         f.add_penalties(cfg.network.bound_loss_weight);
         f.adam_step();
     };
     c.bench_function("ensemble_step/7x256", |b| {
-        b.iter(|| members.iter_mut().zip(&batches).for_each(|(f, xy)| step(f, xy)))
+        b.iter(|| members.iter_mut().zip(&batches).for_each(|(f, xy)| step(f, xy, false)))
     });
+    // As `threads = 2` trains them (joint_warm_up::member_epochs): members 0-2 on one thread
+    // and 3-5 on the other, then member 6 with each batch's halves on the two.
     c.bench_function("ensemble_step/7x256, 2 threads", |b| {
         b.iter(|| {
-            let (left, right) = members.split_at_mut(4);
-            let (bl, br) = batches.split_at(4);
+            let (spread, last) = members.split_at_mut(6);
+            let (left, right) = spread.split_at_mut(3);
+            let (bl, br) = batches[..6].split_at(3);
             std::thread::scope(|s| {
-                s.spawn(|| left.iter_mut().zip(bl).for_each(|(f, xy)| step(f, xy)));
-                right.iter_mut().zip(br).for_each(|(f, xy)| step(f, xy));
+                s.spawn(|| left.iter_mut().zip(bl).for_each(|(f, xy)| step(f, xy, false)));
+                right.iter_mut().zip(br).for_each(|(f, xy)| step(f, xy, false));
             });
+            step(&mut last[0], &batches[6], true);
         })
     });
     c.bench_function("candle/ensemble_step/7x256", |b| {

@@ -267,6 +267,31 @@ pub struct PolicyConfig {
     pub score_last: usize,
     /// Save a checkpoint every this many epochs.
     pub checkpoint_every: usize,
+    /// The arithmetic of the rollouts' forward passes (the model's and the policy's; training
+    /// steps are always f32). Left out of a written config when it is the default, so older
+    /// identities still match.
+    #[serde(default, skip_serializing_if = "Precision::is_f32")]
+    pub rollout_precision: Precision,
+}
+
+/// The arithmetic of a forward pass (docs/training.md, "Precision").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// f32 throughout: the same numbers as the training steps' forward pass.
+    #[default]
+    F32,
+    /// Weights and inputs rounded to bf16, products summed in f32 (the AMX tiles where the CPU
+    /// has them, else gemm on the rounded values): about 3.5x faster matmuls on such a CPU,
+    /// outputs within about 0.5 % of f32's scale.
+    Bf16,
+}
+
+impl Precision {
+    /// Whether this is f32.
+    pub fn is_f32(&self) -> bool {
+        *self == Precision::F32
+    }
 }
 
 /// Algorithm 4 (`emo-informed`): the regularisation explores with the current policy.

@@ -565,7 +565,8 @@ fn a_jointly_trained_ensemble_killed_in_its_warm_up_resumes_to_the_same_members(
         8,
         "no epoch logged twice"
     );
-    // Members trained two at a time on two threads: the same members.
+    // Members 0 and 1 side by side on two threads, then member 2 with its batches split over
+    // both: the same members.
     let two = d.join("two-threads.toml");
     std::fs::write(&two, format!("threads = 2\n{}", std::fs::read_to_string(&cfg).unwrap()))
         .unwrap();

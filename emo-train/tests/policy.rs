@@ -8,10 +8,10 @@ use emo_core::format::{EmoFile, Penalty, PenaltyKind, RewardRule, Rules, Termina
 use emo_core::random::RandomSpec;
 use emo_core::rng::standard_normal;
 use emo_core::{Model, SplitMix64, Task};
-use emo_train::config::ModelConfig;
+use emo_train::config::{ModelConfig, Precision};
 use emo_train::model::network::GaussianNet;
 use emo_train::policy::export::with_policy;
-use emo_train::policy::mdp::{EmoMdp, EnsembleMdp, LearnedMdp};
+use emo_train::policy::mdp::{EmoMdp, EnsembleMdp, Forward, LearnedMdp};
 use emo_train::sac::Sac;
 
 fn encoded(spec: &RandomSpec<'_>, seed: u64) -> Vec<u8> {
@@ -28,6 +28,12 @@ fn inputs(n: usize, d: usize, a: usize, rng: &mut SplitMix64) -> (Vec<f32>, Vec<
     let obs = (0..n * d).map(|k| scale(k / d) * standard_normal(rng)).collect();
     let act = (0..n * a).map(|_| standard_normal(rng).tanh()).collect();
     (obs, act)
+}
+
+/// The models' dynamics as networks the batched MDPs run.
+fn networks(models: &[Model<'_>]) -> Vec<GaussianNet> {
+    let dev = candle_core::Device::Cpu;
+    models.iter().map(|m| GaussianNet::from_file(&m.file().dynamics, &dev).unwrap()).collect()
 }
 
 fn close(a: f32, b: f32, what: &str) {
@@ -100,10 +106,7 @@ fn the_ensemble_penalty_is_the_largest_member_uncertainty() {
     let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
     let files: Vec<Vec<u8>> = (0..3).map(|s| encoded(&spec, 40 + s)).collect();
     let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
-    let nets: Vec<GaussianNet> = models
-        .iter()
-        .map(|m| GaussianNet::from_file(&m.file().dynamics, &candle_core::Device::Cpu).unwrap())
-        .collect();
+    let nets = networks(&models);
     let rules = models[0].file().rules;
     let mdp = EnsembleMdp::new(nets, rules, 17, 6, 0);
     let n = 200;
@@ -157,10 +160,7 @@ fn the_kit_variant_of_the_ensemble_penalises_over_every_member_and_samples() {
     let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
     let files: Vec<Vec<u8>> = (0..3).map(|s| encoded(&spec, 60 + s)).collect();
     let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
-    let nets: Vec<GaussianNet> = models
-        .iter()
-        .map(|m| GaussianNet::from_file(&m.file().dynamics, &candle_core::Device::Cpu).unwrap())
-        .collect();
+    let nets = networks(&models);
     let rules = models[0].file().rules;
     let mut mdp = EnsembleMdp::new(nets[..2].to_vec(), rules, 17, 6, 0);
     mdp.penalty_members = Some(nets.clone());
@@ -227,4 +227,60 @@ fn the_exported_policy_acts_as_the_actor() {
     let s1 = model.predict(&obs[..17], &got, &mut n1, &mut v1).unwrap();
     let s2 = loaded.predict(&obs[..17], &got, &mut n2, &mut v2).unwrap();
     assert_eq!((n1, v1, s1.uncertainty), (n2, v2, s2.uncertainty));
+}
+
+/// A rollout step as the policy stage takes it with `threads = 2`: the draws first, the rows
+/// shared by two threads, the same transitions bit for bit as one thread takes, for both
+/// models, sampled; and at `rollout_precision = "bf16"` the same rows to bf16's rounding.
+#[test]
+fn a_step_on_two_threads_is_the_step_on_one_and_bf16_is_near_f32() {
+    let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
+    let files: Vec<Vec<u8>> = (0..3).map(|s| encoded(&spec, 80 + s)).collect();
+    let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
+    let nets = networks(&models);
+    let rules = models[0].file().rules;
+    let mut emo = EmoMdp::from_file(models[0].file(), false).unwrap();
+    emo.stochastic = true;
+    let mut ensemble = EnsembleMdp::new(nets, rules, 17, 6, 0);
+    ensemble.stochastic = true;
+    // 2,500 rows: three forward chunks, split 1,024 / 1,476 between the threads.
+    let n = 2500;
+    let (obs, act) = inputs(n, 17, 6, &mut SplitMix64::new(9));
+    let mdps: [&dyn LearnedMdp; 2] = [&emo, &ensemble];
+    for (k, mdp) in mdps.into_iter().enumerate() {
+        let run = |precision, threads| {
+            let mut rng = SplitMix64::new(4);
+            let t = mdp.step_with(&obs, &act, &mut rng, Forward { precision, threads }).unwrap();
+            (t, rng.state())
+        };
+        let (one, two) = (run(Precision::F32, 1), run(Precision::F32, 2));
+        assert_eq!(one.1, two.1, "mdp {k}: the same draws");
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (what, a, b) in [
+            ("next_obs", &one.0.next_obs, &two.0.next_obs),
+            ("penalised reward", &one.0.penalised_reward, &two.0.penalised_reward),
+            ("uncertainty", &one.0.uncertainty, &two.0.uncertainty),
+        ] {
+            assert_eq!(bits(a), bits(b), "mdp {k} {what}: one thread or two");
+        }
+        assert_eq!(one.0.done, two.0.done);
+        assert_eq!(one.0, mdp.step(&obs, &act, &mut SplitMix64::new(4)).unwrap(), "step is f32, 1");
+        let low = run(Precision::Bf16, 2).0;
+        // The same draws around means within bf16 rounding of f32's, errors relative to the
+        // batch's largest value.
+        let worst = |a: &[f32], b: &[f32]| {
+            let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            let err = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+            let mean = a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
+            (err / scale, mean / scale)
+        };
+        let (s_worst, s_mean) = worst(&low.next_obs, &one.0.next_obs);
+        let (u_worst, u_mean) = worst(&low.uncertainty, &one.0.uncertainty);
+        // Measured here: worst 1.7e-3 and 1.8e-3 of the largest value, mean 1.3e-4 and 1.9e-4.
+        let what =
+            format!("mdp {k}: next state {s_worst:e} ({s_mean:e}), u {u_worst:e} ({u_mean:e})");
+        assert!(s_worst <= 1e-2 && u_worst <= 1e-2, "{what}: worst");
+        assert!(s_mean <= 1e-3 && u_mean <= 1e-3, "{what}: mean");
+        assert!(s_worst > 0.0, "{what}: bf16 rounds, so it differs from f32 somewhere");
+    }
 }

@@ -444,88 +444,6 @@ fn backward(
     }
 }
 
-/// The dynamics network's forward pass for batches without gradients (the policy stage's
-/// rollouts): the network's current values, copied once, then gemm and the vectorised loops.
-/// The same answers as [`GaussianNet::forward`] to float rounding (tested).
-#[derive(Debug, Clone)]
-pub struct Predictor {
-    params: Vec<Param>,
-    trunk: Vec<Layer>,
-    mean_head: Layer,
-    log_var_head: Layer,
-    min: Vec<f32>,
-    max: Vec<f32>,
-    input_mean: Vec<f32>,
-    input_std: Vec<f32>,
-}
-
-/// Rows a forward pass of [`Predictor::predict`] takes at once: its activations (200 floats a
-/// row a layer) stay within the L2 cache.
-const PREDICT_ROWS: usize = 1024;
-
-impl Predictor {
-    /// `net` as it is now.
-    pub fn of(net: &GaussianNet) -> candle_core::Result<Predictor> {
-        let mut params = Vec::new();
-        let mut layer = |l: &crate::nn::Dense| -> candle_core::Result<Layer> {
-            let (fan_in, fan_out) = l.dims();
-            params.push(Param::value_only(l.w.as_tensor())?);
-            params.push(Param::value_only(l.b.as_tensor())?);
-            Ok(Layer { w: params.len() - 2, b: params.len() - 1, fan_in, fan_out })
-        };
-        let trunk = net.trunk.layers.iter().map(&mut layer).collect::<candle_core::Result<_>>()?;
-        let mean_head = layer(&net.mean_head)?;
-        let log_var_head = layer(&net.log_var_head)?;
-        Ok(Predictor {
-            params,
-            trunk,
-            mean_head,
-            log_var_head,
-            min: values(net.log_var_min.as_tensor())?,
-            max: values(net.log_var_max.as_tensor())?,
-            input_mean: values(&net.input_mean)?,
-            input_std: values(&net.input_std)?,
-        })
-    }
-
-    /// Appends the mean and the bounded log-variance of each row of `x` (raw inputs, row-major)
-    /// to `mean` and `log_var`.
-    pub fn predict(&self, x: &[f32], mean: &mut Vec<f32>, log_var: &mut Vec<f32>) {
-        let n_in = self.input_mean.len();
-        let o = self.mean_head.fan_out;
-        let (mut h, mut next, mut sig) = (Vec::new(), Vec::new(), Vec::new());
-        for chunk in x.chunks(PREDICT_ROWS * n_in) {
-            let rows = chunk.len() / n_in;
-            h.clear();
-            for row in chunk.chunks_exact(n_in) {
-                let norm = self.input_mean.iter().zip(&self.input_std);
-                h.extend(row.iter().zip(norm).map(|(v, (mu, sd))| (v - mu) / sd));
-            }
-            for layer in &self.trunk {
-                next.resize(rows * layer.fan_out, 0.0);
-                affine(
-                    &mut next,
-                    &h,
-                    &self.params[layer.w].value,
-                    &self.params[layer.b].value,
-                    *layer,
-                );
-                sig.resize(next.len(), 0.0);
-                elementwise::swish(&mut next, &mut sig);
-                std::mem::swap(&mut h, &mut next);
-            }
-            for (out, head) in [(&mut *mean, self.mean_head), (&mut *log_var, self.log_var_head)] {
-                let start = out.len();
-                out.resize(start + rows * o, 0.0);
-                let (w, b) = (&self.params[head.w].value, &self.params[head.b].value);
-                affine(&mut out[start..], &h, w, b, head);
-            }
-            let start = log_var.len() - rows * o;
-            elementwise::bound_log_var(&mut log_var[start..], &self.min, &self.max);
-        }
-    }
-}
-
 /// The two soft clamps of [`GaussianNet::log_var`] at one output, with their derivatives.
 struct Clamped {
     lv: f32,
@@ -684,25 +602,6 @@ mod tests {
         for (a, b) in m1.iter().zip(m2).chain(v1.iter().zip(v2)) {
             assert_close("moment", &values(a).unwrap(), &values(b).unwrap());
         }
-    }
-
-    #[test]
-    fn the_predictor_answers_as_the_candle_network_in_and_far_out_of_the_data() {
-        let (cfg, data) = (config(), data(30));
-        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
-        // Rows of the data, then 30x as far out (both clamps bend there), over several chunks.
-        let (x, _) = data.gather(&(0..30).collect::<Vec<_>>());
-        let mut rows: Vec<f32> = Vec::new();
-        for k in 0..80 {
-            rows.extend(x.iter().map(|v| v * (1.0 + (k % 4) as f32 * 10.0)));
-        }
-        let n = rows.len() / 7;
-        let (mut mean, mut lv) = (Vec::new(), Vec::new());
-        Predictor::of(&net).unwrap().predict(&rows, &mut mean, &mut lv);
-        let (m, l) =
-            net.forward(&Tensor::from_slice(&rows, (n, 7), &Device::Cpu).unwrap()).unwrap();
-        assert_close("mean", &mean, &values(&m).unwrap());
-        assert_close("log-variance", &lv, &values(&l).unwrap());
     }
 
     #[test]

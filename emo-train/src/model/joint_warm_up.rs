@@ -184,9 +184,11 @@ pub fn joint_warm_up(
 }
 
 /// One epoch of every member (shuffle its order, one pass, its holdout MSE), `cfg.threads`
-/// members at a time on scoped threads. Each member's work touches only its own network,
-/// optimiser, order and stream, so the results are the same however the members are spread.
-/// Returns each member's mean NLL and holdout MSE, in member order.
+/// members at a time on scoped threads; the members left over when the threads do not divide
+/// them (7 on 2: 3 each, then one) train after, each batch's two halves on two threads (the
+/// warm-up's own split, the same bits as one thread). Each member's work touches only its own
+/// network, optimiser, order and stream, so the results are the same however the members are
+/// spread. Returns each member's mean NLL and holdout MSE, in member order.
 fn member_epochs(
     nets: &[GaussianNet],
     adams: &mut [Adam],
@@ -196,21 +198,22 @@ fn member_epochs(
     cfg: &ModelConfig,
     kind: emo_core::format::PenaltyKind,
 ) -> Result<Vec<(f64, f32)>, TrainError> {
-    let one = |net: &GaussianNet, adam: &mut Adam, m: &mut Member, rng: &mut SplitMix64| {
+    let one = |(((net, adam), m), rng): Job<'_>, parallel: bool| {
         shuffle(&mut m.order, rng);
-        // The threads go to the members (below), so each member's batches run on one.
-        let nll = train_epoch(net, adam, data, &m.order, cfg, false)?;
+        let nll = train_epoch(net, adam, data, &m.order, cfg, parallel)?;
         if let Some(c) = net.crossed_bounds()? {
             return Err(TrainError::crossed("a member", c));
         }
         Ok::<_, TrainError>((nll, holdout_metrics(net, data, kind)?.mse))
     };
-    let jobs: Vec<_> =
+    let mut jobs: Vec<Job<'_>> =
         nets.iter().zip(adams.iter_mut()).zip(members.iter_mut()).zip(rngs.iter_mut()).collect();
     let threads = cfg.threads.clamp(1, jobs.len().max(1));
     if threads == 1 {
-        return jobs.into_iter().map(|(((n, a), m), r)| one(n, a, m, r)).collect();
+        return jobs.into_iter().map(|job| one(job, false)).collect();
     }
+    let spread = jobs.len() - jobs.len() % threads;
+    let left_over = jobs.split_off(spread);
     let mut buckets: Vec<Vec<_>> = (0..threads).map(|_| Vec::new()).collect();
     for (k, job) in jobs.into_iter().enumerate() {
         buckets[k % threads].push((k, job));
@@ -223,10 +226,7 @@ fn member_epochs(
             .into_iter()
             .map(|bucket| {
                 scope.spawn(move || {
-                    bucket
-                        .into_iter()
-                        .map(|(k, (((n, a), m), r))| (k, one(n, a, m, r)))
-                        .collect::<Vec<_>>()
+                    bucket.into_iter().map(|(k, job)| (k, one(job, false))).collect::<Vec<_>>()
                 })
             })
             .collect();
@@ -247,7 +247,13 @@ fn member_epochs(
             }
         }
     });
+    for (k, job) in left_over.into_iter().enumerate() {
+        out[spread + k] = Some(one(job, true));
+    }
     out.into_iter()
         .map(|o| o.unwrap_or_else(|| Err(TrainError::Diverged("a member was not trained".into()))))
         .collect()
 }
+
+/// One member's training state in [`member_epochs`].
+type Job<'a> = (((&'a GaussianNet, &'a mut Adam), &'a mut Member), &'a mut SplitMix64);

@@ -23,6 +23,7 @@ pub mod fused;
 pub mod joint_warm_up;
 pub mod loss;
 pub mod network;
+pub mod predictor;
 pub mod regularise;
 pub mod rollouts;
 pub mod run;

@@ -15,7 +15,7 @@ use emo_core::SplitMix64;
 use emo_env::Env;
 use serde::{Deserialize, Serialize};
 
-use super::mdp::LearnedMdp;
+use super::mdp::{Forward, LearnedMdp};
 use crate::config::{PolicyConfig, SacConfig};
 use crate::curve::EvalPoint;
 use crate::dataset::Dataset;
@@ -112,6 +112,9 @@ pub struct Learner {
     pub state: LearnerState,
     /// This process's time, by kind of work.
     pub throughput: Throughput,
+    /// Threads a rollout round's forward passes share (1 or 2; the rounds are the same bits
+    /// either way).
+    pub rollout_threads: usize,
     cfg: PolicyConfig,
 }
 
@@ -138,6 +141,7 @@ impl Learner {
             real,
             state: LearnerState { rng: seed ^ 0x5ac0_5ac0, ..LearnerState::default() },
             throughput: Throughput::default(),
+            rollout_threads: 1,
             cfg: cfg.clone(),
         })
     }
@@ -157,7 +161,8 @@ impl Learner {
         }
         let mut stats = RoundStats::default();
         // The actor's values, copied once for the round's forward passes (the fused path).
-        let policy = Policy::of(&self.sac.actor, None)?;
+        let how = Forward { precision: self.cfg.rollout_precision, threads: self.rollout_threads };
+        let policy = Policy::acting(&self.sac.actor, how.precision)?;
         let terminal = ends_episodes(mdp.rules().termination);
         let (mut u_sum, mut pr_sum, mut r_sum) = (0.0f64, 0.0f64, 0.0f64);
         for _ in 0..self.cfg.horizon {
@@ -165,8 +170,8 @@ impl Learner {
             if n == 0 {
                 break;
             }
-            let actions = policy.act(&states, n, true, rng);
-            let t = mdp.step(&states, &actions, rng)?;
+            let actions = policy.act_on(&states, n, rng, how.threads);
+            let t = mdp.step_with(&states, &actions, rng, how)?;
             let mut alive = Vec::with_capacity(states.len());
             for i in 0..n {
                 if !t.finite[i] {
@@ -300,11 +305,12 @@ mod tests {
         fn act_dim(&self) -> usize {
             1
         }
-        fn step(
+        fn step_with(
             &self,
             obs: &[f32],
             _act: &[f32],
             _rng: &mut SplitMix64,
+            _how: Forward,
         ) -> candle_core::Result<Transitions> {
             let n = obs.len() / 2;
             Ok(Transitions {

@@ -15,8 +15,26 @@ use emo_core::rng::{standard_normal, Rng};
 use emo_core::SplitMix64;
 
 use super::PolicyError;
-use crate::model::fused::Predictor;
+use crate::config::Precision;
 use crate::model::network::GaussianNet;
+use crate::model::predictor::Predictor;
+
+/// How a step's forward passes run: their arithmetic, and how many threads share a batch (the
+/// answers do not depend on the threads).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Forward {
+    /// The matmuls' arithmetic.
+    pub precision: Precision,
+    /// Threads (1 or 2).
+    pub threads: usize,
+}
+
+impl Default for Forward {
+    /// f32 on one thread.
+    fn default() -> Forward {
+        Forward { precision: Precision::F32, threads: 1 }
+    }
+}
 
 /// One batch of steps.
 #[derive(Debug, Default, Clone, PartialEq)]
@@ -36,6 +54,16 @@ pub struct Transitions {
 }
 
 impl Transitions {
+    /// `other`'s rows after these.
+    fn append(&mut self, mut other: Transitions) {
+        self.next_obs.append(&mut other.next_obs);
+        self.penalised_reward.append(&mut other.penalised_reward);
+        self.reward.append(&mut other.reward);
+        self.uncertainty.append(&mut other.uncertainty);
+        self.done.append(&mut other.done);
+        self.finite.append(&mut other.finite);
+    }
+
     fn push(&mut self, next: &[f32], step: Step) {
         let finite = next.iter().all(|v| v.is_finite()) && step.penalised_reward.is_finite();
         self.next_obs.extend_from_slice(next);
@@ -53,12 +81,22 @@ pub trait LearnedMdp {
     fn obs_dim(&self) -> usize;
     /// Action dimension.
     fn act_dim(&self) -> usize;
-    /// One step for each row of `obs`/`act` (row-major).
+    /// One step for each row of `obs`/`act` (row-major), f32 on one thread.
     fn step(
         &self,
         obs: &[f32],
         act: &[f32],
         rng: &mut SplitMix64,
+    ) -> candle_core::Result<Transitions> {
+        self.step_with(obs, act, rng, Forward::default())
+    }
+    /// [`Self::step`] with the forward passes run as `how` says.
+    fn step_with(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        rng: &mut SplitMix64,
+        how: Forward,
     ) -> candle_core::Result<Transitions>;
     /// Weights and biases of the model(s).
     fn parameter_count(&self) -> usize;
@@ -67,13 +105,13 @@ pub trait LearnedMdp {
 }
 
 /// Mean and log-variance rows of `net` (its current values) for `[s, a]`, by the fused
-/// forward pass ([`Predictor`]).
+/// forward pass ([`Predictor`]) run as `how` says.
 fn gaussian_rows(
     net: &GaussianNet,
     obs: &[f32],
     act: &[f32],
-    d: usize,
-    a: usize,
+    (d, a): (usize, usize),
+    how: Forward,
 ) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
     let n = obs.len() / d;
     let mut x = Vec::with_capacity(n * (d + a));
@@ -81,10 +119,7 @@ fn gaussian_rows(
         x.extend_from_slice(s);
         x.extend_from_slice(act);
     }
-    let (mut means, mut log_vars) =
-        (Vec::with_capacity(n * (d + 1)), Vec::with_capacity(n * (d + 1)));
-    Predictor::of(net)?.predict(&x, &mut means, &mut log_vars);
-    Ok((means, log_vars))
+    Ok(Predictor::of(net, how.precision)?.predict(&x, how.threads))
 }
 
 /// The EMO model: one Gaussian network and the file's rules.
@@ -159,37 +194,63 @@ impl LearnedMdp for EmoMdp {
         &self.rules
     }
 
-    fn step(
+    fn step_with(
         &self,
         obs: &[f32],
         act: &[f32],
         rng: &mut SplitMix64,
+        how: Forward,
     ) -> candle_core::Result<Transitions> {
         let (d, a) = (self.obs_dim, self.act_dim);
-        let (mut means, log_vars) = gaussian_rows(&self.net, obs, act, d, a)?;
-        let mut out = Transitions::default();
-        let mut next = vec![0.0f32; d];
-        for i in 0..obs.len() / d {
-            let (mean, lv) = (
-                &mut means[i * (d + 1)..(i + 1) * (d + 1)],
-                &log_vars[i * (d + 1)..(i + 1) * (d + 1)],
-            );
-            if self.stochastic {
-                // As emo_core::Model::sample: every output, the reward's included, is drawn.
-                for (m, &l) in mean.iter_mut().zip(lv) {
-                    *m += (0.5 * l).exp() * standard_normal(rng);
+        let (means, log_vars) = gaussian_rows(&self.net, obs, act, (d, a), how)?;
+        let w = d + 1;
+        // As emo_core::Model::sample: every output, the reward's included, is drawn; all the
+        // draws first, in row order, so the rows can then be shared by threads.
+        let noise: Vec<f32> = match self.stochastic {
+            true => (0..means.len()).map(|_| standard_normal(rng)).collect(),
+            false => Vec::new(),
+        };
+        Ok(by_rows(obs.len() / d, how.threads, |rows| {
+            let mut out = Transitions::default();
+            let (mut next, mut mean) = (vec![0.0f32; d], vec![0.0f32; w]);
+            for i in rows {
+                mean.copy_from_slice(&means[i * w..(i + 1) * w]);
+                let lv = &log_vars[i * w..(i + 1) * w];
+                if self.stochastic {
+                    for ((m, &l), e) in mean.iter_mut().zip(lv).zip(&noise[i * w..]) {
+                        *m += (0.5 * l).exp() * e;
+                    }
                 }
+                for k in 0..d {
+                    next[k] = obs[i * d + k] + mean[k];
+                }
+                let act_i = &act[i * a..(i + 1) * a];
+                out.push(&next, Step::from_prediction(&self.rules, mean[d], lv, act_i, &next));
             }
-            for k in 0..d {
-                next[k] = obs[i * d + k] + mean[k];
-            }
-            out.push(
-                &next,
-                Step::from_prediction(&self.rules, mean[d], lv, &act[i * a..(i + 1) * a], &next),
-            );
-        }
-        Ok(out)
+            out
+        }))
     }
+}
+
+/// `rows(range)` over `0..n` split in two halves on two threads when `threads >= 2` (in one
+/// piece otherwise), the pieces' transitions joined in row order: the same rows either way.
+fn by_rows(
+    n: usize,
+    threads: usize,
+    rows: impl Fn(std::ops::Range<usize>) -> Transitions + Sync,
+) -> Transitions {
+    if threads < 2 || n < 2 {
+        return rows(0..n);
+    }
+    let half = n / 2;
+    let (mut first, second) = std::thread::scope(|scope| {
+        let other = scope.spawn(|| rows(half..n));
+        let first = rows(0..half);
+        // A panic on the other thread is a bug here, not an input: pass it on as one.
+        (first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+    });
+    first.append(second);
+    first
 }
 
 /// The MOPO baseline: elites of an ensemble, each a Gaussian network.
@@ -246,16 +307,17 @@ impl LearnedMdp for EnsembleMdp {
         &self.rules
     }
 
-    fn step(
+    fn step_with(
         &self,
         obs: &[f32],
         act: &[f32],
         rng: &mut SplitMix64,
+        how: Forward,
     ) -> candle_core::Result<Transitions> {
         let (d, a) = (self.obs_dim, self.act_dim);
         let rows = |nets: &[GaussianNet]| {
             nets.iter()
-                .map(|m| gaussian_rows(m, obs, act, d, a))
+                .map(|m| gaussian_rows(m, obs, act, (d, a), how))
                 .collect::<candle_core::Result<Vec<_>>>()
         };
         let outputs = rows(&self.members)?;
@@ -265,37 +327,50 @@ impl LearnedMdp for EnsembleMdp {
         };
         let penalty_outputs =
             if self.penalty_members.is_some() { &penalty_outputs } else { &outputs };
-        let mut out = Transitions::default();
-        let mut next = vec![0.0f32; d];
-        let mut mean = vec![0.0f32; d + 1];
         let w = d + 1;
-        for i in 0..obs.len() / d {
-            let pick = (rng.next_u64() % outputs.len() as u64) as usize;
-            mean.copy_from_slice(&outputs[pick].0[i * w..(i + 1) * w]);
+        // Each row's elite, then (stochastic) its draws, in row order as before, all first.
+        let n = obs.len() / d;
+        let (mut picks, mut noise) = (Vec::with_capacity(n), Vec::new());
+        for _ in 0..n {
+            picks.push((rng.next_u64() % outputs.len() as u64) as usize);
             if self.stochastic {
-                // As OfflineRL-Kit's EnsembleDynamics.step: every output, the reward's included.
-                for (m, &l) in mean.iter_mut().zip(&outputs[pick].1[i * w..(i + 1) * w]) {
-                    *m += (0.5 * l).exp() * standard_normal(rng);
-                }
+                noise.extend((0..w).map(|_| standard_normal(rng)));
             }
-            for k in 0..d {
-                next[k] = obs[i * d + k] + mean[k];
-            }
-            let act_i = &act[i * a..(i + 1) * a];
-            // MOPO's penalty: the largest member uncertainty, each u_k by emo-core's rule.
-            let u = penalty_outputs
-                .iter()
-                .map(|(_, lv)| uncertainty(self.rules.penalty.kind, &lv[i * w..(i + 1) * w]))
-                .fold(f32::NEG_INFINITY, f32::max);
-            let r = reward(self.rules.reward, mean[d], act_i);
-            let step = Step {
-                reward: r,
-                uncertainty: u,
-                penalised_reward: penalised_reward(r, self.rules.penalty.lambda, u),
-                done: terminated(self.rules.termination, &next),
-            };
-            out.push(&next, step);
         }
-        Ok(out)
+        Ok(by_rows(n, how.threads, |rows| {
+            let mut out = Transitions::default();
+            let mut next = vec![0.0f32; d];
+            let mut mean = vec![0.0f32; w];
+            for i in rows {
+                let pick = picks[i];
+                mean.copy_from_slice(&outputs[pick].0[i * w..(i + 1) * w]);
+                if self.stochastic {
+                    // As OfflineRL-Kit's EnsembleDynamics.step: every output, the reward's
+                    // included.
+                    let lv = &outputs[pick].1[i * w..(i + 1) * w];
+                    for ((m, &l), e) in mean.iter_mut().zip(lv).zip(&noise[i * w..]) {
+                        *m += (0.5 * l).exp() * e;
+                    }
+                }
+                for k in 0..d {
+                    next[k] = obs[i * d + k] + mean[k];
+                }
+                let act_i = &act[i * a..(i + 1) * a];
+                // MOPO's penalty: the largest member uncertainty, each u_k by emo-core's rule.
+                let u = penalty_outputs
+                    .iter()
+                    .map(|(_, lv)| uncertainty(self.rules.penalty.kind, &lv[i * w..(i + 1) * w]))
+                    .fold(f32::NEG_INFINITY, f32::max);
+                let r = reward(self.rules.reward, mean[d], act_i);
+                let step = Step {
+                    reward: r,
+                    uncertainty: u,
+                    penalised_reward: penalised_reward(r, self.rules.penalty.lambda, u),
+                    done: terminated(self.rules.termination, &next),
+                };
+                out.push(&next, step);
+            }
+            out
+        }))
     }
 }

@@ -155,6 +155,7 @@ pub fn new_learner(
     let mut learner = Learner::new(ds, &low, &high, &cfg.sac, &cfg.policy, cfg.seed)?;
     // Two threads or more: the twin critics fit side by side (the same agent, bit for bit).
     learner.sac.parallel_critics = cfg.threads >= 2;
+    learner.rollout_threads = cfg.threads.min(2);
     Ok(learner)
 }
 

@@ -23,7 +23,8 @@ use emo_core::SplitMix64;
 
 use super::actor::Actor;
 use super::agent::{Sac, UpdateMetrics};
-use crate::config::SacConfig;
+use crate::config::{Precision, SacConfig};
+use crate::kernels::frozen::{FrozenLayer, Scratch};
 use crate::kernels::{
     adam_step, affine, column_sums, elementwise, input_grad, weight_grad, Layer, Param,
 };
@@ -214,9 +215,26 @@ pub struct Policy {
     log_half_sum: f32,
     log_std_bounds: (f32, f32),
     act_dim: usize,
+    /// The layers frozen at a precision, for acting only ([`Policy::acting`]).
+    frozen: Option<FrozenActor>,
 }
 
 impl Policy {
+    /// `actor`'s current values for acting only (the rollouts), its matmuls at `precision`.
+    pub fn acting(actor: &Actor, precision: Precision) -> candle_core::Result<Policy> {
+        let mut p = Policy::of(actor, None)?;
+        let frozen = |l: Layer| {
+            let (w, b) = (&p.params[l.w].value, &p.params[l.b].value);
+            FrozenLayer::new(w, b, l.fan_in, l.fan_out, precision)
+        };
+        p.frozen = Some(FrozenActor {
+            trunk: p.trunk.layers.iter().map(|&l| frozen(l)).collect(),
+            mean_head: frozen(p.mean_head),
+            log_std_head: frozen(p.log_std_head),
+        });
+        Ok(p)
+    }
+
     /// `actor`'s current values, with the moments of `adam` when given (for the update) or
     /// none (for acting only).
     pub fn of(actor: &Actor, adam: Option<&Adam>) -> candle_core::Result<Policy> {
@@ -248,21 +266,28 @@ impl Policy {
             half,
             log_std_bounds: (lo as f32, hi as f32),
             act_dim: actor.act_dim(),
+            frozen: None,
         })
     }
 
     /// Reparameterised samples for `obs` (`rows` rows) with noise drawn from `rng` as
     /// [`super::actor::noise`] draws it, into `s`.
     fn sample(&self, obs: &[f32], rows: usize, rng: &mut SplitMix64, s: &mut Sample) {
-        let a = self.act_dim;
         s.eps.clear();
-        s.eps.extend((0..rows * a).map(|_| standard_normal(rng)));
+        s.eps.extend((0..rows * self.act_dim).map(|_| standard_normal(rng)));
         forward(&self.params, &self.trunk, obs, rows, &mut s.trunk);
         let h = s.trunk.out();
         for (buf, head) in [(&mut s.mean, self.mean_head), (&mut s.log_std, self.log_std_head)] {
-            buf.resize(rows * a, 0.0);
+            buf.resize(rows * self.act_dim, 0.0);
             affine(buf, h, &self.params[head.w].value, &self.params[head.b].value, head);
         }
+        self.squash(rows, s);
+    }
+
+    /// From the heads' outputs and the noise in `s`: `log sigma` clamped (and where it is
+    /// inside), `u`, `tanh u`, the action and `log pi`.
+    fn squash(&self, rows: usize, s: &mut Sample) {
+        let a = self.act_dim;
         let (lo, hi) = self.log_std_bounds;
         let n = rows * a;
         for v in [&mut s.inside, &mut s.tanh_u, &mut s.action] {
@@ -291,29 +316,111 @@ impl Policy {
     /// draws from `rng` (the same draws: row-major, chunk after chunk), or
     /// `mid + half tanh(mu(s))`. In chunks of rows whose activations stay in cache.
     pub fn act(&self, obs: &[f32], n: usize, stochastic: bool, rng: &mut SplitMix64) -> Vec<f32> {
-        const ROWS: usize = 1024;
+        let eps: Vec<f32> = match stochastic {
+            true => (0..n * self.act_dim).map(|_| standard_normal(rng)).collect(),
+            false => Vec::new(),
+        };
+        self.act_chunks(obs, n, stochastic.then_some(&eps[..]))
+    }
+
+    /// [`Self::act`] with the noise drawn first (the same draws), then the chunks shared by
+    /// `threads` threads (1 or 2): whole chunks each, so the same bits on one thread or two.
+    pub fn act_on(&self, obs: &[f32], n: usize, rng: &mut SplitMix64, threads: usize) -> Vec<f32> {
+        let a = self.act_dim;
+        let eps: Vec<f32> = (0..n * a).map(|_| standard_normal(rng)).collect();
+        let chunks = n.div_ceil(ACT_ROWS);
+        if threads < 2 || chunks < 2 {
+            return self.act_chunks(obs, n, Some(&eps));
+        }
+        let left_rows = (chunks / 2) * ACT_ROWS;
         let d = obs.len() / n.max(1);
-        let mut out = Vec::with_capacity(n * self.act_dim);
+        let (o0, o1) = obs.split_at(left_rows * d);
+        let (e0, e1) = eps.split_at(left_rows * a);
+        let (mut first, second) = std::thread::scope(|scope| {
+            let other = scope.spawn(|| self.act_chunks(o1, n - left_rows, Some(e1)));
+            let first = self.act_chunks(o0, left_rows, Some(e0));
+            // A panic on the other thread is a bug here, not an input: pass it on as one.
+            (first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+        });
+        first.extend_from_slice(&second);
+        first
+    }
+
+    /// Actions for `n` states chunk after chunk: with `eps` (`n x act_dim` draws) stochastic,
+    /// else the mean action; the forward passes by the frozen layers when the policy has them.
+    fn act_chunks(&self, obs: &[f32], n: usize, eps: Option<&[f32]>) -> Vec<f32> {
+        let (d, a) = (obs.len() / n.max(1), self.act_dim);
+        let mut out = Vec::with_capacity(n * a);
         let mut s = Sample::default();
-        for chunk in obs.chunks(ROWS * d.max(1)) {
+        let mut scratch = Scratch::default();
+        for (c, chunk) in obs.chunks(ACT_ROWS * d.max(1)).enumerate() {
             let rows = chunk.len() / d.max(1);
-            if stochastic {
-                self.sample(chunk, rows, rng, &mut s);
-                out.extend_from_slice(&s.action);
-                continue;
+            let heads = if eps.is_some() { 2 } else { 1 };
+            match &self.frozen {
+                Some(f) => {
+                    let (mut h, mut next) = (std::mem::take(&mut s.trunk.x), Vec::new());
+                    h.clear();
+                    h.extend_from_slice(chunk);
+                    for layer in &f.trunk {
+                        layer.forward(&mut next, &h, rows, &mut scratch);
+                        elementwise::relu(&mut next);
+                        std::mem::swap(&mut h, &mut next);
+                    }
+                    f.mean_head.forward(&mut s.mean, &h, rows, &mut scratch);
+                    if heads == 2 {
+                        f.log_std_head.forward(&mut s.log_std, &h, rows, &mut scratch);
+                    }
+                    s.trunk.x = h;
+                }
+                None => {
+                    forward(&self.params, &self.trunk, chunk, rows, &mut s.trunk);
+                    let h = s.trunk.out();
+                    let both = [(&mut s.mean, self.mean_head), (&mut s.log_std, self.log_std_head)];
+                    for (buf, head) in both.into_iter().take(heads) {
+                        buf.resize(rows * a, 0.0);
+                        affine(
+                            buf,
+                            h,
+                            &self.params[head.w].value,
+                            &self.params[head.b].value,
+                            head,
+                        );
+                    }
+                }
             }
-            forward(&self.params, &self.trunk, chunk, rows, &mut s.trunk);
-            let head = self.mean_head;
-            s.mean.resize(rows * self.act_dim, 0.0);
-            let (w, b) = (&self.params[head.w].value, &self.params[head.b].value);
-            affine(&mut s.mean, s.trunk.out(), w, b, head);
-            out.extend(s.mean.iter().enumerate().map(|(i, m)| {
-                let j = i % self.act_dim;
-                self.mid[j] + m.tanh() * self.half[j]
-            }));
+            match eps {
+                // The action as `squash` forms it (the same operations), without what only the
+                // update needs (`log pi`, the clamp's mask).
+                Some(eps) => {
+                    let (lo, hi) = self.log_std_bounds;
+                    let eps = &eps[c * ACT_ROWS * a..][..rows * a];
+                    let it = s.mean.iter().zip(&s.log_std).zip(eps).enumerate();
+                    out.extend(it.map(|(i, ((m, raw), e))| {
+                        let j = i % a;
+                        let u = m + raw.clamp(lo, hi).exp() * e;
+                        self.mid[j] + u.tanh() * self.half[j]
+                    }));
+                }
+                None => out.extend(s.mean.iter().enumerate().map(|(i, m)| {
+                    let j = i % a;
+                    self.mid[j] + m.tanh() * self.half[j]
+                })),
+            }
         }
         out
     }
+}
+
+/// Rows [`Policy::act`] takes at once: their activations (256 floats a row a layer) stay in
+/// cache.
+const ACT_ROWS: usize = 1024;
+
+/// The actor's layers frozen for acting at a precision ([`Policy::acting`]).
+#[derive(Debug, Clone)]
+struct FrozenActor {
+    trunk: Vec<FrozenLayer>,
+    mean_head: FrozenLayer,
+    log_std_head: FrozenLayer,
 }
 
 /// SAC's variables and optimiser state as flat buffers, with the buffers of one update.
@@ -674,6 +781,39 @@ mod tests {
             assert_eq!(r1.state(), r2.state(), "the same draws");
             for (i, (x, y)) in ours.iter().zip(&theirs).enumerate() {
                 close(&format!("stochastic {stochastic} action {i}"), *x, *y, 1e-5);
+            }
+        }
+    }
+
+    /// The rollouts' policy: frozen f32 layers act as the policy's own (the same draws), the
+    /// same bits on two threads as on one, and bf16 within its rounding of f32.
+    #[test]
+    fn the_acting_policy_is_the_policy_on_one_thread_or_two_and_at_bf16_near_it() {
+        let cfg = ModelConfig::default_preset().sac;
+        let (low, high) = ([-1.0f32, -2.0, 0.0], [1.0f32, 2.0, 0.5]);
+        let sac = Sac::new(5, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap();
+        let obs: Vec<f32> = {
+            let mut rng = SplitMix64::new(3);
+            (0..3100 * 5).map(|_| 3.0 * standard_normal(&mut rng)).collect()
+        };
+        let n = 3100;
+        let reference =
+            Policy::of(&sac.actor, None).unwrap().act(&obs, n, true, &mut SplitMix64::new(7));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for precision in [Precision::F32, Precision::Bf16] {
+            let p = Policy::acting(&sac.actor, precision).unwrap();
+            let runs = [1, 2].map(|threads| {
+                let mut rng = SplitMix64::new(7);
+                let out = p.act_on(&obs, n, &mut rng, threads);
+                (out, rng.state())
+            });
+            assert_eq!(bits(&runs[0].0), bits(&runs[1].0), "{precision:?}: one thread or two");
+            assert_eq!(runs[0].1, runs[1].1, "the same draws");
+            if precision == Precision::F32 {
+                assert_eq!(bits(&runs[0].0), bits(&reference), "f32: the policy's own numbers");
+            }
+            for (i, (x, y)) in runs[0].0.iter().zip(&reference).enumerate() {
+                close(&format!("{precision:?} action {i}"), *x, *y, 3e-2);
             }
         }
     }

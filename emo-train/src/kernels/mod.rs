@@ -8,6 +8,9 @@
 
 use candle_core::{Tensor, Var};
 
+pub(crate) mod amx;
+pub(crate) mod frozen;
+
 use crate::model::adam::{Adam, BETA1, BETA2, EPS};
 
 /// One trained variable: its value, gradient and Adam moments, flat.
@@ -286,6 +289,16 @@ pub(crate) mod elementwise {
         }
     }
 
+    /// [`swish`] without keeping `sigma` (a forward pass with no backward one): the same
+    /// values of `h`.
+    #[inline(always)]
+    fn swish_only_body(h: &mut [f32]) {
+        for z in h.iter_mut() {
+            let sg = if *z < -80.0 { 0.0 } else { 1.0 / (1.0 + exp(-*z)) };
+            *z *= sg;
+        }
+    }
+
     /// `d *= swish'(z)`, written with what the forward pass kept: `sigma + h (1 - sigma)`.
     /// A product below the smallest normal float is flushed to 0: gradients that shrink layer
     /// by layer (a log-variance saturated at its bound passes back ~1e-30) would otherwise go
@@ -349,6 +362,7 @@ pub(crate) mod elementwise {
     dispatched!(bound_log_var, bound_log_var_body, (raw: &mut [f32], min: &[f32], max: &[f32]));
     dispatched!(relu_backward, relu_backward_body, (d: &mut [f32], h: &[f32]));
     dispatched!(swish, swish_body, (h: &mut [f32], sig: &mut [f32]));
+    dispatched!(swish_only, swish_only_body, (h: &mut [f32]));
     dispatched!(swish_backward, swish_backward_body, (d: &mut [f32], h: &[f32], sig: &[f32]));
     dispatched!(adam, adam_body, (p: &mut Param, step: f32, eps: f32));
 
