@@ -191,6 +191,22 @@ impl Sac {
         Ok(())
     }
 
+    /// Actions for `n` states (row-major) from the actor as it is now, the steps of
+    /// [`Sac::update_rows`] not yet settled included: the same draws and numbers as
+    /// [`super::actor::Actor::act`] on a settled agent (tested in `sac::fused`).
+    pub fn act(
+        &self,
+        obs: &[f32],
+        n: usize,
+        stochastic: bool,
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<Vec<f32>> {
+        match &self.fused {
+            Some(fused) => Ok(fused.policy().act(obs, n, stochastic, rng)),
+            None => self.actor.act(obs, n, stochastic, rng),
+        }
+    }
+
     /// Whether steps of [`Sac::update_rows`] are waiting for [`Sac::settle`].
     pub fn unsettled(&self) -> bool {
         self.fused.is_some()

@@ -508,6 +508,11 @@ impl FusedSac {
         })
     }
 
+    /// The actor as the updates have left it.
+    pub(super) fn policy(&self) -> &Policy {
+        &self.policy
+    }
+
     /// Writes every value, moment and step count back into `sac`.
     pub fn store(&self, sac: &mut Sac) -> candle_core::Result<()> {
         let critic_vars: Vec<_> = sac.critics.iter().flat_map(|c| c.vars()).collect();

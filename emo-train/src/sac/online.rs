@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::agent::Sac;
 use super::fused::Policy;
-use super::replay::ReplayBuffer;
+use super::replay::{ReplayBuffer, Rows};
 use crate::collect::writer::{D4rlRows, Row};
 use crate::config::OnlineConfig;
 use crate::curve::EvalPoint;
@@ -134,7 +134,6 @@ pub fn train_online(
     let OnlineRun { env, eval_env, sac, buffer, cfg, seed, state, mut record } = run;
     let mut rng = SplitMix64::new(state.rng);
     let (low, high) = (sac.actor.low.clone(), sac.actor.high.clone());
-    let dev = sac.device();
     let mut obs = to_f32(&env.reset(Some(seed + state.episode as u64))?);
     state.episode += 1;
     let mut ret = 0.0;
@@ -144,7 +143,7 @@ pub fn train_online(
         let action: Vec<f32> = if state.step < cfg.start_steps {
             low.iter().zip(&high).map(|(l, h)| l + (h - l) * uniform_open0(&mut rng)).collect()
         } else {
-            sac.actor.act(&obs, 1, true, &mut rng)?
+            sac.act(&obs, 1, true, &mut rng)?
         };
         let before = record.is_some().then(|| env.state());
         let step = env.step(&action.iter().map(|&a| f64::from(a)).collect::<Vec<_>>())?;
@@ -167,8 +166,11 @@ pub fn train_online(
         observer.advance(1);
         if state.step > cfg.update_after {
             for _ in 0..cfg.updates_per_step {
-                let batch = buffer.sample(sac.batch_size(), &mut rng, &dev)?;
-                let m = sac.update(&batch, &mut rng)?;
+                // The fused update (the policy stage's), its steps settled into the agent
+                // before an evaluation or the hook reads it.
+                let mut rows = Rows::default();
+                buffer.sample_into(sac.batch_size(), &mut rng, &mut rows);
+                let m = sac.update_rows(rows.view(), &mut rng)?;
                 if sac.updates.is_multiple_of(1000) {
                     observer.record(&serde_json::json!({"phase": "online", "step": state.step, "update": sac.updates, "metrics": m}));
                 }
@@ -176,6 +178,7 @@ pub fn train_online(
         }
         let mut stop = false;
         if state.step.is_multiple_of(cfg.eval_every) {
+            sac.settle()?;
             let point = evaluate_sac(sac, eval_env, cfg.eval_episodes, state.step)?;
             observer.record(&serde_json::json!({"phase": "online-eval", "point": point}));
             observer.message(&format!(
@@ -187,6 +190,7 @@ pub fn train_online(
             stop = hook(state, sac, buffer, record.as_deref(), Event::Evaluated)? == Control::Stop;
         }
         if step.done() || stop || state.step == cfg.steps {
+            sac.settle()?;
             state.episode_returns.push(ret);
             ret = 0.0;
             state.rng = rng.state();
@@ -203,6 +207,7 @@ pub fn train_online(
             obs = next;
         }
     }
+    sac.settle()?;
     Ok(())
 }
 
