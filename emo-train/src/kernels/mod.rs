@@ -139,6 +139,24 @@ pub(crate) fn input_grad(
     );
 }
 
+/// `(a(), b())`, on two threads when `parallel` (`b` on the other one): for work whose result
+/// does not depend on where it runs.
+pub(crate) fn both<A: Send, B: Send>(
+    parallel: bool,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if !parallel {
+        return (a(), b());
+    }
+    std::thread::scope(|scope| {
+        let other = scope.spawn(b);
+        let first = a();
+        // A panic on the other thread is a bug here, not an input: pass it on as one.
+        (first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+    })
+}
+
 /// `g[j] += sum_r d[r, j]`.
 pub(crate) fn column_sums(g: &mut [f32], d: &[f32]) {
     for row in d.chunks_exact(g.len()) {

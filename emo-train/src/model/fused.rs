@@ -24,7 +24,8 @@ use candle_core::Var;
 use super::adam::Adam;
 use super::network::GaussianNet;
 use crate::kernels::{
-    adam_step, affine, column_sums, elementwise, input_grad, values, weight_grad, Layer, Param,
+    adam_step, affine, both, column_sums, elementwise, input_grad, values, weight_grad, Layer,
+    Param,
 };
 
 /// Where a log-variance bound lives: trained (a param) or fixed.
@@ -238,23 +239,6 @@ impl FusedNet {
     fn gradients(&self) -> Vec<&[f32]> {
         self.params.iter().map(|p| p.grad.as_slice()).collect()
     }
-}
-
-/// `(a(), b())`, on two threads when `parallel`.
-fn both<A: Send, B: Send>(
-    parallel: bool,
-    a: impl FnOnce() -> A + Send,
-    b: impl FnOnce() -> B + Send,
-) -> (A, B) {
-    if !parallel {
-        return (a(), b());
-    }
-    std::thread::scope(|scope| {
-        let other = scope.spawn(b);
-        let first = a();
-        // A panic on the other thread is a bug here, not an input: pass it on as one.
-        (first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-    })
 }
 
 /// `params[i].grad += sum_k shards[k][i]`, the shards in order.

@@ -8,9 +8,9 @@
 
 use super::network::GaussianNet;
 use crate::config::Precision;
-use crate::kernels::elementwise;
 use crate::kernels::frozen::{FrozenLayer, Scratch};
 use crate::kernels::values;
+use crate::kernels::{both, elementwise};
 
 /// Rows a forward pass takes at once: its activations (200 floats a row a layer) stay within
 /// the L2 cache.
@@ -57,12 +57,8 @@ impl Predictor {
         }
         // The first half of the chunks here, the rest on the other thread.
         let (left, right) = x.split_at((chunks / 2) * CHUNK_ROWS * n_in);
-        let ((mut mean, mut log_var), (m2, lv2)) = std::thread::scope(|scope| {
-            let other = scope.spawn(|| self.predict_chunks(right));
-            let first = self.predict_chunks(left);
-            // A panic on the other thread is a bug here, not an input: pass it on as one.
-            (first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-        });
+        let ((mut mean, mut log_var), (m2, lv2)) =
+            both(true, || self.predict_chunks(left), || self.predict_chunks(right));
         mean.extend_from_slice(&m2);
         log_var.extend_from_slice(&lv2);
         (mean, log_var)

@@ -16,6 +16,7 @@ use emo_core::SplitMix64;
 
 use super::PolicyError;
 use crate::config::Precision;
+use crate::kernels::both;
 use crate::model::network::GaussianNet;
 use crate::model::predictor::Predictor;
 
@@ -243,12 +244,7 @@ fn by_rows(
         return rows(0..n);
     }
     let half = n / 2;
-    let (mut first, second) = std::thread::scope(|scope| {
-        let other = scope.spawn(|| rows(half..n));
-        let first = rows(0..half);
-        // A panic on the other thread is a bug here, not an input: pass it on as one.
-        (first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-    });
+    let (mut first, second) = both(true, || rows(0..half), || rows(half..n));
     first.append(second);
     first
 }

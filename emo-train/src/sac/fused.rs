@@ -26,7 +26,7 @@ use super::agent::{Sac, UpdateMetrics};
 use crate::config::{Precision, SacConfig};
 use crate::kernels::frozen::{FrozenLayer, Scratch};
 use crate::kernels::{
-    adam_step, affine, column_sums, elementwise, input_grad, weight_grad, Layer, Param,
+    adam_step, affine, both, column_sums, elementwise, input_grad, weight_grad, Layer, Param,
 };
 use crate::model::adam::Adam;
 
@@ -104,6 +104,22 @@ fn backward(
     param_grads: bool,
     d_input: Option<&mut Vec<f32>>,
 ) {
+    let (values, mut grads): (Vec<&[f32]>, Vec<&mut Vec<f32>>) =
+        params.iter_mut().map(|p| (&p.value[..], &mut p.grad)).unzip();
+    let grads = param_grads.then_some(&mut grads[..]);
+    backward_into(&values, grads, net, pass, (d, scratch), d_input);
+}
+
+/// [`backward`] with the params' values and the gradients they get apart: `grads[i]` (added
+/// to) for `values[i]`, so passes over parts of a batch can each fill their own.
+fn backward_into(
+    values: &[&[f32]],
+    mut grads: Option<&mut [&mut Vec<f32>]>,
+    net: &Net,
+    pass: &Pass,
+    (d, scratch): (&mut Vec<f32>, &mut Vec<f32>),
+    d_input: Option<&mut Vec<f32>>,
+) {
     let rows = pass.rows;
     let last = net.layers.len().saturating_sub(1);
     let want_input = d_input.is_some();
@@ -113,13 +129,13 @@ fn backward(
             elementwise::relu_backward(d, &pass.outs[l]);
         }
         let input: &[f32] = if l == 0 { &pass.x } else { &pass.outs[l - 1] };
-        if param_grads {
-            weight_grad(&mut params[layer.w].grad, input, d, rows, layer);
-            column_sums(&mut params[layer.b].grad, d);
+        if let Some(g) = grads.as_deref_mut() {
+            weight_grad(g[layer.w], input, d, rows, layer);
+            column_sums(g[layer.b], d);
         }
         if l > 0 || want_input {
             scratch.resize(rows * layer.fan_in, 0.0);
-            input_grad(scratch, d, &params[layer.w].value, rows, layer, false);
+            input_grad(scratch, d, values[layer.w], rows, layer, false);
             std::mem::swap(d, scratch);
         }
     }
@@ -270,11 +286,9 @@ impl Policy {
         })
     }
 
-    /// Reparameterised samples for `obs` (`rows` rows) with noise drawn from `rng` as
-    /// [`super::actor::noise`] draws it, into `s`.
-    fn sample(&self, obs: &[f32], rows: usize, rng: &mut SplitMix64, s: &mut Sample) {
-        s.eps.clear();
-        s.eps.extend((0..rows * self.act_dim).map(|_| standard_normal(rng)));
+    /// Reparameterised samples for `obs` (`rows` rows) with the noise already in `s.eps` (drawn
+    /// as [`super::actor::noise`] draws it), into `s`.
+    fn sample_drawn(&self, obs: &[f32], rows: usize, s: &mut Sample) {
         forward(&self.params, &self.trunk, obs, rows, &mut s.trunk);
         let h = s.trunk.out();
         for (buf, head) in [(&mut s.mean, self.mean_head), (&mut s.log_std, self.log_std_head)] {
@@ -336,12 +350,11 @@ impl Policy {
         let d = obs.len() / n.max(1);
         let (o0, o1) = obs.split_at(left_rows * d);
         let (e0, e1) = eps.split_at(left_rows * a);
-        let (mut first, second) = std::thread::scope(|scope| {
-            let other = scope.spawn(|| self.act_chunks(o1, n - left_rows, Some(e1)));
-            let first = self.act_chunks(o0, left_rows, Some(e0));
-            // A panic on the other thread is a bug here, not an input: pass it on as one.
-            (first, other.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-        });
+        let (mut first, second) = both(
+            true,
+            || self.act_chunks(o0, left_rows, Some(e0)),
+            || self.act_chunks(o1, n - left_rows, Some(e1)),
+        );
         first.extend_from_slice(&second);
         first
     }
@@ -447,14 +460,58 @@ pub struct FusedSac {
     sample: Sample,
     x: Vec<f32>,
     lanes: [Lane; 2],
+    d_action: Vec<f32>,
+    /// The actor's loss in two halves of the batch, each its own sample and gradient.
+    halves: [ActorHalf; 2],
+}
+
+/// One half of the batch in the actor's loss: its sample of `a~ | s`, the gradients it gives
+/// the actor's params (summed half 0 then half 1, on one thread or two), and buffers.
+#[derive(Debug, Clone, Default)]
+struct ActorHalf {
+    sample: Sample,
+    grads: Vec<Vec<f32>>,
     d: Vec<f32>,
     scratch: Vec<f32>,
-    d_action: Vec<f32>,
     d_heads: [Vec<f32>; 2],
 }
 
 fn layer_dims(layers: &[&crate::nn::Dense]) -> Vec<(usize, usize)> {
     layers.iter().map(|l| l.dims()).collect()
+}
+
+/// The gradient of the actor's loss from one half of the batch, into `h.grads` (set): from
+/// `d_action` (`dL/da~` of the half's rows, from the critics) and `alpha log pi`'s own part
+/// (`g_log_prob = alpha / B`) through the squashing, the two heads and the trunk.
+fn actor_half(policy: &Policy, h: &mut ActorHalf, d_action: &[f32], g_log_prob: f32) {
+    let ActorHalf { sample: s, grads, d, scratch, d_heads: [d_mean, d_log_std] } = h;
+    let (rows, a) = (s.trunk.rows, policy.act_dim);
+    grads.resize(policy.params.len(), Vec::new());
+    for (g, p) in grads.iter_mut().zip(&policy.params) {
+        g.clear();
+        g.resize(p.value.len(), 0.0);
+    }
+    d_mean.resize(rows * a, 0.0);
+    d_log_std.resize(rows * a, 0.0);
+    for i in 0..rows * a {
+        let (th, j) = (s.tanh_u[i], i % a);
+        let g_u = d_action[i] * policy.half[j] * (1.0 - th * th) + g_log_prob * 2.0 * th;
+        d_mean[i] = g_u;
+        d_log_std[i] = (g_u * s.log_std[i].exp() * s.eps[i] - g_log_prob) * s.inside[i];
+    }
+    let h_out = s.trunk.out();
+    d.clear();
+    d.resize(rows * policy.mean_head.fan_in, 0.0);
+    for (k, (head, g)) in
+        [(policy.mean_head, &*d_mean), (policy.log_std_head, &*d_log_std)].into_iter().enumerate()
+    {
+        weight_grad(&mut grads[head.w], h_out, g, rows, head);
+        column_sums(&mut grads[head.b], g);
+        input_grad(d, g, &policy.params[head.w].value, rows, head, k > 0);
+    }
+    let values: Vec<&[f32]> = policy.params.iter().map(|p| &p.value[..]).collect();
+    let mut grads: Vec<&mut Vec<f32>> = grads.iter_mut().collect();
+    backward_into(&values, Some(&mut grads), &policy.trunk, &s.trunk, (d, scratch), None);
 }
 
 impl FusedSac {
@@ -501,10 +558,8 @@ impl FusedSac {
             sample: Sample::default(),
             x: Vec::new(),
             lanes: [Lane::default(), Lane::default()],
-            d: Vec::new(),
-            scratch: Vec::new(),
             d_action: Vec::new(),
-            d_heads: [Vec::new(), Vec::new()],
+            halves: [ActorHalf::default(), ActorHalf::default()],
         })
     }
 
@@ -556,10 +611,33 @@ impl FusedSac {
         let alpha = self.used_alpha();
         let inv_n = 1.0 / n as f32;
 
+        // The update's two samples, `a' | s'` for the critics' targets and `a~ | s` for the
+        // actor's loss (in two halves of the batch), are of the actor before this update: both
+        // are drawn first, in the candle path's order (`a'`'s noise, then `a~`'s), then
+        // computed at once, `a'` on one thread and the halves of `a~` on the other.
+        let par = self.parallel;
+        let rows_0 = n.div_ceil(2);
+        self.sample.eps.clear();
+        self.sample.eps.extend((0..n * a).map(|_| standard_normal(rng)));
+        for (k, h) in self.halves.iter_mut().enumerate() {
+            let rows = if k == 0 { rows_0 } else { n - rows_0 };
+            h.sample.eps.clear();
+            h.sample.eps.extend((0..rows * a).map(|_| standard_normal(rng)));
+        }
+        let (obs_0, obs_1) = batch.obs.split_at(rows_0 * d);
+        let (policy, [h0, h1]) = (&self.policy, &mut self.halves);
+        both(
+            par,
+            || policy.sample_drawn(batch.next_obs, n, &mut self.sample),
+            || {
+                policy.sample_drawn(obs_0, rows_0, &mut h0.sample);
+                policy.sample_drawn(obs_1, n - rows_0, &mut h1.sample);
+            },
+        );
+
         // Critics: y = r + gamma (1 - done) (min_k Q'_k(s', a') - alpha log pi(a' | s')).
-        self.policy.sample(batch.next_obs, n, rng, &mut self.sample);
         concat(&mut self.x, batch.next_obs, &self.sample.action, d, a);
-        let (net, x, par, per) = (&self.critic_net, &self.x, self.parallel, self.per_critic);
+        let (net, x, per) = (&self.critic_net, &self.x, self.per_critic);
         per_critic(par, &mut self.targets, per, &mut self.lanes, |_, p, lane| {
             forward(p, net, x, n, &mut lane.pass);
         });
@@ -595,8 +673,10 @@ impl FusedSac {
         adam_step(&mut self.critics, self.steps[1], critic_lr);
 
         // Actor: mean(alpha log pi(a~ | s) - min_k Q_k(s, a~)) with the updated critics.
-        self.policy.sample(batch.obs, n, rng, &mut self.sample);
-        concat(&mut self.x, batch.obs, &self.sample.action, d, a);
+        let [h0, h1] = &self.halves;
+        let actions = [&h0.sample.action[..], &h1.sample.action[..]].concat();
+        let log_prob = [&h0.sample.log_prob[..], &h1.sample.log_prob[..]].concat();
+        concat(&mut self.x, batch.obs, &actions, d, a);
         let (net, x) = (&self.critic_net, &self.x);
         per_critic(par, &mut self.critics, per, &mut self.lanes, |_, p, lane| {
             forward(p, net, x, n, &mut lane.pass);
@@ -606,7 +686,7 @@ impl FusedSac {
         // The smaller critic takes the gradient (the first on a tie).
         let pick: Vec<usize> = (0..n).map(|i| usize::from(q1[i] < q0[i])).collect();
         for i in 0..n {
-            actor_loss += f64::from(alpha * self.sample.log_prob[i] - q0[i].min(q1[i]));
+            actor_loss += f64::from(alpha * log_prob[i] - q0[i].min(q1[i]));
         }
         let pick = &pick;
         // Each critic's gradient at its input for the rows it is the smaller on (none: skipped).
@@ -628,46 +708,25 @@ impl FusedSac {
                 da.iter_mut().zip(&row[d..]).for_each(|(g, x)| *g += x);
             }
         }
-        let s = &self.sample;
-        let [d_mean, d_log_std] = &mut self.d_heads;
-        d_mean.resize(n * a, 0.0);
-        d_log_std.resize(n * a, 0.0);
+        // Back through the actor, each half of the batch into its own gradient (on two threads
+        // when `par`), summed half 0 then half 1: the same bits either way.
         let g_log_prob = alpha * inv_n;
-        for i in 0..n * a {
-            let (th, j) = (s.tanh_u[i], i % a);
-            let g_u =
-                self.d_action[i] * self.policy.half[j] * (1.0 - th * th) + g_log_prob * 2.0 * th;
-            d_mean[i] = g_u;
-            d_log_std[i] = (g_u * s.log_std[i].exp() * s.eps[i] - g_log_prob) * s.inside[i];
-        }
-        self.policy.params.iter_mut().for_each(|p| p.grad.fill(0.0));
-        let h = s.trunk.out();
-        let width = self.policy.mean_head.fan_in;
-        self.d.clear();
-        self.d.resize(n * width, 0.0);
-        for (k, (head, g)) in
-            [(self.policy.mean_head, &*d_mean), (self.policy.log_std_head, &*d_log_std)]
-                .into_iter()
-                .enumerate()
-        {
-            weight_grad(&mut self.policy.params[head.w].grad, h, g, n, head);
-            column_sums(&mut self.policy.params[head.b].grad, g);
-            input_grad(&mut self.d, g, &self.policy.params[head.w].value, n, head, k > 0);
-        }
-        backward(
-            &mut self.policy.params,
-            &self.policy.trunk,
-            &s.trunk,
-            &mut self.d,
-            &mut self.scratch,
-            true,
-            None,
+        let (policy, (da_0, da_1)) = (&self.policy, self.d_action.split_at(rows_0 * a));
+        let [h0, h1] = &mut self.halves;
+        both(
+            par,
+            || actor_half(policy, h0, da_0, g_log_prob),
+            || actor_half(policy, h1, da_1, g_log_prob),
         );
+        for (i, p) in self.policy.params.iter_mut().enumerate() {
+            let (g0, g1) = (&self.halves[0].grads[i], &self.halves[1].grads[i]);
+            p.grad.iter_mut().zip(g0.iter().zip(g1)).for_each(|(g, (a, b))| *g = a + b);
+        }
         self.steps[0] += 1;
         adam_step(&mut self.policy.params, self.steps[0], actor_lr);
 
         // Alpha: minimise -log alpha (log pi + target entropy).
-        let mean_log_prob = s.log_prob.iter().map(|&l| f64::from(l)).sum::<f64>() / n as f64;
+        let mean_log_prob = log_prob.iter().map(|&l| f64::from(l)).sum::<f64>() / n as f64;
         if self.cfg.auto_alpha {
             self.log_alpha.grad[0] = -((mean_log_prob + f64::from(self.target_entropy)) as f32);
             self.steps[2] += 1;
@@ -823,9 +882,11 @@ mod tests {
         }
     }
 
+    /// With `parallel` the samples, the twin critics' passes and the actor's two halves run on
+    /// two threads: the agent is the same bit for bit (an odd batch, so the halves differ).
     #[test]
-    fn critics_on_two_threads_give_the_same_agent_bit_for_bit() {
-        let (d, a, n) = (5, 3, 64);
+    fn two_threads_give_the_same_agent_bit_for_bit() {
+        let (d, a, n) = (5, 3, 63);
         let mut cfg = ModelConfig::default_preset().sac;
         cfg.hidden = vec![32, 24];
         let (low, high) = ([-1.0f32; 3], [1.0f32; 3]);
