@@ -6,7 +6,7 @@
 //!   tiles form them ([`super::amx`]); elsewhere gemm does, on the rounded values, so a run
 //!   means the same thing on every machine (the two differ only in the order of f32 sums).
 //!
-//! [`Predictor`]: crate::model::fused::Predictor
+//! [`Predictor`]: crate::model::predictor::Predictor
 
 use super::amx::{self, PackedA, PackedB};
 use super::{affine, Layer};
