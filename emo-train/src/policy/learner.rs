@@ -174,7 +174,9 @@ impl Learner {
             let t = mdp.step_with(&states, &actions, rng, how)?;
             let mut alive = Vec::with_capacity(states.len());
             for i in 0..n {
-                if !t.finite[i] {
+                // A non-finite row, or a blow-up in a task that never ends (`ends_episodes`),
+                // is no transition of the MDP: its rollout stops and nothing is stored.
+                if !t.finite[i] || (t.done[i] && !terminal) {
                     continue;
                 }
                 let next = &t.next_obs[i * d..(i + 1) * d];
@@ -183,7 +185,7 @@ impl Learner {
                     &actions[i * a..(i + 1) * a],
                     t.penalised_reward[i],
                     next,
-                    t.done[i] && terminal,
+                    t.done[i],
                 );
                 stats.transitions += 1;
                 u_sum += f64::from(t.uncertainty[i]);
@@ -275,12 +277,13 @@ impl Learner {
 }
 
 /// Whether a rollout's `done` under `rule` is an end with no future (SAC's target drops
-/// `gamma Q(s')`) or only a cut: the rule's guard against a model that blew up (`|s'| >= 100`,
-/// non-finite), in a task that never ends on its own (halfcheetah) or a generic one. A cut
-/// stops the row's rollout but keeps its bootstrap: with the penalised reward negative far from
-/// the data, a free end would pay the policy to drive the model into a blow-up (a halfcheetah run
-/// of EMO did exactly that: its rollouts' survival fell from 100 % to 29 % in one epoch and its
-/// score to -2.4).
+/// `gamma Q(s')`) or the rule's guard against a model that blew up (`|s'| >= 100`, non-finite)
+/// in a task that never ends on its own (halfcheetah) or a generic one. Such a blow-up stops the
+/// row's rollout and is not stored: as an end it would be free (with the penalised reward
+/// negative far from the data, an EMO run learned to drive the model into blow-ups, its
+/// rollouts' survival falling from 100 % to 29 % in one epoch and its score to -2.4), and as a
+/// transition that keeps its bootstrap it asks the critics for `Q` at an exploded state, far
+/// from anything they fit (at lambda 1, Q went from 11 to 349,000 in 9 epochs).
 pub fn ends_episodes(rule: emo_core::format::TerminationRule) -> bool {
     match rule {
         emo_core::format::TerminationRule::Task(task) => task.ends_episodes(),
@@ -351,11 +354,11 @@ mod tests {
     }
 
     #[test]
-    fn a_blow_up_ends_the_episode_only_in_a_task_that_can_end() {
+    fn a_blow_up_is_stored_as_an_end_only_in_a_task_that_can_end() {
         let cfg = crate::config::ModelConfig::default_preset();
         let mut policy_cfg = cfg.policy.clone();
         (policy_cfg.rollout_starts, policy_cfg.horizon) = (16, 3);
-        for (task, stored_done) in [(Task::HalfCheetah, false), (Task::Hopper, true)] {
+        for (task, stored) in [(Task::HalfCheetah, 0), (Task::Hopper, 16)] {
             let rules = Rules {
                 penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
                 reward: RewardRule::Learned,
@@ -364,12 +367,13 @@ mod tests {
             let mut learner =
                 Learner::new(&dataset(), &[-1.0], &[1.0], &cfg.sac, &policy_cfg, 1).unwrap();
             let stats = learner.rollout_round(&BlowUp(rules), &mut SplitMix64::new(2)).unwrap();
-            // Either way the row's rollout stops at the blow-up: one step from each start.
-            assert_eq!(stats.transitions, 16, "{task:?}");
+            // Either way the row's rollout stops at the blow-up, after one step from each start;
+            // halfcheetah's blow-ups are not stored, hopper's are ends.
+            assert_eq!(stats.transitions, stored, "{task:?}");
             assert_eq!(stats.alive, 0.0, "{task:?}");
-            let done: Vec<bool> =
-                (0..learner.model_buffer.len()).map(|i| learner.model_buffer.row(i).4).collect();
-            assert!(done.iter().all(|&d| d == stored_done), "{task:?}: stored done {done:?}");
+            assert_eq!(learner.model_buffer.len(), stored, "{task:?}");
+            let done: Vec<bool> = (0..stored).map(|i| learner.model_buffer.row(i).4).collect();
+            assert!(done.iter().all(|&d| d), "{task:?}: stored done {done:?}");
         }
     }
 }
