@@ -272,6 +272,11 @@ pub struct PolicyConfig {
     /// identities still match.
     #[serde(default, skip_serializing_if = "Precision::is_f32")]
     pub rollout_precision: Precision,
+    /// Where a rollout leaves the data: a predicted next state outside D's range of states
+    /// widened by this many ranges on each side (per dimension) stops its rollout and is not
+    /// stored, as a blow-up is not. None (the default): only the task's own guard.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data_box_margin: Option<f32>,
 }
 
 /// The arithmetic of a forward pass (docs/training.md, "Precision").
@@ -655,6 +660,9 @@ impl ModelConfig {
         if !(0.0..=1.0).contains(&p.real_ratio) {
             return invalid("policy.real_ratio", p.real_ratio.to_string(), "must be in [0, 1]");
         }
+        if let Some(m) = p.data_box_margin.filter(|m| !(m.is_finite() && *m >= 0.0)) {
+            return invalid("policy.data_box_margin", m.to_string(), "must be finite and >= 0");
+        }
         let e = &self.ensemble;
         if e.members == 0
             || e.elites == 0
@@ -914,6 +922,18 @@ mod tests {
         let choice = ConfigChoice { file: Some(f), ..ConfigChoice::default() };
         assert_eq!(choice.resolve_for(&data, Some("mopo")).unwrap().policy.real_ratio, 0.0);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_negative_or_nan_data_box_margin_is_refused_by_name() {
+        let mut cfg = ModelConfig::default_preset();
+        for bad in [-0.5f32, f32::NAN, f32::INFINITY] {
+            cfg.policy.data_box_margin = Some(bad);
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("policy.data_box_margin"), "{e}");
+        }
+        cfg.policy.data_box_margin = Some(0.5);
+        assert!(cfg.validate().is_ok());
     }
 
     #[test]

@@ -115,7 +115,29 @@ pub struct Learner {
     /// Threads a rollout round's forward passes share (1 or 2; the rounds are the same bits
     /// either way).
     pub rollout_threads: usize,
+    /// `cfg.data_box_margin`'s box: per state dimension, the lowest and highest value a
+    /// rollout's next state may take (from D's states).
+    data_box: Option<(Vec<f32>, Vec<f32>)>,
     cfg: PolicyConfig,
+}
+
+/// D's range of states (`obs` and `next_obs`) per dimension, widened by `margin` ranges on each
+/// side.
+fn data_box(ds: &Dataset, margin: f32) -> (Vec<f32>, Vec<f32>) {
+    let d = ds.obs_dim;
+    let (mut lo, mut hi) = (vec![f32::INFINITY; d], vec![f32::NEG_INFINITY; d]);
+    for i in 0..ds.len() {
+        for row in [ds.obs(i), ds.next_obs(i)] {
+            for (k, &v) in row.iter().enumerate() {
+                (lo[k], hi[k]) = (lo[k].min(v), hi[k].max(v));
+            }
+        }
+    }
+    for (l, h) in lo.iter_mut().zip(hi.iter_mut()) {
+        let range = *h - *l;
+        (*l, *h) = (*l - margin * range, *h + margin * range);
+    }
+    (lo, hi)
 }
 
 impl Learner {
@@ -142,6 +164,7 @@ impl Learner {
             state: LearnerState { rng: seed ^ 0x5ac0_5ac0, ..LearnerState::default() },
             throughput: Throughput::default(),
             rollout_threads: 1,
+            data_box: cfg.data_box_margin.map(|m| data_box(ds, m)),
             cfg: cfg.clone(),
         })
     }
@@ -174,12 +197,16 @@ impl Learner {
             let t = mdp.step_with(&states, &actions, rng, how)?;
             let mut alive = Vec::with_capacity(states.len());
             for i in 0..n {
-                // A non-finite row, or a blow-up in a task that never ends (`ends_episodes`),
-                // is no transition of the MDP: its rollout stops and nothing is stored.
-                if !t.finite[i] || (t.done[i] && !terminal) {
+                // A non-finite row, a blow-up in a task that never ends (`ends_episodes`) or a
+                // step out of the data's box is no transition of the MDP: its rollout stops and
+                // nothing is stored.
+                let next = &t.next_obs[i * d..(i + 1) * d];
+                let outside = self.data_box.as_ref().is_some_and(|(lo, hi)| {
+                    next.iter().zip(lo.iter().zip(hi)).any(|(v, (l, h))| v < l || v > h)
+                });
+                if !t.finite[i] || (t.done[i] && !terminal) || outside {
                     continue;
                 }
-                let next = &t.next_obs[i * d..(i + 1) * d];
                 self.model_buffer.push(
                     &states[i * d..(i + 1) * d],
                     &actions[i * a..(i + 1) * a],
@@ -298,10 +325,25 @@ mod tests {
     use emo_core::format::{Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
     use emo_core::Task;
 
-    /// A model whose every step blows up: `done` by the termination rule's guard, every row.
-    struct BlowUp(Rules);
+    /// A scripted model: every step adds `shift` to each state value, and is `done` (the
+    /// termination rule's guard: a blow-up) on every row or none.
+    struct Scripted {
+        rules: Rules,
+        shift: f32,
+        done: bool,
+    }
 
-    impl LearnedMdp for BlowUp {
+    /// A model whose every step blows up.
+    fn blow_up(rules: Rules) -> Scripted {
+        Scripted { rules, shift: 1e3, done: true }
+    }
+
+    /// A model that drifts by 0.3 a step and never ends.
+    fn drift(rules: Rules) -> Scripted {
+        Scripted { rules, shift: 0.3, done: false }
+    }
+
+    impl LearnedMdp for Scripted {
         fn obs_dim(&self) -> usize {
             2
         }
@@ -317,11 +359,11 @@ mod tests {
         ) -> candle_core::Result<Transitions> {
             let n = obs.len() / 2;
             Ok(Transitions {
-                next_obs: obs.iter().map(|x| x + 1e3).collect(),
+                next_obs: obs.iter().map(|x| x + self.shift).collect(),
                 penalised_reward: vec![-5.0; n],
                 reward: vec![1.0; n],
                 uncertainty: vec![1.2; n],
-                done: vec![true; n],
+                done: vec![self.done; n],
                 finite: vec![true; n],
             })
         }
@@ -329,7 +371,41 @@ mod tests {
             0
         }
         fn rules(&self) -> &Rules {
-            &self.0
+            &self.rules
+        }
+    }
+
+    #[test]
+    fn a_rollout_stops_where_it_leaves_the_data_box_and_only_there() {
+        let cfg = crate::config::ModelConfig::default_preset();
+        let rules = Rules {
+            penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
+            reward: RewardRule::Learned,
+            termination: TerminationRule::Task(Task::HalfCheetah),
+        };
+        let ds = dataset();
+        let (lo, hi) = data_box(&ds, 0.0);
+        assert_eq!(lo[0], 0.0, "dimension 0 of obs and next_obs: from obs");
+        assert!((hi[0] - 1.45).abs() < 1e-6, "dimension 0: from next_obs, {}", hi[0]);
+        for (margin, all) in [(None, true), (Some(0.0), false), (Some(100.0), true)] {
+            let mut policy_cfg = cfg.policy.clone();
+            (policy_cfg.rollout_starts, policy_cfg.horizon) = (16, 3);
+            policy_cfg.data_box_margin = margin;
+            let mut learner = Learner::new(&ds, &[-1.0], &[1.0], &cfg.sac, &policy_cfg, 1).unwrap();
+            let stats = learner.rollout_round(&drift(rules), &mut SplitMix64::new(2)).unwrap();
+            let stored = learner.model_buffer.len();
+            assert_eq!(stats.transitions, stored);
+            if all {
+                assert_eq!(stored, 48, "{margin:?}: every step of 16 rollouts of 3");
+                continue;
+            }
+            assert!(stored > 0 && stored < 48, "{margin:?}: {stored} stored");
+            for i in 0..stored {
+                let next = learner.model_buffer.row(i).3;
+                let inside =
+                    next.iter().zip(lo.iter().zip(&hi)).all(|(v, (l, h))| v >= l && v <= h);
+                assert!(inside, "row {i}: {next:?} outside the box");
+            }
         }
     }
 
@@ -366,7 +442,7 @@ mod tests {
             };
             let mut learner =
                 Learner::new(&dataset(), &[-1.0], &[1.0], &cfg.sac, &policy_cfg, 1).unwrap();
-            let stats = learner.rollout_round(&BlowUp(rules), &mut SplitMix64::new(2)).unwrap();
+            let stats = learner.rollout_round(&blow_up(rules), &mut SplitMix64::new(2)).unwrap();
             // Either way the row's rollout stops at the blow-up, after one step from each start;
             // halfcheetah's blow-ups are not stored, hopper's are ends.
             assert_eq!(stats.transitions, stored, "{task:?}");
