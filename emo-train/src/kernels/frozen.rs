@@ -15,10 +15,12 @@ use crate::config::Precision;
 /// How a layer's weights are held.
 #[derive(Debug, Clone)]
 enum Weights {
-    /// f32 (`[fan_in, fan_out]`), multiplied by gemm: `Precision::F32`, or bf16-rounded values
-    /// for `Precision::Bf16` where the tiles are not usable.
-    Gemm(Vec<f32>),
-    /// bf16 tiles.
+    /// f32 (`[fan_in, fan_out]`), multiplied by gemm: `Precision::F32`.
+    F32(Vec<f32>),
+    /// `Precision::Bf16` where the tiles are not usable: the weights rounded to bf16 (still
+    /// `[fan_in, fan_out]` f32), the inputs rounded at each pass, multiplied by gemm.
+    RoundedBf16(Vec<f32>),
+    /// `Precision::Bf16` on the tiles.
     Tiles(PackedB),
 }
 
@@ -27,8 +29,6 @@ enum Weights {
 pub(crate) struct FrozenLayer {
     weights: Weights,
     bias: Vec<f32>,
-    /// Inputs are rounded to bf16 first (`Precision::Bf16` by gemm).
-    round_inputs: bool,
     fan_in: usize,
     fan_out: usize,
 }
@@ -44,30 +44,14 @@ pub(crate) struct Scratch {
 impl FrozenLayer {
     /// The layer of `w` (`[fan_in, fan_out]`, row-major) and `b` at `precision`.
     pub fn new(w: &[f32], b: &[f32], fan_in: usize, fan_out: usize, p: Precision) -> FrozenLayer {
-        let gemm = |round: bool| {
-            let w =
-                if round { w.iter().map(|&v| amx::round_bf16(v)).collect() } else { w.to_vec() };
-            FrozenLayer {
-                weights: Weights::Gemm(w),
-                bias: b.to_vec(),
-                round_inputs: round,
-                fan_in,
-                fan_out,
-            }
-        };
-        match p {
-            Precision::F32 => gemm(false),
+        let weights = match p {
+            Precision::F32 => Weights::F32(w.to_vec()),
             Precision::Bf16 => match PackedB::of(fan_in, fan_out, |i, j| w[i * fan_out + j]) {
-                Some(tiles) => FrozenLayer {
-                    weights: Weights::Tiles(tiles),
-                    bias: b.to_vec(),
-                    round_inputs: false,
-                    fan_in,
-                    fan_out,
-                },
-                None => gemm(true),
+                Some(tiles) => Weights::Tiles(tiles),
+                None => Weights::RoundedBf16(w.iter().map(|&v| amx::round_bf16(v)).collect()),
             },
-        }
+        };
+        FrozenLayer { weights, bias: b.to_vec(), fan_in, fan_out }
     }
 
     /// Outputs a row.
@@ -80,12 +64,12 @@ impl FrozenLayer {
         y.resize(rows * self.fan_out, 0.0);
         let layer = Layer { w: 0, b: 0, fan_in: self.fan_in, fan_out: self.fan_out };
         match &self.weights {
-            Weights::Gemm(w) if self.round_inputs => {
+            Weights::RoundedBf16(w) => {
                 s.rounded.clear();
                 s.rounded.extend(x[..rows * self.fan_in].iter().map(|&v| amx::round_bf16(v)));
                 affine(y, &s.rounded, w, &self.bias, layer);
             }
-            Weights::Gemm(w) => affine(y, &x[..rows * self.fan_in], w, &self.bias, layer),
+            Weights::F32(w) => affine(y, &x[..rows * self.fan_in], w, &self.bias, layer),
             Weights::Tiles(tiles) => {
                 s.packed.set(x, rows, self.fan_in);
                 amx::matmul(&s.packed, tiles, &mut s.product);
@@ -136,9 +120,8 @@ mod tests {
             assert!((a - e).abs() <= 4e-3 * scale, "[{i}] bf16 {a}, f32 {e} (scale {scale})");
         }
         let emulated = FrozenLayer {
-            weights: Weights::Gemm(w.iter().map(|&v| amx::round_bf16(v)).collect()),
+            weights: Weights::RoundedBf16(w.iter().map(|&v| amx::round_bf16(v)).collect()),
             bias: b.clone(),
-            round_inputs: true,
             fan_in: k,
             fan_out: n,
         };

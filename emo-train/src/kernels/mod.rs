@@ -157,6 +157,15 @@ pub(crate) fn both<A: Send, B: Send>(
     })
 }
 
+/// `out` becomes the rows of `x` z-scored column by column: `(x - mean) / std` (the dynamics
+/// network's input normalisation, [`crate::model::network::GaussianNet::forward`]).
+pub(crate) fn standardise(out: &mut Vec<f32>, x: &[f32], mean: &[f32], std: &[f32]) {
+    out.clear();
+    for row in x.chunks_exact(mean.len().max(1)) {
+        out.extend(row.iter().zip(mean.iter().zip(std)).map(|(v, (mu, sd))| (v - mu) / sd));
+    }
+}
+
 /// `g[j] += sum_r d[r, j]`.
 pub(crate) fn column_sums(g: &mut [f32], d: &[f32]) {
     for row in d.chunks_exact(g.len()) {

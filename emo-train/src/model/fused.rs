@@ -24,8 +24,8 @@ use candle_core::Var;
 use super::adam::Adam;
 use super::network::GaussianNet;
 use crate::kernels::{
-    adam_step, affine, both, column_sums, elementwise, input_grad, values, weight_grad, Layer,
-    Param,
+    adam_step, affine, both, column_sums, elementwise, input_grad, standardise, values,
+    weight_grad, Layer, Param,
 };
 
 /// Where a log-variance bound lives: trained (a param) or fixed.
@@ -313,15 +313,8 @@ fn entropy(
 
 /// The forward pass of raw inputs `x` (`rows` x `in`), keeping what the backward pass needs.
 fn forward(layout: &Layout, params: &[Param], ws: &mut Workspace, x: &[f32], rows: usize) {
-    let n_in = layout.input_mean.len();
     ws.rows = rows;
-    ws.x.resize(rows * n_in, 0.0);
-    let norm = || layout.input_mean.iter().zip(&layout.input_std);
-    for (dst, src) in ws.x.chunks_exact_mut(n_in).zip(x.chunks_exact(n_in)) {
-        for ((d, s), (mu, sd)) in dst.iter_mut().zip(src).zip(norm()) {
-            *d = (s - mu) / sd;
-        }
-    }
+    standardise(&mut ws.x, x, &layout.input_mean, &layout.input_std);
     ws.h.resize(layout.trunk.len(), Vec::new());
     ws.sig.resize(layout.trunk.len(), Vec::new());
     for (l, layer) in layout.trunk.iter().enumerate() {
@@ -455,7 +448,7 @@ fn clamp(raw: f32, min: f32, max: f32) -> Clamped {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::config::{EntropyGradient, ModelConfig};
     use crate::model::data::TrainingData;
@@ -465,7 +458,9 @@ mod tests {
     use candle_core::{Device, Tensor};
     use emo_core::rng::standard_normal;
 
-    fn data(n: usize) -> TrainingData {
+    /// `n` rows of a small dataset (5 state dims, 2 action dims), the fused tests' and the
+    /// predictor's.
+    pub(crate) fn data(n: usize) -> TrainingData {
         let (d, a) = (5, 2);
         let mut rng = stream(0, 9);
         TrainingData {
@@ -482,7 +477,7 @@ mod tests {
 
     /// A small config with every part switched on: learned bounds on both sides (so their
     /// gradients are compared), narrow bounds (so both clamps bend), weight decay.
-    fn config() -> ModelConfig {
+    pub(crate) fn config() -> ModelConfig {
         let mut cfg = ModelConfig::preset("default").unwrap();
         cfg.network.hidden = vec![16, 12, 9];
         (cfg.network.log_var_min, cfg.network.log_var_max) = (-1.5, 0.2);

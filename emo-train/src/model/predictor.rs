@@ -10,7 +10,7 @@ use super::network::GaussianNet;
 use crate::config::Precision;
 use crate::kernels::frozen::{FrozenLayer, Scratch};
 use crate::kernels::values;
-use crate::kernels::{both, elementwise};
+use crate::kernels::{both, elementwise, standardise};
 
 /// Rows a forward pass takes at once: its activations (200 floats a row a layer) stay within
 /// the L2 cache.
@@ -74,11 +74,7 @@ impl Predictor {
         let (mut head, mut s) = (Vec::new(), Scratch::default());
         for (c, chunk) in x.chunks(CHUNK_ROWS * n_in).enumerate() {
             let rows = chunk.len() / n_in;
-            h.clear();
-            for row in chunk.chunks_exact(n_in) {
-                let norm = self.input_mean.iter().zip(&self.input_std);
-                h.extend(row.iter().zip(norm).map(|(v, (mu, sd))| (v - mu) / sd));
-            }
+            standardise(&mut h, chunk, &self.input_mean, &self.input_std);
             for layer in &self.trunk {
                 layer.forward(&mut next, &h, rows, &mut s);
                 elementwise::swish_only(&mut next);
@@ -98,32 +94,16 @@ impl Predictor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::ModelConfig;
-    use crate::model::data::TrainingData;
+    use crate::model::fused::tests::{config, data};
     use crate::model::train::stream;
     use candle_core::{Device, Tensor};
-    use emo_core::rng::standard_normal;
 
+    /// The fused tests' network (narrow bounds, so both clamps bend far out of the data) and
+    /// rows of its data, then up to 30x as far out, over several chunks (2,400 rows).
     fn net() -> (GaussianNet, Vec<f32>) {
-        let (d, a, n) = (5, 2, 30);
-        let mut rng = stream(0, 9);
-        let data = TrainingData {
-            obs_dim: d,
-            act_dim: a,
-            inputs: (0..n * (d + a)).map(|_| 2.0 * standard_normal(&mut rng) + 0.5).collect(),
-            targets: (0..n * (d + 1)).map(|_| 0.7 * standard_normal(&mut rng)).collect(),
-            train: (0..n).collect(),
-            holdout: vec![],
-            input_mean: vec![0.5; d + a],
-            input_std: vec![2.0; d + a],
-        };
-        let mut cfg = ModelConfig::preset("default").unwrap();
-        cfg.network.hidden = vec![16, 12, 9];
-        // Narrow bounds, so both clamps bend far out of the data.
-        (cfg.network.log_var_min, cfg.network.log_var_max) = (-1.5, 0.2);
+        let (cfg, data) = (config(), data(30));
         let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
-        // Rows of the data, then up to 30x as far out, over several chunks (2,400 rows).
-        let (x, _) = data.gather(&(0..n).collect::<Vec<_>>());
+        let (x, _) = data.gather(&(0..30).collect::<Vec<_>>());
         let mut rows = Vec::new();
         for k in 0..80 {
             rows.extend(x.iter().map(|v| v * (1.0 + (k % 4) as f32 * 10.0)));

@@ -330,15 +330,15 @@ impl Policy {
     /// draws from `rng` (the same draws: row-major, chunk after chunk), or
     /// `mid + half tanh(mu(s))`. In chunks of rows whose activations stay in cache.
     pub fn act(&self, obs: &[f32], n: usize, stochastic: bool, rng: &mut SplitMix64) -> Vec<f32> {
-        let eps: Vec<f32> = match stochastic {
-            true => (0..n * self.act_dim).map(|_| standard_normal(rng)).collect(),
-            false => Vec::new(),
-        };
-        self.act_chunks(obs, n, stochastic.then_some(&eps[..]))
+        match stochastic {
+            true => self.act_on(obs, n, rng, 1),
+            false => self.act_chunks(obs, n, None),
+        }
     }
 
-    /// [`Self::act`] with the noise drawn first (the same draws), then the chunks shared by
-    /// `threads` threads (1 or 2): whole chunks each, so the same bits on one thread or two.
+    /// [`Self::act`]'s stochastic draws with the noise drawn first (the same draws), then the
+    /// chunks shared by `threads` threads (1 or 2): whole chunks each, so the same bits on one
+    /// thread or two.
     pub fn act_on(&self, obs: &[f32], n: usize, rng: &mut SplitMix64, threads: usize) -> Vec<f32> {
         let a = self.act_dim;
         let eps: Vec<f32> = (0..n * a).map(|_| standard_normal(rng)).collect();
