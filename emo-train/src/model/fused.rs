@@ -28,6 +28,19 @@ use crate::kernels::{
     weight_grad, Layer, Param,
 };
 
+/// How near (in log-variance) a learned bound may come to a fixed one: a learned lower bound
+/// stays at most `ln Sigma_max - BOUND_GAP`, a learned upper bound at least `min + BOUND_GAP`.
+///
+/// Why: with `Sigma_max` fixed (EMO's appendix A.3) the lower bound learned as MOPO's is pushed
+/// up both by its bound term and, on an output whose noise the data puts above `Sigma_max`, by
+/// the fit itself; nothing then stops it crossing the fixed cap, which leaves no valid file
+/// (halfcheetah-medium of collection seed 2 did this at warm-up epoch 23 on output 16 with
+/// `log_var_max = 0`). Held one nat below the cap, that output's log-variance stays within
+/// `(max - 1, max + 0.31)`: saturated, as the fixed bound says it must be. Where the bounds
+/// never come this close the rule does nothing (the same bits). Two learned bounds that cross
+/// are still an error: nothing fixed says where they belong.
+pub(crate) const BOUND_GAP: f32 = 1.0;
+
 /// Where a log-variance bound lives: trained (a param) or fixed.
 #[derive(Debug, Clone)]
 enum Bound {
@@ -232,6 +245,24 @@ impl FusedNet {
     pub fn adam_step(&mut self) {
         self.t += 1;
         adam_step(&mut self.params, self.t, self.lr);
+        self.keep_bounds_apart();
+    }
+
+    /// Holds a learned bound [`BOUND_GAP`] away from a fixed one (after each Adam step).
+    fn keep_bounds_apart(&mut self) {
+        match (&self.layout.min, &self.layout.max) {
+            (Bound::Learned(i), Bound::Fixed(max)) => {
+                for (v, m) in self.params[*i].value.iter_mut().zip(max) {
+                    *v = v.min(m - BOUND_GAP);
+                }
+            }
+            (Bound::Fixed(min), Bound::Learned(i)) => {
+                for (v, m) in self.params[*i].value.iter_mut().zip(min) {
+                    *v = v.max(m + BOUND_GAP);
+                }
+            }
+            _ => {}
+        }
     }
 
     /// The gradients, in the order of [`GaussianNet::vars`] (for tests against candle's).

@@ -173,6 +173,21 @@ impl GaussianNet {
             .map(|(i, (a, b))| (i, *a, *b)))
     }
 
+    /// The outputs whose learned bound is held against a fixed one
+    /// ([`super::fused::BOUND_GAP`]): where the data wants a log-variance past `Sigma_max`.
+    pub fn held_bounds(&self) -> candle_core::Result<Vec<usize>> {
+        if self.learn_log_var_min == self.learn_log_var_max {
+            return Ok(Vec::new());
+        }
+        let max = self.log_var_max.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        let min = self.log_var_min.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        // The rule leaves the gap at exactly BOUND_GAP, up to one rounding of `max - gap`.
+        let held = |(i, (a, b)): (usize, (&f32, &f32))| {
+            (a - b <= super::fused::BOUND_GAP * (1.0 + 1e-5)).then_some(i)
+        };
+        Ok(max.iter().zip(&min).enumerate().filter_map(held).collect())
+    }
+
     /// Weights and biases (the bounds excluded).
     pub fn parameter_count(&self) -> usize {
         self.trunk

@@ -36,6 +36,10 @@ pub struct WarmUpReport {
     /// Steps a second in this process (absent, as zero, in reports written before it was).
     #[serde(default)]
     pub rate: super::StepRate,
+    /// Outputs of the kept network whose learned lower bound is held one nat under the fixed `Sigma_max`
+    /// (`network.log_var_max`): the data wants more variance there than the cap allows.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub held_bounds: Vec<usize>,
 }
 
 /// Mean and log-variance for `x` (row-major, `in_dim` wide) in chunks, without gradients.
@@ -184,6 +188,7 @@ pub fn warm_up(
         }
     }
     let (started, first_step) = (std::time::Instant::now(), adam.t);
+    let mut reported_held = Vec::new();
     while epochs < w.max_epochs && since_best < w.patience {
         epochs += 1;
         shuffle(&mut order, rng);
@@ -192,6 +197,15 @@ pub fn warm_up(
         if let Some(c) = net.crossed_bounds()? {
             return Err(TrainError::crossed("the network", c).in_epoch(epochs));
         }
+        let held = net.held_bounds()?;
+        if !held.is_empty() && held != reported_held {
+            observer.message(&format!(
+                "warm-up epoch {epochs}: the log-variance bounds of outputs {held:?} are held \
+                 apart at network.log_var_max (ln Sigma_max): the data wants more variance there \
+                 than the cap allows, and those outputs' variance stays at the cap"
+            ));
+        }
+        reported_held = held;
         let HoldoutMetrics { mse, nll, mean_u } = holdout_metrics(net, data, kind)?;
         let improved =
             (best_mse - mse) / best_mse.max(f32::MIN_POSITIVE) > w.min_improvement as f32;
@@ -234,6 +248,7 @@ pub fn warm_up(
         stopped_early,
         steps: adam.t,
         rate: super::StepRate::since(started, adam.t - first_step),
+        held_bounds: net.held_bounds()?,
     })
 }
 
@@ -244,22 +259,28 @@ mod tests {
     use crate::model::train::stream;
     use emo_core::rng::standard_normal;
 
-    #[test]
-    fn learned_bounds_that_cross_stop_the_warm_up_with_an_error() {
+    /// 64 rows of 3 state and 1 action dimensions, standard normal inputs, targets of standard
+    /// deviation `noise`, the last `holdout` rows held out.
+    fn noise(noise: f32, holdout: usize) -> TrainingData {
         let (d, a, n) = (3, 1, 64);
         let mut rng = stream(0, 9);
         let inputs = (0..n * (d + a)).map(|_| standard_normal(&mut rng)).collect();
-        let targets = (0..n * (d + 1)).map(|_| 0.3 * standard_normal(&mut rng)).collect();
-        let data = TrainingData {
+        let targets = (0..n * (d + 1)).map(|_| noise * standard_normal(&mut rng)).collect();
+        TrainingData {
             obs_dim: d,
             act_dim: a,
             inputs,
             targets,
-            train: (0..n).collect(),
-            holdout: vec![],
+            train: (0..n - holdout).collect(),
+            holdout: (n - holdout..n).collect(),
             input_mean: vec![0.0; d + a],
             input_std: vec![1.0; d + a],
-        };
+        }
+    }
+
+    #[test]
+    fn learned_bounds_that_cross_stop_the_warm_up_with_an_error() {
+        let data = noise(0.3, 0);
         let mut cfg = ModelConfig::preset("default").unwrap();
         cfg.network.hidden = vec![8];
         (cfg.network.log_var_min, cfg.network.log_var_max) = (-0.05, 0.0);
@@ -284,6 +305,39 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("warm-up epoch") && text.contains("bound_loss_weight"), "{text}");
+    }
+
+    #[test]
+    fn a_learned_lower_bound_is_held_under_a_fixed_cap_the_data_exceeds() {
+        // Noise of variance 9 on every output, under a fixed cap of variance 1 (`log_var_max`
+        // 0): the fit and the bound term both push the learned lower bound up, past the cap
+        // unless it is held (collection seed 2's halfcheetah-medium did this on one output).
+        let data = noise(3.0, 8);
+        let mut cfg = ModelConfig::preset("default").unwrap();
+        cfg.network.hidden = vec![8];
+        (cfg.network.log_var_min, cfg.network.log_var_max) = (-1.2, 0.0);
+        (cfg.network.learn_log_var_min, cfg.network.learn_log_var_max) = (true, false);
+        cfg.network.bound_loss_weight = 100.0;
+        (cfg.warm_up.batch_size, cfg.warm_up.max_epochs, cfg.warm_up.patience) = (8, 50, 100);
+        // Every epoch counts as a gain, so the network kept is the last one; Adam moves the
+        // bound at most 1e-3 a step, 0.35 in the 350 steps, from 0.2 short of the hold.
+        cfg.warm_up.min_improvement = -1.0;
+        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+        struct Messages(Vec<String>);
+        impl Observer for Messages {
+            fn message(&mut self, text: &str) {
+                self.0.push(text.to_string());
+            }
+        }
+        let mut log = Messages(Vec::new());
+        let report = warm_up(&net, &data, &cfg, &mut stream(2, 2), &mut log, None, None).unwrap();
+        assert_eq!(report.epochs, 50);
+        assert_eq!(report.held_bounds, vec![0, 1, 2, 3]);
+        let min = net.log_var_min.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        for m in min {
+            assert!((m - (0.0 - super::super::fused::BOUND_GAP)).abs() < 1e-6, "{m}");
+        }
+        assert!(log.0.iter().any(|m| m.contains("held apart")), "{:?}", log.0);
     }
 
     #[test]
