@@ -59,7 +59,8 @@ pub struct NetworkConfig {
     pub log_var_max: f32,
     /// Initial lower soft bound of every log-variance.
     pub log_var_min: f32,
-    /// Learn the lower bound as MOPO does (loss term `bound_loss_weight * -sum(min)`).
+    /// Learn the lower bound as MOPO does (loss term `bound_loss_weight * -sum(min)`); with a
+    /// fixed `log_var_max` it is held at least one nat under it (docs/decisions.md).
     pub learn_log_var_min: bool,
     /// Learn the upper bound too (loss term `bound_loss_weight * sum(max)`), starting from
     /// `log_var_max`: MOPO's and OfflineRL-Kit's ensemble members do; EMO's `Sigma_max` is a
