@@ -163,8 +163,7 @@ impl GaussianNet {
         if !(self.learn_log_var_min || self.learn_log_var_max) {
             return Ok(None);
         }
-        let max = self.log_var_max.as_tensor().flatten_all()?.to_vec1::<f32>()?;
-        let min = self.log_var_min.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        let (max, min) = self.bound_values()?;
         Ok(max
             .iter()
             .zip(&min)
@@ -179,13 +178,18 @@ impl GaussianNet {
         if self.learn_log_var_min == self.learn_log_var_max {
             return Ok(Vec::new());
         }
-        let max = self.log_var_max.as_tensor().flatten_all()?.to_vec1::<f32>()?;
-        let min = self.log_var_min.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        let (max, min) = self.bound_values()?;
         // The rule leaves the gap at exactly BOUND_GAP, up to one rounding of `max - gap`.
         let held = |(i, (a, b)): (usize, (&f32, &f32))| {
             (a - b <= super::fused::BOUND_GAP * (1.0 + 1e-5)).then_some(i)
         };
         Ok(max.iter().zip(&min).enumerate().filter_map(held).collect())
+    }
+
+    /// The bounds' current values, `(log_var_max, log_var_min)`, one per output.
+    fn bound_values(&self) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
+        let values = |v: &Var| v.as_tensor().flatten_all()?.to_vec1::<f32>();
+        Ok((values(&self.log_var_max)?, values(&self.log_var_min)?))
     }
 
     /// Weights and biases (the bounds excluded).

@@ -256,6 +256,7 @@ pub fn warm_up(
 mod tests {
     use super::*;
     use crate::config::NllReduction;
+    use crate::model::fused::BOUND_GAP;
     use crate::model::train::stream;
     use emo_core::rng::standard_normal;
 
@@ -278,16 +279,23 @@ mod tests {
         }
     }
 
+    /// A one-layer network with log-variance bounds `(min, max)`, learned as `learn` says, and
+    /// a bound term that swamps the fit: it pulls the bounds together at Adam's rate a step.
+    /// 50 epochs of batches of 8, no early stop.
+    fn bounds_config((min, max): (f32, f32), learn: (bool, bool)) -> ModelConfig {
+        let mut cfg = ModelConfig::preset("default").unwrap();
+        cfg.network.hidden = vec![8];
+        (cfg.network.log_var_min, cfg.network.log_var_max) = (min, max);
+        (cfg.network.learn_log_var_min, cfg.network.learn_log_var_max) = learn;
+        cfg.network.bound_loss_weight = 100.0;
+        (cfg.warm_up.batch_size, cfg.warm_up.max_epochs, cfg.warm_up.patience) = (8, 50, 100);
+        cfg
+    }
+
     #[test]
     fn learned_bounds_that_cross_stop_the_warm_up_with_an_error() {
         let data = noise(0.3, 0);
-        let mut cfg = ModelConfig::preset("default").unwrap();
-        cfg.network.hidden = vec![8];
-        (cfg.network.log_var_min, cfg.network.log_var_max) = (-0.05, 0.0);
-        (cfg.network.learn_log_var_min, cfg.network.learn_log_var_max) = (true, true);
-        // A bound term that swamps the fit pulls the bounds together at Adam's rate a step.
-        cfg.network.bound_loss_weight = 100.0;
-        (cfg.warm_up.batch_size, cfg.warm_up.max_epochs, cfg.warm_up.patience) = (8, 50, 100);
+        let cfg = bounds_config((-0.05, 0.0), (true, true));
         let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
         let err = warm_up(
             &net,
@@ -313,12 +321,7 @@ mod tests {
         // 0): the fit and the bound term both push the learned lower bound up, past the cap
         // unless it is held (collection seed 2's halfcheetah-medium did this on one output).
         let data = noise(3.0, 8);
-        let mut cfg = ModelConfig::preset("default").unwrap();
-        cfg.network.hidden = vec![8];
-        (cfg.network.log_var_min, cfg.network.log_var_max) = (-1.2, 0.0);
-        (cfg.network.learn_log_var_min, cfg.network.learn_log_var_max) = (true, false);
-        cfg.network.bound_loss_weight = 100.0;
-        (cfg.warm_up.batch_size, cfg.warm_up.max_epochs, cfg.warm_up.patience) = (8, 50, 100);
+        let mut cfg = bounds_config((-1.2, 0.0), (true, false));
         // Every epoch counts as a gain, so the network kept is the last one; Adam moves the
         // bound at most 1e-3 a step, 0.35 in the 350 steps, from 0.2 short of the hold.
         cfg.warm_up.min_improvement = -1.0;
@@ -335,7 +338,7 @@ mod tests {
         assert_eq!(report.held_bounds, vec![0, 1, 2, 3]);
         let min = net.log_var_min.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         for m in min {
-            assert!((m - (0.0 - super::super::fused::BOUND_GAP)).abs() < 1e-6, "{m}");
+            assert!((m - (0.0 - BOUND_GAP)).abs() < 1e-6, "{m}");
         }
         assert!(log.0.iter().any(|m| m.contains("held apart")), "{:?}", log.0);
     }
