@@ -273,11 +273,25 @@ pub struct PolicyConfig {
     /// identities still match.
     #[serde(default, skip_serializing_if = "Precision::is_f32")]
     pub rollout_precision: Precision,
-    /// Where a rollout leaves the data: a predicted next state outside D's range of states
-    /// widened by this many ranges on each side (per dimension) stops its rollout and is not
-    /// stored, as a blow-up is not. None (the default): only the task's own guard.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub data_box_margin: Option<f32>,
+    /// The data's box: a predicted next state outside D's range of states (per dimension,
+    /// widened by `data_box_margin`) stops its rollout and is not stored, as a blow-up is not.
+    /// Off (the default): only the task's own guard. The model is fitted only inside that
+    /// range; a sharp model is confidently wrong outside it (docs/decisions.md, "The data's
+    /// box").
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub data_box: bool,
+    /// How far the data's box reaches past D's range, in ranges on each side (0: D's own
+    /// range). Only with `data_box`.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub data_box_margin: f32,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+fn is_zero(x: &f32) -> bool {
+    *x == 0.0
 }
 
 /// The arithmetic of a forward pass (docs/training.md, "Precision").
@@ -661,8 +675,16 @@ impl ModelConfig {
         if !(0.0..=1.0).contains(&p.real_ratio) {
             return invalid("policy.real_ratio", p.real_ratio.to_string(), "must be in [0, 1]");
         }
-        if let Some(m) = p.data_box_margin.filter(|m| !(m.is_finite() && *m >= 0.0)) {
+        let m = p.data_box_margin;
+        if !(m.is_finite() && m >= 0.0) {
             return invalid("policy.data_box_margin", m.to_string(), "must be finite and >= 0");
+        }
+        if m > 0.0 && !p.data_box {
+            return invalid(
+                "policy.data_box_margin",
+                m.to_string(),
+                "widens the data's box, which is off: set policy.data_box = true",
+            );
         }
         let e = &self.ensemble;
         if e.members == 0
@@ -828,6 +850,19 @@ fn parse_table(path: &str, text: &str) -> Result<toml::Table, ConfigError> {
 }
 
 fn from_table(path: &str, table: toml::Table) -> Result<ModelConfig, ConfigError> {
+    // A margin named where nothing names the box meant a box (before session 9 the margin
+    // alone switched it on), even a margin of 0, which `validate` cannot tell from the
+    // default. A box switched off by name with a margin > 0 is `validate`'s refusal.
+    let policy = table.get("policy").and_then(toml::Value::as_table);
+    let margin = policy.and_then(|p| p.get("data_box_margin"));
+    let named = policy.is_some_and(|p| p.contains_key("data_box"));
+    if let (Some(m), false) = (margin, named) {
+        return Err(ConfigError::Invalid {
+            key: "policy.data_box_margin",
+            value: m.to_string(),
+            reason: "widens the data's box, which is off: set policy.data_box = true",
+        });
+    }
     let cfg: ModelConfig =
         table.try_into().map_err(|source| ConfigError::Parse { path: path.into(), source })?;
     cfg.validate()?;
@@ -891,6 +926,19 @@ mod tests {
     }
 
     #[test]
+    fn halfcheetah_medium_has_the_data_box_and_its_mopo_does_not() {
+        let data = Path::new("runs/data/halfcheetah-medium-s2-100k.hdf5");
+        let emo = ConfigChoice::default().resolve(data).unwrap();
+        assert!(emo.policy.data_box && emo.policy.data_box_margin == 0.0);
+        let mopo = ConfigChoice::default().resolve_for(data, Some("mopo")).unwrap();
+        assert!(!mopo.policy.data_box);
+        // Written out and read back, the switch is kept (it is left out only when off).
+        let text = toml::to_string(&emo).unwrap();
+        assert!(text.contains("data_box = true"), "{text}");
+        assert!(!toml::to_string(&mopo).unwrap().contains("data_box"));
+    }
+
+    #[test]
     fn the_cosine_schedule_runs_from_the_rate_to_zero() {
         let c = LrSchedule::Cosine;
         assert_eq!(c.rate(1e-4, 0, 50), 1e-4);
@@ -912,6 +960,7 @@ mod tests {
         assert_eq!((cfg.sac.max_alpha, cfg.sac.actor_lr_schedule), (Some(1.0), LrSchedule::Cosine));
         assert_eq!(cfg.mdp.reward, RewardMode::Learned);
         assert!(cfg.network.learn_log_var_max);
+        assert!(!cfg.policy.data_box, "the Kit has no data's box");
         // The dataset preset's MOPO values: walker2d-medium-replay is h 1, lambda 2.5.
         assert_eq!((cfg.ensemble.horizon, cfg.ensemble.lambda), (Some(1), 2.5));
         // Without the method, the dataset preset alone (EMO's recipe).
@@ -926,15 +975,26 @@ mod tests {
     }
 
     #[test]
-    fn a_negative_or_nan_data_box_margin_is_refused_by_name() {
+    fn a_negative_or_nan_data_box_margin_or_one_without_the_box_is_refused_by_name() {
         let mut cfg = ModelConfig::default_preset();
+        cfg.policy.data_box = true;
         for bad in [-0.5f32, f32::NAN, f32::INFINITY] {
-            cfg.policy.data_box_margin = Some(bad);
+            cfg.policy.data_box_margin = bad;
             let e = cfg.validate().unwrap_err().to_string();
             assert!(e.contains("policy.data_box_margin"), "{e}");
         }
-        cfg.policy.data_box_margin = Some(0.5);
+        cfg.policy.data_box_margin = 0.5;
         assert!(cfg.validate().is_ok());
+        // A margin with the box off would do nothing: refused, naming the switch, in a
+        // config's values and in a file, even at a margin of 0 (the pre-switch meaning).
+        cfg.policy.data_box = false;
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("policy.data_box = true"), "{e}");
+        let base = ModelConfig::default_preset();
+        let e = base.clone().with_toml("c.toml", "[policy]\ndata_box_margin = 0.0\n");
+        assert!(e.unwrap_err().to_string().contains("policy.data_box = true"));
+        let on = base.with_toml("c.toml", "[policy]\ndata_box = true\ndata_box_margin = 0.0\n");
+        assert!(on.unwrap().policy.data_box);
     }
 
     #[test]

@@ -115,7 +115,7 @@ pub struct Learner {
     /// Threads a rollout round's forward passes share (1 or 2; the rounds are the same bits
     /// either way).
     pub rollout_threads: usize,
-    /// `cfg.data_box_margin`'s box: per state dimension, the lowest and highest value a
+    /// The data's box (`cfg.data_box`, widened by `cfg.data_box_margin`): per state dimension, the lowest and highest value a
     /// rollout's next state may take (from D's states).
     data_box: Option<(Vec<f32>, Vec<f32>)>,
     cfg: PolicyConfig,
@@ -164,7 +164,7 @@ impl Learner {
             state: LearnerState { rng: seed ^ 0x5ac0_5ac0, ..LearnerState::default() },
             throughput: Throughput::default(),
             rollout_threads: 1,
-            data_box: cfg.data_box_margin.map(|m| data_box(ds, m)),
+            data_box: cfg.data_box.then(|| data_box(ds, cfg.data_box_margin)),
             cfg: cfg.clone(),
         })
     }
@@ -390,7 +390,8 @@ mod tests {
         for (margin, all) in [(None, true), (Some(0.0), false), (Some(100.0), true)] {
             let mut policy_cfg = cfg.policy.clone();
             (policy_cfg.rollout_starts, policy_cfg.horizon) = (16, 3);
-            policy_cfg.data_box_margin = margin;
+            (policy_cfg.data_box, policy_cfg.data_box_margin) =
+                (margin.is_some(), margin.unwrap_or(0.0));
             let mut learner = Learner::new(&ds, &[-1.0], &[1.0], &cfg.sac, &policy_cfg, 1).unwrap();
             let stats = learner.rollout_round(&drift(rules), &mut SplitMix64::new(2)).unwrap();
             let stored = learner.model_buffer.len();
