@@ -67,6 +67,14 @@ pub struct RoundStats {
     pub mean_reward: f64,
     /// Share of branches alive after the last step.
     pub alive: f64,
+    /// Branches stopped by a blow-up (a non-finite row, or the task's guard in a task that
+    /// never ends): their step is not stored.
+    #[serde(default)]
+    pub blow_ups: usize,
+    /// Branches stopped where the state left the data's box (`policy.data_box`): their step
+    /// is not stored.
+    #[serde(default)]
+    pub outside_box: usize,
 }
 
 /// Where this process's policy-learning time went (not checkpointed: a resumed run counts
@@ -204,7 +212,12 @@ impl Learner {
                 let outside = self.data_box.as_ref().is_some_and(|(lo, hi)| {
                     next.iter().zip(lo.iter().zip(hi)).any(|(v, (l, h))| v < l || v > h)
                 });
-                if !t.finite[i] || (t.done[i] && !terminal) || outside {
+                if !t.finite[i] || (t.done[i] && !terminal) {
+                    stats.blow_ups += 1;
+                    continue;
+                }
+                if outside {
+                    stats.outside_box += 1;
                     continue;
                 }
                 self.model_buffer.push(
@@ -396,10 +409,16 @@ mod tests {
             let stats = learner.rollout_round(&drift(rules), &mut SplitMix64::new(2)).unwrap();
             let stored = learner.model_buffer.len();
             assert_eq!(stats.transitions, stored);
+            assert_eq!(stats.blow_ups, 0, "{margin:?}: the drift stays under the guard");
             if all {
                 assert_eq!(stored, 48, "{margin:?}: every step of 16 rollouts of 3");
+                assert_eq!(stats.outside_box, 0);
                 continue;
             }
+            // Every branch the box stopped is counted once, and the rest are alive at the end.
+            let alive = (stats.alive * 16.0).round() as usize;
+            assert_eq!(stats.outside_box + alive, 16, "{margin:?}: {stats:?}");
+            assert!(stats.outside_box > 0);
             assert!(stored > 0 && stored < 48, "{margin:?}: {stored} stored");
             for i in 0..stored {
                 let next = learner.model_buffer.row(i).3;
@@ -448,6 +467,8 @@ mod tests {
             // halfcheetah's blow-ups are not stored, hopper's are ends.
             assert_eq!(stats.transitions, stored, "{task:?}");
             assert_eq!(stats.alive, 0.0, "{task:?}");
+            // Counted as blow-ups only where they are dropped.
+            assert_eq!((stats.blow_ups, stats.outside_box), (16 - stored, 0), "{task:?}");
             assert_eq!(learner.model_buffer.len(), stored, "{task:?}");
             let done: Vec<bool> = (0..stored).map(|i| learner.model_buffer.row(i).4).collect();
             assert!(done.iter().all(|&d| d), "{task:?}: stored done {done:?}");
