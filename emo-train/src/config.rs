@@ -926,6 +926,21 @@ mod tests {
     }
 
     #[test]
+    fn every_config_file_in_docs_runs_layers_over_the_default_preset() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/runs");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let layered = ModelConfig::default_preset().with_file(&path);
+                layered.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                n += 1;
+            }
+        }
+        assert!(n >= 10, "only {n} config files in {}", dir.display());
+    }
+
+    #[test]
     fn halfcheetah_medium_has_the_data_box_and_its_mopo_does_not() {
         let data = Path::new("runs/data/halfcheetah-medium-s2-100k.hdf5");
         let emo = ConfigChoice::default().resolve(data).unwrap();
