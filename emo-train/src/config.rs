@@ -950,6 +950,8 @@ mod tests {
         // Written out and read back, the switch is kept (it is left out only when off).
         let text = toml::to_string(&emo).unwrap();
         assert!(text.contains("data_box = true"), "{text}");
+        let read = ModelConfig::default_preset().with_toml("written", &text).unwrap();
+        assert_eq!(read, emo);
         assert!(!toml::to_string(&mopo).unwrap().contains("data_box"));
     }
 
