@@ -278,7 +278,11 @@ impl Table {
             }
             s.push('\n');
         }
-        let _ = writeln!(s, "\nWall clock of a run, minutes (mean over finished seeds):\n");
+        let _ = writeln!(
+            s,
+            "\nWall clock of a run, minutes (mean over finished seeds; the time of the process \
+             that finished it: a stage kept from an earlier run counts nothing):\n"
+        );
         let _ = write!(s, "| dataset |");
         for v in &self.variants {
             let _ = write!(s, " {v} |");
