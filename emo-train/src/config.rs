@@ -680,11 +680,7 @@ impl ModelConfig {
             return invalid("policy.data_box_margin", m.to_string(), "must be finite and >= 0");
         }
         if m > 0.0 && !p.data_box {
-            return invalid(
-                "policy.data_box_margin",
-                m.to_string(),
-                "widens the data's box, which is off: set policy.data_box = true",
-            );
+            return Err(margin_without_box(m.to_string()));
         }
         let e = &self.ensemble;
         if e.members == 0
@@ -849,6 +845,16 @@ fn parse_table(path: &str, text: &str) -> Result<toml::Table, ConfigError> {
     text.parse::<toml::Table>().map_err(|source| ConfigError::Parse { path: path.into(), source })
 }
 
+/// The refusal of a `policy.data_box_margin` of `value` with the data's box off (in a config's
+/// values, or in a file that does not name the box).
+fn margin_without_box(value: String) -> ConfigError {
+    ConfigError::Invalid {
+        key: "policy.data_box_margin",
+        value,
+        reason: "widens the data's box, which is off: set policy.data_box = true",
+    }
+}
+
 fn from_table(path: &str, table: toml::Table) -> Result<ModelConfig, ConfigError> {
     // A margin named where nothing names the box meant a box (before session 9 the margin
     // alone switched it on), even a margin of 0, which `validate` cannot tell from the
@@ -857,11 +863,7 @@ fn from_table(path: &str, table: toml::Table) -> Result<ModelConfig, ConfigError
     let margin = policy.and_then(|p| p.get("data_box_margin"));
     let named = policy.is_some_and(|p| p.contains_key("data_box"));
     if let (Some(m), false) = (margin, named) {
-        return Err(ConfigError::Invalid {
-            key: "policy.data_box_margin",
-            value: m.to_string(),
-            reason: "widens the data's box, which is off: set policy.data_box = true",
-        });
+        return Err(margin_without_box(m.to_string()));
     }
     let cfg: ModelConfig =
         table.try_into().map_err(|source| ConfigError::Parse { path: path.into(), source })?;

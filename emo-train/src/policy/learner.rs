@@ -123,8 +123,8 @@ pub struct Learner {
     /// Threads a rollout round's forward passes share (1 or 2; the rounds are the same bits
     /// either way).
     pub rollout_threads: usize,
-    /// The data's box (`cfg.data_box`, widened by `cfg.data_box_margin`): per state dimension, the lowest and highest value a
-    /// rollout's next state may take (from D's states).
+    /// The data's box (`cfg.data_box`, widened by `cfg.data_box_margin`): per state dimension,
+    /// the lowest and highest value a rollout's next state may take (from D's states).
     data_box: Option<(Vec<f32>, Vec<f32>)>,
     cfg: PolicyConfig,
 }
@@ -209,13 +209,13 @@ impl Learner {
                 // step out of the data's box is no transition of the MDP: its rollout stops and
                 // nothing is stored.
                 let next = &t.next_obs[i * d..(i + 1) * d];
-                let outside = self.data_box.as_ref().is_some_and(|(lo, hi)| {
-                    next.iter().zip(lo.iter().zip(hi)).any(|(v, (l, h))| v < l || v > h)
-                });
                 if !t.finite[i] || (t.done[i] && !terminal) {
                     stats.blow_ups += 1;
                     continue;
                 }
+                let outside = self.data_box.as_ref().is_some_and(|(lo, hi)| {
+                    next.iter().zip(lo.iter().zip(hi)).any(|(v, (l, h))| v < l || v > h)
+                });
                 if outside {
                     stats.outside_box += 1;
                     continue;
