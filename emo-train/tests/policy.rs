@@ -284,3 +284,61 @@ fn a_step_on_two_threads_is_the_step_on_one_and_bf16_is_near_f32() {
         assert!(s_worst > 0.0, "{what}: bf16 rounds, so it differs from f32 somewhere");
     }
 }
+
+#[test]
+fn the_mdp_on_the_data_is_the_mean_of_emo_core_on_its_rows() {
+    use emo_train::dataset::{Dataset, Format};
+    use emo_train::policy::on_data::on_data;
+    std::env::set_var("RAYON_NUM_THREADS", "1");
+    let rules = Rules {
+        penalty: Penalty { kind: PenaltyKind::Trace, lambda: 2.5 },
+        reward: RewardRule::Velocity(Task::Hopper),
+        termination: TerminationRule::Task(Task::Hopper),
+    };
+    let (d, a) = (Task::Hopper.obs_dim(), Task::Hopper.act_dim());
+    let spec =
+        RandomSpec { obs_dim: d as u16, act_dim: a as u16, rules, ..RandomSpec::halfcheetah() };
+    let bytes = encoded(&spec, 5);
+    let model = Model::load(&bytes).unwrap();
+    let mdp = EmoMdp::from_file(model.file(), false).unwrap();
+    let n = 300;
+    let (obs, act) = inputs(n, d, a, &mut SplitMix64::new(9));
+    let ds = Dataset {
+        path: "random-hopper".into(),
+        sha256: String::new(),
+        format: Format::D4rlHdf5,
+        obs_dim: d,
+        act_dim: a,
+        next_observations: obs.clone(),
+        observations: obs.clone(),
+        actions: act.clone(),
+        rewards: vec![0.0; n],
+        terminals: vec![false; n],
+        timeouts: vec![false; n],
+        qpos: None,
+        qvel: None,
+        warnings: vec![],
+    };
+    let m = on_data(&mdp, &ds, 3).unwrap().unwrap();
+    let (mut next, mut var) = (vec![0.0f32; d], vec![0.0f32; d + 1]);
+    let (mut r, mut u, mut p) = (0.0f64, 0.0f64, 0.0f64);
+    for i in 0..n {
+        let step = model
+            .predict(&obs[i * d..(i + 1) * d], &act[i * a..(i + 1) * a], &mut next, &mut var)
+            .unwrap();
+        r += f64::from(step.reward);
+        u += f64::from(step.uncertainty);
+        p += f64::from(step.penalised_reward);
+    }
+    let n_f = n as f64;
+    assert_eq!(m.rows, n);
+    assert!(m.ends_episodes, "hopper's rule ends episodes");
+    for (what, got, want) in [
+        ("r", m.reward, r / n_f),
+        ("u", m.uncertainty, u / n_f),
+        ("r - lambda u", m.penalised_reward, p / n_f),
+    ] {
+        assert!((got - want).abs() <= 1e-4 * (1.0 + want.abs()), "{what}: {got} vs {want}");
+    }
+    assert!((m.penalised_reward - (m.reward - 2.5 * m.uncertainty)).abs() < 1e-3);
+}

@@ -164,7 +164,9 @@ pub fn learn_informed(
             files,
             resume,
         };
-        finish(&run, &learner, started, &mut ckpt)?
+        // The model changed as the policy learned: the report measures the final one on D.
+        let on_data = super::on_data::on_data(&mdp, ds, cfg.seed)?;
+        finish(&run, &learner, started, &mut ckpt, on_data)?
     };
     Ok((outcome, model))
 }

@@ -5,6 +5,7 @@
 //!   evaluations;
 //! - [`checkpoint`]: the learner's checkpoints;
 //! - [`export`]: the policy into the `.emo` file;
+//! - [`on_data`]: the pessimistic MDP on D's own steps, and the warning where it pays to fall;
 //! - [`run`]: one policy run with its outputs ([`learn_policy`]), as `emo-train policy` and the
 //!   pipeline run it;
 //! - [`informed`]: algorithm 4, the regularisation exploring with the current policy.
@@ -14,6 +15,7 @@ pub mod export;
 pub mod informed;
 pub mod learner;
 pub mod mdp;
+pub mod on_data;
 pub mod run;
 
 pub use run::{learn_policy, PolicyError, PolicyOutcome, PolicyReport, PolicyRun};

@@ -13,6 +13,7 @@ use super::checkpoint;
 use super::export::{with_policy, PolicyExportError};
 use super::learner::{Learner, RoundStats, Throughput};
 use super::mdp::LearnedMdp;
+use super::on_data::{on_data, OnData};
 use crate::config::{ConfigError, ModelConfig};
 use crate::curve::{final_score, plot_curves, write_csv, CurveError, EvalPoint};
 use crate::dataset::{Dataset, DatasetError};
@@ -108,6 +109,10 @@ pub struct PolicyReport {
     /// written before it existed read as zeros).
     #[serde(default)]
     pub throughput: Throughput,
+    /// The MDP on D's own steps before learning ([`OnData`]; absent in reports written before
+    /// it was measured).
+    #[serde(default)]
+    pub on_data: Option<OnData>,
 }
 
 /// The agent file and the report.
@@ -233,6 +238,11 @@ pub fn learn_policy(
     let mut env = emo_env::make(run.env)?;
     check_shapes(run.dataset, run.mdp, env.as_ref())?;
     let mut learner = new_learner(run.dataset, env.as_ref(), cfg)?;
+    // Before the hours of SAC: whether this lambda, with this model's u, pays SAC to fall.
+    let on_data = on_data(run.mdp, run.dataset, cfg.seed)?;
+    if let Some(m) = &on_data {
+        observer.message(&m.describe(run.rules.penalty.lambda));
+    }
     let mut ckpt = Checkpointer::new(&run.files.agent, &run.identity(), &run.dataset.sha256);
     ckpt.track_metrics(observer.metrics_file(), run.resume);
     if run.resume && checkpoint::restore(&mut ckpt, &mut learner)?.is_some() {
@@ -258,7 +268,7 @@ pub fn learn_policy(
         }
         Ok(())
     })?;
-    finish(run, &learner, started, &mut ckpt)
+    finish(run, &learner, started, &mut ckpt, on_data)
 }
 
 /// Writes the agent, curve and report of a finished learner and removes its checkpoint.
@@ -267,6 +277,7 @@ pub fn finish(
     learner: &Learner,
     started: Instant,
     ckpt: &mut Checkpointer,
+    on_data: Option<OnData>,
 ) -> Result<PolicyOutcome, PolicyError> {
     let cfg = run.config;
     let agent = with_policy(run.model, run.rules, Some(&learner.sac.actor), &cfg.to_toml())?;
@@ -295,6 +306,7 @@ pub fn finish(
         actor_parameters: learner.sac.actor.deployed_parameter_count(),
         wall_seconds: started.elapsed().as_secs_f64(),
         throughput: learner.throughput,
+        on_data,
     };
     write_atomic(&run.files.agent, &agent)?;
     write_json(&run.files.report(), &report)?;
