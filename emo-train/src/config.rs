@@ -284,6 +284,12 @@ pub struct PolicyConfig {
     /// range). Only with `data_box`.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub data_box_margin: f32,
+    /// A step out of the data's box ends its branch as a terminal state (stored with
+    /// `done`: nothing is worth anything after it, as after a fall), where without it the step
+    /// is cut (not stored, and the value after it is not learnt from). MOReL's HALT state, with
+    /// `r - lambda u` on the step that leaves. Only with `data_box`.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub data_box_ends: bool,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -681,6 +687,13 @@ impl ModelConfig {
         }
         if m > 0.0 && !p.data_box {
             return Err(margin_without_box(m.to_string()));
+        }
+        if p.data_box_ends && !p.data_box {
+            return invalid(
+                "policy.data_box_ends",
+                "true".into(),
+                "ends branches at the data's box, which is off: set policy.data_box = true",
+            );
         }
         let e = &self.ensemble;
         if e.members == 0

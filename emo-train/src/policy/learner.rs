@@ -72,7 +72,7 @@ pub struct RoundStats {
     #[serde(default)]
     pub blow_ups: usize,
     /// Branches stopped where the state left the data's box (`policy.data_box`): their step
-    /// is not stored.
+    /// is not stored, or is stored as an end with `policy.data_box_ends`.
     #[serde(default)]
     pub outside_box: usize,
 }
@@ -218,20 +218,24 @@ impl Learner {
                 });
                 if outside {
                     stats.outside_box += 1;
-                    continue;
+                    if !self.cfg.data_box_ends {
+                        continue;
+                    }
                 }
+                // With `data_box_ends`, leaving the box is an end (MOReL's HALT), stored so.
+                let done = t.done[i] || outside;
                 self.model_buffer.push(
                     &states[i * d..(i + 1) * d],
                     &actions[i * a..(i + 1) * a],
                     t.penalised_reward[i],
                     next,
-                    t.done[i],
+                    done,
                 );
                 stats.transitions += 1;
                 u_sum += f64::from(t.uncertainty[i]);
                 pr_sum += f64::from(t.penalised_reward[i]);
                 r_sum += f64::from(t.reward[i]);
-                if !t.done[i] {
+                if !done {
                     alive.extend_from_slice(next);
                 }
             }
@@ -427,6 +431,54 @@ mod tests {
                 assert!(inside, "row {i}: {next:?} outside the box");
             }
         }
+    }
+
+    #[test]
+    fn with_data_box_ends_the_step_out_of_the_box_is_stored_as_an_end() {
+        let cfg = crate::config::ModelConfig::default_preset();
+        let rules = Rules {
+            penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
+            reward: RewardRule::Learned,
+            termination: TerminationRule::Task(Task::Hopper),
+        };
+        let ds = dataset();
+        let (lo, hi) = data_box(&ds, 0.0);
+        let mut policy_cfg = cfg.policy.clone();
+        (policy_cfg.rollout_starts, policy_cfg.horizon) = (16, 3);
+        let (mut stored, mut left) = ([0; 2], [0; 2]);
+        for (k, ends) in [false, true].into_iter().enumerate() {
+            (policy_cfg.data_box, policy_cfg.data_box_ends) = (true, ends);
+            let mut learner = Learner::new(&ds, &[-1.0], &[1.0], &cfg.sac, &policy_cfg, 1).unwrap();
+            let stats = learner.rollout_round(&drift(rules), &mut SplitMix64::new(2)).unwrap();
+            (stored[k], left[k]) = (learner.model_buffer.len(), stats.outside_box);
+            assert_eq!(stats.transitions, stored[k]);
+            assert!(stats.outside_box > 0, "{ends}: the drift leaves the box");
+            let alive = (stats.alive * 16.0).round() as usize;
+            assert_eq!(stats.outside_box + alive, 16, "{ends}: {stats:?}");
+            let rows: Vec<_> = (0..stored[k]).map(|i| learner.model_buffer.row(i)).collect();
+            let outside = |next: &[f32]| {
+                next.iter().zip(lo.iter().zip(&hi)).any(|(v, (l, h))| v < l || v > h)
+            };
+            let ends_stored = rows.iter().filter(|r| outside(r.3)).count();
+            if ends {
+                // Each stopped branch left one step, stored as an end; no other step is one.
+                assert_eq!(ends_stored, stats.outside_box);
+                for r in &rows {
+                    assert_eq!(r.4, outside(r.3), "done exactly where the box was left");
+                }
+            } else {
+                assert_eq!(ends_stored, 0);
+                assert!(rows.iter().all(|r| !r.4));
+            }
+        }
+        // The same branches (the same seeds), with each one's last step stored on top.
+        assert_eq!(left[0], left[1]);
+        assert_eq!(stored[1], stored[0] + left[1], "{stored:?} {left:?}");
+        // Without the box, ending at it is refused by name.
+        let mut bad = crate::config::ModelConfig::default_preset();
+        bad.policy.data_box_ends = true;
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("policy.data_box_ends") && e.contains("data_box = true"), "{e}");
     }
 
     fn dataset() -> Dataset {
