@@ -213,9 +213,8 @@ impl Learner {
                     stats.blow_ups += 1;
                     continue;
                 }
-                let outside = self.data_box.as_ref().is_some_and(|(lo, hi)| {
-                    next.iter().zip(lo.iter().zip(hi)).any(|(v, (l, h))| v < l || v > h)
-                });
+                let outside =
+                    self.data_box.as_ref().is_some_and(|(lo, hi)| outside_box(lo, hi, next));
                 if outside {
                     stats.outside_box += 1;
                     if !self.cfg.data_box_ends {
@@ -318,6 +317,11 @@ impl Learner {
         }
         Ok(())
     }
+}
+
+/// Whether `state` lies outside the box `[lo, hi]` in some dimension (the data's box rule).
+fn outside_box(lo: &[f32], hi: &[f32], state: &[f32]) -> bool {
+    state.iter().zip(lo.iter().zip(hi)).any(|(v, (l, h))| v < l || v > h)
 }
 
 /// Whether a rollout's `done` under `rule` is an end with no future (SAC's target drops
@@ -456,9 +460,7 @@ mod tests {
             let alive = (stats.alive * 16.0).round() as usize;
             assert_eq!(stats.outside_box + alive, 16, "{ends}: {stats:?}");
             let rows: Vec<_> = (0..stored[k]).map(|i| learner.model_buffer.row(i)).collect();
-            let outside = |next: &[f32]| {
-                next.iter().zip(lo.iter().zip(&hi)).any(|(v, (l, h))| v < l || v > h)
-            };
+            let outside = |next: &[f32]| outside_box(&lo, &hi, next);
             let ends_stored = rows.iter().filter(|r| outside(r.3)).count();
             if ends {
                 // Each stopped branch left one step, stored as an end; no other step is one.

@@ -8,10 +8,10 @@
 //! every model. This module measures it on a sample of D's own `(s, a)` and says so before the
 //! hours of SAC, with the lambda below which living is worth more.
 
-use emo_core::format::TerminationRule;
 use emo_core::SplitMix64;
 use serde::{Deserialize, Serialize};
 
+use super::learner::ends_episodes;
 use super::mdp::LearnedMdp;
 use crate::dataset::Dataset;
 
@@ -79,14 +79,13 @@ pub fn on_data(
         return Ok(None);
     }
     let rows = n.min(SAMPLE_ROWS);
-    let (d, a) = (ds.obs_dim, ds.act_dim);
-    let mut obs = Vec::with_capacity(rows * d);
-    let mut act = Vec::with_capacity(rows * a);
+    let mut obs = Vec::with_capacity(rows * ds.obs_dim);
+    let mut act = Vec::with_capacity(rows * ds.act_dim);
     for k in 0..rows {
         // Evenly spaced over the whole file, so every part of the collection is in the sample.
         let i = k * n / rows;
-        obs.extend_from_slice(&ds.observations[i * d..(i + 1) * d]);
-        act.extend_from_slice(&ds.actions[i * a..(i + 1) * a]);
+        obs.extend_from_slice(ds.obs(i));
+        act.extend_from_slice(ds.act(i));
     }
     let step = mdp.step(&obs, &act, &mut SplitMix64::new(seed))?;
     let kept: Vec<usize> = (0..rows).filter(|&i| step.finite[i]).collect();
@@ -94,16 +93,12 @@ pub fn on_data(
         return Ok(None);
     }
     let mean = |v: &[f32]| kept.iter().map(|&i| f64::from(v[i])).sum::<f64>() / kept.len() as f64;
-    let ends_episodes = match mdp.rules().termination {
-        TerminationRule::Task(task) => task.ends_episodes(),
-        TerminationRule::Generic { .. } => false,
-    };
     Ok(Some(OnData {
         rows: kept.len(),
         reward: mean(&step.reward),
         uncertainty: mean(&step.uncertainty),
         penalised_reward: mean(&step.penalised_reward),
-        ends_episodes,
+        ends_episodes: ends_episodes(mdp.rules().termination),
     }))
 }
 
@@ -111,7 +106,7 @@ pub fn on_data(
 mod tests {
     use super::*;
     use crate::policy::mdp::{Forward, Transitions};
-    use emo_core::format::{Penalty, PenaltyKind, RewardRule, Rules};
+    use emo_core::format::{Penalty, PenaltyKind, RewardRule, Rules, TerminationRule};
     use emo_core::Task;
 
     /// r = obs[0], u = 1, lambda 2; a row with obs[0] = 7 is not finite.
