@@ -11,7 +11,7 @@ use emo_core::rng::standard_normal;
 use emo_train::config::{EntropyGradient, ModelConfig};
 use emo_train::model::adam::Adam;
 use emo_train::model::data::{sample_rows, TrainingData};
-use emo_train::model::fused::FusedNet;
+use emo_train::model::fused::{FusedNet, RolloutTerms};
 use emo_train::model::network::GaussianNet;
 use emo_train::model::regularise::rollout_entropy;
 use emo_train::model::rollouts::{rollouts, UniformPolicy};
@@ -80,7 +80,9 @@ fn training(c: &mut Criterion) {
     {
         c.bench_function(name, |b| {
             b.iter(|| {
-                fused.set_regularise_gradient((&x, &y, 1.0), (&xp_rows, 0.1, false), parallel);
+                let terms =
+                    RolloutTerms { x: &xp_rows, alpha: 0.1, head_only: false, anchor: None };
+                fused.set_regularise_gradient((&x, &y, 1.0), terms, parallel);
                 fused.add_penalties(cfg.network.bound_loss_weight);
                 fused.adam_step();
             })

@@ -151,6 +151,12 @@ pub struct RegulariseConfig {
     pub entropy_gradient: EntropyGradient,
     /// Log metrics every this many steps.
     pub log_every: usize,
+    /// Weight of the mean anchor `L3` ([`crate::model::loss::mean_anchor`]; not in the paper,
+    /// docs/decisions.md): on the rollout inputs, the mean is held at the warm-up model's, so
+    /// `L2` raises the variance away from D without moving the predicted next state and reward.
+    /// 0 (the default) is the paper's equation 4.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub mean_anchor: f32,
 }
 
 /// The pessimistic MDP written into the file.
@@ -638,6 +644,16 @@ impl ModelConfig {
         }
         if !r.alpha.is_finite() || r.alpha < 0.0 {
             return invalid("regularise.alpha", r.alpha.to_string(), "must be >= 0");
+        }
+        if !r.mean_anchor.is_finite() || r.mean_anchor < 0.0 {
+            return invalid("regularise.mean_anchor", r.mean_anchor.to_string(), "must be >= 0");
+        }
+        if r.mean_anchor > 0.0 && r.entropy_gradient == EntropyGradient::HeadOnly {
+            return invalid(
+                "regularise.mean_anchor",
+                r.mean_anchor.to_string(),
+                "holds the mean against the trunk's share of L2, which entropy_gradient = \"head-only\" already keeps out: use one or the other",
+            );
         }
         if !self.mdp.lambda.is_finite() || self.mdp.lambda < 0.0 {
             return invalid("mdp.lambda", self.mdp.lambda.to_string(), "must be >= 0");

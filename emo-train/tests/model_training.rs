@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{Device, Tensor};
 use emo_core::format::{RewardRule, TerminationRule};
+use emo_core::rng::uniform_open0;
 use emo_core::{Model, Task};
 use emo_train::config::{EntropyGradient, ModelConfig};
 use emo_train::dataset::{Dataset, LoadOptions};
@@ -101,13 +102,13 @@ fn exported_model_predicts_what_the_candle_network_does_in_and_far_out_of_the_da
     assert!(worst <= 1e-4, "max abs difference {worst}");
 }
 
-#[test]
-fn regularisation_raises_ood_uncertainty_relative_to_the_data() {
+/// A narrow behaviour policy: the hopper fixture's actions scaled into [-0.2, 0.2], so the
+/// uniform exploration policy's rollouts leave the data at their first step. On the random data
+/// as it is, rollouts stay in distribution and the OOD/data ratio is noise around 1 either side
+/// of the regularisation (docs/training.md), which no assertion can rest on. With a config long
+/// enough for the regularisation to show.
+fn narrow_hopper() -> (Dataset, ModelConfig) {
     let mut ds = load("hopper-random-5k.hdf5");
-    // A narrow behaviour policy: the data's actions scaled into [-0.2, 0.2], so the uniform
-    // exploration policy's rollouts leave the data at their first step. On the random data as it
-    // is, rollouts stay in distribution and the OOD/data ratio is noise around 1 either side of
-    // the regularisation (docs/training.md), which no assertion can rest on.
     ds.actions.iter_mut().for_each(|a| *a *= 0.2);
     let mut cfg = ModelConfig::preset("hopper-random").unwrap();
     cfg.warm_up.max_epochs = 25;
@@ -115,6 +116,12 @@ fn regularisation_raises_ood_uncertainty_relative_to_the_data() {
     cfg.regularise.rollout_starts = 2000;
     cfg.regularise.log_every = 400;
     cfg.diagnostics.samples = 1000;
+    (ds, cfg)
+}
+
+#[test]
+fn regularisation_raises_ood_uncertainty_relative_to_the_data() {
+    let (ds, cfg) = narrow_hopper();
     let out = train(&ds, &cfg, &mut Quiet).unwrap();
     let (w, e) = (&out.report.warm_up_diagnostics, &out.report.diagnostics);
     eprintln!("warm-up: {}\nEMO:     {}", w.summary(), e.summary());
@@ -171,6 +178,70 @@ fn head_only_keeps_the_entropy_gradient_out_of_the_trunk() {
         assert!(grads.get(&net.log_var_head.w).is_some(), "{mode:?}: the head always learns");
         assert!(grads.get(&net.mean_head.w).is_none(), "{mode:?}: L2 never moves the mean");
     }
+}
+
+/// Mean |difference| between two models' next states and rewards on one-step rollouts from
+/// `n` states of `ds` with uniform random actions in the unit box (away from a narrow
+/// behaviour policy's data); returns `(next state, reward)`.
+fn drift(a: &[u8], b: &[u8], ds: &Dataset, n: usize) -> (f64, f64) {
+    let (a, b) = (Model::load(a).unwrap(), Model::load(b).unwrap());
+    let (d, k) = (ds.obs_dim, ds.act_dim);
+    let mut rng = emo_core::SplitMix64::new(7);
+    let (mut na, mut nb, mut va, mut vb) =
+        (vec![0.0; d], vec![0.0; d], vec![0.0; d + 1], vec![0.0; d + 1]);
+    let (mut ds_sum, mut dr_sum) = (0.0f64, 0.0f64);
+    for i in 0..n {
+        let row = i * (ds.len() / n);
+        let act: Vec<f32> = (0..k).map(|_| 2.0 * uniform_open0(&mut rng) - 1.0).collect();
+        let sa = a.predict(ds.obs(row), &act, &mut na, &mut va).unwrap();
+        let sb = b.predict(ds.obs(row), &act, &mut nb, &mut vb).unwrap();
+        ds_sum += na.iter().zip(&nb).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / d as f64;
+        dr_sum += f64::from((sa.reward - sb.reward).abs());
+    }
+    (ds_sum / n as f64, dr_sum / n as f64)
+}
+
+#[test]
+fn the_mean_anchor_keeps_the_warm_up_mean_away_from_the_data_and_still_raises_u() {
+    let (ds, mut cfg) = narrow_hopper();
+    let free = train(&ds, &cfg, &mut Quiet).unwrap();
+    cfg.regularise.mean_anchor = 1.0;
+    let held = train(&ds, &cfg, &mut Quiet).unwrap();
+    // The anchor changes phase 2 only (the files differ in the config they carry).
+    let same = drift(&free.warm_up_model, &held.warm_up_model, &ds, 50);
+    assert_eq!(same, (0.0, 0.0), "the same warm-up model");
+    assert!(held.report.regularise.last_anchor > 0.0, "L3 is measured and logged");
+    let free_drift = drift(&free.model, &free.warm_up_model, &ds, 500);
+    let held_drift = drift(&held.model, &held.warm_up_model, &ds, 500);
+    eprintln!(
+        "drift from the warm-up mean (state, reward): free {free_drift:?}, anchored {held_drift:?}"
+    );
+    assert!(
+        held_drift.0 < 0.5 * free_drift.0 && held_drift.1 < 0.5 * free_drift.1,
+        "anchored drift {held_drift:?} not under half the free drift {free_drift:?}"
+    );
+    let (w, e) = (&held.report.warm_up_diagnostics, &held.report.diagnostics);
+    eprintln!("warm-up: {}\nanchored EMO: {}", w.summary(), e.summary());
+    assert!(
+        e.ood_ratio_h5 > w.ood_ratio_h5,
+        "anchored EMO ratio {} not above the warm-up's {}",
+        e.ood_ratio_h5,
+        w.ood_ratio_h5
+    );
+}
+
+#[test]
+fn the_mean_anchor_is_refused_with_a_head_only_entropy_gradient() {
+    let mut cfg = ModelConfig::preset("hopper-random").unwrap();
+    cfg.regularise.mean_anchor = 1.0;
+    cfg.validate().unwrap();
+    cfg.regularise.entropy_gradient = EntropyGradient::HeadOnly;
+    let err = cfg.validate().unwrap_err().to_string();
+    assert!(err.contains("regularise.mean_anchor") && err.contains("head-only"), "{err}");
+    cfg.regularise.entropy_gradient = EntropyGradient::TrunkAndHead;
+    cfg.regularise.mean_anchor = -0.5;
+    let err = cfg.validate().unwrap_err().to_string();
+    assert!(err.contains("regularise.mean_anchor") && err.contains("-0.5"), "{err}");
 }
 
 #[test]

@@ -10,7 +10,7 @@
 //! - backward: `dz_l = dh_l (sigma_l + h_l (1 - sigma_l))` (swish' written with what the forward
 //!   pass kept), the matmuls by `gemm` (the kernels candle itself calls), bias sums;
 //! - the losses' gradients: equation 2 (NLL, [`FusedNet::add_nll`]), equation 3 (entropy,
-//!   [`FusedNet::add_entropy`]), weight decay and the bound term ([`FusedNet::add_penalties`]);
+//!   [`FusedNet::add_rollout_terms`], with the mean anchor), weight decay and the bound term ([`FusedNet::add_penalties`]);
 //! - Adam exactly as [`super::adam::Adam`] (same constants, bias correction, epsilon).
 //!
 //! The network's candle variables stay the model of record: a [`FusedNet`] is loaded from them
@@ -46,6 +46,42 @@ pub(crate) const BOUND_GAP: f32 = 1.0;
 enum Bound {
     Learned(usize),
     Fixed(Vec<f32>),
+}
+
+/// The rollout pass of a regularisation step: `alpha L2` (equation 3) on the rollout inputs
+/// `x` (raw, row-major), the trunk held fixed for it with `head_only`, and the mean anchor
+/// where there is one.
+#[derive(Debug, Clone, Copy)]
+pub struct RolloutTerms<'a> {
+    /// Rollout inputs `[s, a]`.
+    pub x: &'a [f32],
+    /// alpha.
+    pub alpha: f32,
+    /// `EntropyGradient::HeadOnly`.
+    pub head_only: bool,
+    /// The mean anchor, `None` where `regularise.mean_anchor` is 0.
+    pub anchor: Option<Anchor<'a>>,
+}
+
+/// The mean anchor's weight and targets: the warm-up model's mean and bounded log-variance at
+/// each of the rollout inputs (`[rows, d + 1]`, row-major).
+#[derive(Debug, Clone, Copy)]
+pub struct Anchor<'a> {
+    /// `regularise.mean_anchor`.
+    pub weight: f32,
+    /// `mu0`.
+    pub mean: &'a [f32],
+    /// `lv0`.
+    pub log_var: &'a [f32],
+}
+
+/// The losses of a rollout pass, as written (before their weights).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutLosses {
+    /// `L2`.
+    pub l2: f32,
+    /// `L3`, 0 without an anchor.
+    pub anchor: f32,
 }
 
 /// Per-batch buffers, grown to the largest batch seen and then reused.
@@ -194,37 +230,37 @@ impl FusedNet {
         (0.5 * (a + b) / rows.max(1) as f64) as f32
     }
 
-    /// Adds the gradient of `alpha * L2` (equation 3) on rollout inputs `x` (raw); with
-    /// `head_only` the trunk gets none (the hidden activation is held fixed, as
-    /// [`crate::config::EntropyGradient::HeadOnly`]). Returns `L2`.
-    pub fn add_entropy(&mut self, x: &[f32], alpha: f32, head_only: bool) -> f32 {
+    /// Adds the gradient of the rollout pass `terms` (`alpha L2`, equation 3, and the mean
+    /// anchor's `weight L3` where it has one) and returns its losses.
+    pub fn add_rollout_terms(&mut self, terms: RolloutTerms<'_>) -> RolloutLosses {
         let shard = &mut self.shards[0];
-        let l2 = entropy(&self.layout, &self.params, shard, x, alpha, head_only);
+        let losses = rollout_terms(&self.layout, &self.params, shard, terms);
         add_into(&mut self.params, &[&shard.grads]);
-        l2
+        losses
     }
 
-    /// Sets the gradient to that of `factor * L1` on `(x, y)` plus `alpha * L2` on rollout
-    /// inputs `xp` (equation 4), the two passes on two threads when `parallel`; returns
-    /// `(L1, L2)`. Each pass has its own gradient and the two are summed in one order, so the
-    /// result is the same bit for bit on one thread or two.
+    /// Sets the gradient to that of `factor * L1` on `(x, y)` plus the rollout pass `terms`
+    /// (equation 4, with the mean anchor where `terms` has one), the two passes on two threads
+    /// when `parallel`; returns `L1` and the rollout pass's losses. Each pass has its own
+    /// gradient and the two are summed in one order, so the result is the same bit for bit on
+    /// one thread or two.
     pub fn set_regularise_gradient(
         &mut self,
         (x, y, factor): (&[f32], &[f32], f32),
-        (xp, alpha, head_only): (&[f32], f32, bool),
+        terms: RolloutTerms<'_>,
         parallel: bool,
-    ) -> (f32, f32) {
+    ) -> (f32, RolloutLosses) {
         let (layout, params) = (&self.layout, &self.params);
         let [s0, s1] = &mut self.shards;
-        let (l1, l2) = both(
+        let (l1, rollout) = both(
             parallel,
             || nll(layout, params, s0, x, y, factor),
-            || entropy(layout, params, s1, xp, alpha, head_only),
+            || rollout_terms(layout, params, s1, terms),
         );
         self.zero_grad();
         let [s0, s1] = &self.shards;
         add_into(&mut self.params, &[&s0.grads, &s1.grads]);
-        (l1, l2)
+        (l1, rollout)
     }
 
     /// Adds the gradients of weight decay ([`super::loss::weight_decay`]) and of the bound term
@@ -323,23 +359,30 @@ fn nll_part(
     })
 }
 
-/// The gradient of `alpha * L2` (equation 3) on rollout inputs `x` into `shard` (the trunk's
-/// only without `head_only`); returns `L2`.
-fn entropy(
+/// The gradient of the rollout pass `terms` into `shard`: `alpha L2` (equation 3; the trunk's
+/// share only without `head_only`) and, with an anchor, `weight L3`
+/// ([`super::loss::mean_anchor`]) through the mean head and the trunk.
+fn rollout_terms(
     layout: &Layout,
     params: &[Param],
     shard: &mut Shard,
-    x: &[f32],
-    alpha: f32,
-    head_only: bool,
-) -> f32 {
+    terms: RolloutTerms<'_>,
+) -> RolloutLosses {
+    let RolloutTerms { x, alpha, head_only, anchor } = terms;
     let rows = x.len() / layout.input_mean.len();
     forward(layout, params, &mut shard.ws, x, rows);
     let d_lv = -0.5 * alpha / rows as f32;
-    let sum = through_heads(layout, params, shard, false, !head_only, |_, _, lv| {
-        (0.0, d_lv, f64::from(lv))
+    let anchored = std::cell::Cell::new(0.0f64);
+    let sum = through_heads(layout, params, shard, anchor.is_some(), !head_only, |i, mean, lv| {
+        let d_mean = anchor.map_or(0.0, |a| {
+            let (err, inv_var) = (mean - a.mean[i], (-a.log_var[i]).exp());
+            anchored.set(anchored.get() + f64::from(0.5 * err * err * inv_var));
+            a.weight / rows as f32 * err * inv_var
+        });
+        (d_mean, d_lv, f64::from(lv))
     });
-    (-0.5 * sum / rows.max(1) as f64) as f32
+    let per_row = |total: f64| (total / rows.max(1) as f64) as f32;
+    RolloutLosses { l2: per_row(-0.5 * sum), anchor: per_row(anchored.get()) }
 }
 
 /// The forward pass of raw inputs `x` (`rows` x `in`), keeping what the backward pass needs.
@@ -483,6 +526,7 @@ pub(crate) mod tests {
     use super::*;
     use crate::config::{EntropyGradient, ModelConfig};
     use crate::model::data::TrainingData;
+    use crate::model::loss::mean_anchor;
     use crate::model::regularise::rollout_entropy;
     use crate::model::train::stream;
     use crate::model::warm_up::data_loss;
@@ -574,10 +618,46 @@ pub(crate) mod tests {
             let adam = Adam::new(net.vars(), 1e-3).unwrap();
             let mut fused = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
             fused.zero_grad();
-            let ours_l2 = fused.add_entropy(&x, 0.3, matches!(gradient, EntropyGradient::HeadOnly));
+            let head_only = matches!(gradient, EntropyGradient::HeadOnly);
+            let ours = fused.add_rollout_terms(RolloutTerms {
+                x: &x,
+                alpha: 0.3,
+                head_only,
+                anchor: None,
+            });
+            assert_eq!(ours.anchor, 0.0, "no anchor, no L3");
             let l2 = l2.to_scalar::<f32>().unwrap();
-            assert_same(&format!("{gradient:?}"), (ours_l2, l2), &fused, &theirs);
+            assert_same(&format!("{gradient:?}"), (ours.l2, l2), &fused, &theirs);
         }
+    }
+
+    #[test]
+    fn the_mean_anchors_gradient_is_candles_through_the_mean_head_and_the_trunk() {
+        let (cfg, data) = (config(), data(30));
+        let dev = Device::Cpu;
+        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &dev).unwrap();
+        // Targets of no network (a fresh network's outputs are all near 0): any values do.
+        let (x, _) = data.gather(&(0..30).collect::<Vec<_>>());
+        let xt = Tensor::from_slice(&x, (30, 7), &dev).unwrap();
+        let mu0: Vec<f32> = (0..30 * 6).map(|i| (i as f32 * 0.37).sin()).collect();
+        let lv0: Vec<f32> = (0..30 * 6).map(|i| -1.0 + (i as f32 * 0.11).cos()).collect();
+        let warm_mean = Tensor::from_slice(&mu0, (30, 6), &dev).unwrap();
+        let warm_lv = Tensor::from_slice(&lv0, (30, 6), &dev).unwrap();
+        let (mean, _) = net.forward(&xt).unwrap();
+        let l2 = rollout_entropy(&net, &xt, EntropyGradient::TrunkAndHead).unwrap();
+        let l3 = mean_anchor(&mean, &warm_mean, &warm_lv).unwrap();
+        let total = ((&l2 * 0.3).unwrap() + (&l3 * 1.7).unwrap()).unwrap();
+        let theirs = candle_grads(&net, &total);
+        let adam = Adam::new(net.vars(), 1e-3).unwrap();
+        let mut fused = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
+        fused.zero_grad();
+        let anchor = Some(Anchor { weight: 1.7, mean: &mu0, log_var: &lv0 });
+        let ours =
+            fused.add_rollout_terms(RolloutTerms { x: &x, alpha: 0.3, head_only: false, anchor });
+        let (l2, l3) = (l2.to_scalar::<f32>().unwrap(), l3.to_scalar::<f32>().unwrap());
+        assert!(l3 > 0.1, "the targets are far from the network: L3 {l3}");
+        assert!((ours.anchor - l3).abs() <= 1e-5 * l3.max(1.0), "L3 {} vs {l3}", ours.anchor);
+        assert_same("L2 + L3", (ours.l2, l2), &fused, &theirs);
     }
 
     #[test]
@@ -624,10 +704,15 @@ pub(crate) mod tests {
         let mut separate = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
         separate.zero_grad();
         let l1 = separate.add_nll(&x, &y, 1.0);
-        let l2 = separate.add_entropy(&xp, 0.3, false);
+        // With an anchor (targets of no network: any fixed values do).
+        let mu0: Vec<f32> = (0..24 * 6).map(|i| (i as f32 * 0.37).sin()).collect();
+        let lv0: Vec<f32> = (0..24 * 6).map(|i| -1.0 + (i as f32 * 0.11).cos()).collect();
+        let anchor = Some(Anchor { weight: 0.8, mean: &mu0, log_var: &lv0 });
+        let terms = RolloutTerms { x: &xp, alpha: 0.3, head_only: false, anchor };
+        let l2 = separate.add_rollout_terms(terms);
         let mut runs = [false, true].map(|parallel| {
             let mut f = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
-            let losses = f.set_regularise_gradient((&x, &y, 1.0), (&xp, 0.3, false), parallel);
+            let losses = f.set_regularise_gradient((&x, &y, 1.0), terms, parallel);
             (f, losses)
         });
         let bits = |f: &FusedNet| -> Vec<u32> {

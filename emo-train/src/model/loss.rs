@@ -19,6 +19,22 @@ pub fn entropy(log_var: &Tensor) -> candle_core::Result<Tensor> {
     log_var.sum_all()? * (-0.5 / batch)
 }
 
+/// The mean anchor (the project's addition to equation 4, weighted by `regularise.mean_anchor`;
+/// docs/decisions.md): `L3 = mean over the rollout batch of sum_i 0.5 * (mu_i - mu0_i)^2 /
+/// exp(lv0_i)`, where `mu0`, `lv0` are the warm-up model's prediction at the same inputs (held
+/// fixed). It is equation 2's fit term with the warm-up model's Gaussian as the target: where
+/// `L2`'s gradient through the shared trunk would move the mean away from D, this holds it where
+/// the warm-up model put it, as firmly as the warm-up model was sure of it.
+pub fn mean_anchor(
+    mean: &Tensor,
+    warm_mean: &Tensor,
+    warm_log_var: &Tensor,
+) -> candle_core::Result<Tensor> {
+    let batch = mean.dim(0)? as f64;
+    let sq = (mean - warm_mean)?.sqr()?;
+    (sq * warm_log_var.neg()?.exp()?)?.sum_all()? * (0.5 / batch)
+}
+
 /// Weight decay as a loss term, `sum_l wd_l * 0.5 * sum(W_l^2)` (MOPO's recipe); the last value
 /// serves both heads.
 pub fn weight_decay(net: &GaussianNet, wd: &[f32]) -> candle_core::Result<Tensor> {

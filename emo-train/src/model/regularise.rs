@@ -6,6 +6,10 @@
 //! model moves as it trains, and algorithm 1 uses the current one); between refreshes the
 //! batches are drawn from the same pool, which keeps a step's cost at one forward and backward
 //! pass instead of `h` extra forwards.
+//!
+//! With `mean_anchor > 0` the rollout pass also holds the mean at the warm-up model's
+//! prediction (`L3`, [`super::loss::mean_anchor`]; not in the paper): the warm-up model is
+//! frozen into a [`Predictor`] when phase 2 starts, and each step predicts its rollout batch.
 
 use candle_core::Tensor;
 use emo_core::format::PenaltyKind;
@@ -17,15 +21,16 @@ use super::checkpoint::{Checkpointer, Restored, Saved};
 use super::data::{sample_rows, TrainingData};
 use super::diagnostics::Diagnostics;
 use super::export::rules;
-use super::fused::FusedNet;
+use super::fused::{Anchor, FusedNet, RolloutTerms};
 use super::loss;
 use super::network::GaussianNet;
+use super::predictor::Predictor;
 use super::rollouts::{rollouts, sample_pool, ExplorationPolicy, RolloutPool, UniformPolicy};
 use super::train::Observer;
 use super::warm_up::WarmUpReport;
 use super::warm_up::{holdout_metrics, mean_u, predict_rows, HoldoutMetrics};
 use super::TrainError;
-use crate::config::{EntropyGradient, ModelConfig};
+use crate::config::{EntropyGradient, ModelConfig, Precision};
 
 /// What the regularisation did.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
@@ -38,11 +43,18 @@ pub struct RegulariseReport {
     pub last_l1: f32,
     /// `L2` of the last logged step.
     pub last_l2: f32,
+    /// The mean anchor's `L3` of the last logged step (0 without one).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub last_anchor: f32,
     /// Holdout MSE at the end.
     pub holdout_mse: f32,
     /// Steps a second in this process (absent, as zero, in reports written before it was).
     #[serde(default)]
     pub rate: super::StepRate,
+}
+
+fn is_zero(x: &f32) -> bool {
+    *x == 0.0
 }
 
 /// Mean `u(s, a)` over rows of `x`, with emo-core's definition of `u`.
@@ -96,22 +108,32 @@ pub struct Regulariser {
     adam: Adam,
     fused: Option<FusedNet>,
     pool: RolloutPool,
+    /// The warm-up model, frozen, where the config has a mean anchor.
+    anchor: Option<Predictor>,
     /// What has been done so far.
     pub report: RegulariseReport,
 }
 
 impl Regulariser {
-    /// A fresh optimiser over `net`'s variables.
-    pub fn new(net: &GaussianNet, cfg: &ModelConfig) -> Result<Regulariser, TrainError> {
+    /// A fresh optimiser over `net`'s variables; `warm_up` is the model phase 2 starts from
+    /// (the mean anchor's targets, read only where `cfg` has one).
+    pub fn new(
+        net: &GaussianNet,
+        warm_up: &GaussianNet,
+        cfg: &ModelConfig,
+    ) -> Result<Regulariser, TrainError> {
+        let anchored = cfg.regularise.mean_anchor > 0.0;
         Ok(Regulariser {
             adam: Adam::new(net.vars(), cfg.regularise.lr)?,
             fused: None,
             pool: RolloutPool::default(),
+            anchor: anchored.then(|| Predictor::of(warm_up, Precision::F32)).transpose()?,
             report: RegulariseReport {
                 iterations: 0,
                 refreshes: 0,
                 last_l1: 0.0,
                 last_l2: 0.0,
+                last_anchor: 0.0,
                 holdout_mse: 0.0,
                 rate: super::StepRate::default(),
             },
@@ -172,13 +194,15 @@ impl Regulariser {
         };
         let factor = cfg.network.nll_reduction.factor(data.out_dim()) as f32;
         let head_only = r.entropy_gradient == EntropyGradient::HeadOnly;
-        // With two threads or more, the NLL's pass and the entropy's run at once (the same
+        let warm = self.anchor.as_ref().map(|p| p.predict(&xp, 1));
+        let anchor =
+            warm.as_ref().map(|(mean, log_var)| Anchor { weight: r.mean_anchor, mean, log_var });
+        let terms = RolloutTerms { x: &xp, alpha: r.alpha, head_only, anchor };
+        // With two threads or more, the NLL's pass and the rollouts' run at once (the same
         // gradient bit for bit).
-        let (l1, l2) = fused.set_regularise_gradient(
-            (&x, &y, factor),
-            (&xp, r.alpha, head_only),
-            cfg.threads >= 2,
-        );
+        let (l1, rollout) =
+            fused.set_regularise_gradient((&x, &y, factor), terms, cfg.threads >= 2);
+        let (l2, l3) = (rollout.l2, rollout.anchor);
         fused.add_penalties(cfg.network.bound_loss_weight);
         fused.adam_step();
         self.report.iterations += 1;
@@ -187,9 +211,9 @@ impl Regulariser {
             self.settle(net)?;
         }
         if logged {
-            if !(l1.is_finite() && l2.is_finite()) {
+            if !(l1.is_finite() && l2.is_finite() && l3.is_finite()) {
                 return Err(TrainError::Diverged(format!(
-                    "regularise step {}: L1 {l1}, L2 {l2}",
+                    "regularise step {}: L1 {l1}, L2 {l2}, L3 {l3}",
                     it + 1
                 )));
             }
@@ -201,30 +225,35 @@ impl Regulariser {
                 in_dim,
                 rules.penalty.kind,
             )?;
-            (self.report.last_l1, self.report.last_l2, self.report.holdout_mse) = (l1, l2, mse);
-            observer.record(&serde_json::json!({
+            (self.report.last_l1, self.report.last_l2) = (l1, l2);
+            (self.report.last_anchor, self.report.holdout_mse) = (l3, mse);
+            let mut line = serde_json::json!({
                 "phase": "regularise", "step": it + 1, "l1": l1, "l2": l2, "holdout_mse": mse, "holdout_nll": nll,
                 "mean_u_data": u_data, "mean_u_rollouts": u_pool, "pool_rows": self.pool.rows,
-            }));
+            });
+            if self.anchor.is_some() {
+                line["l3"] = serde_json::json!(l3);
+            }
+            observer.record(&line);
         }
         observer.advance(1);
         Ok(())
     }
 }
 
-/// Runs phase 2 on `net`.
+/// Runs phase 2 on `target`, whose network starts as (or, resumed, was) the model `warm_up`.
 pub fn regularise(
-    net: &GaussianNet,
-    data: &TrainingData,
-    cfg: &ModelConfig,
+    target: Target<'_>,
+    warm_up: &GaussianNet,
     rng: &mut SplitMix64,
     observer: &mut dyn Observer,
     checkpoint: Option<(&mut Checkpointer, &WarmUpReport, &Diagnostics)>,
     resume: Option<&Restored>,
 ) -> Result<RegulariseReport, TrainError> {
+    let Target { net, data, cfg } = target;
     let r = &cfg.regularise;
     let mut policy = UniformPolicy::unit_box(data.act_dim);
-    let mut reg = Regulariser::new(net, cfg)?;
+    let mut reg = Regulariser::new(net, warm_up, cfg)?;
     let mut checkpoint = checkpoint;
     observer.phase("regularise (steps)", r.iterations as u64);
     let mut first = 0;

@@ -14,7 +14,7 @@ use super::data::TrainingData;
 use super::diagnostics::{diagnostics, Diagnostics};
 use super::export::{export, Provenance};
 use super::network::GaussianNet;
-use super::regularise::{regularise, RegulariseReport};
+use super::regularise::{regularise, RegulariseReport, Target};
 use super::warm_up::{warm_up, WarmUpReport};
 use super::TrainError;
 use crate::config::ModelConfig;
@@ -202,10 +202,12 @@ pub fn train_with_checkpoints(
     observer.message(&format!("warm-up model: {}", warm_up_diagnostics.summary()));
 
     let reg_resume = restored.as_ref().filter(|r| matches!(r.saved, Saved::Regularise { .. }));
+    // The warm-up model as its file has it: on a resumed run `net` is the checkpoint's.
+    let warm_up_net =
+        GaussianNet::from_file(&emo_core::Model::load(&warm_up_model)?.file().dynamics, &dev)?;
     let reg = regularise(
-        &net,
-        &data,
-        cfg,
+        Target { net: &net, data: &data, cfg },
+        &warm_up_net,
         &mut stream(cfg.seed, purpose::REGULARISE),
         observer,
         checkpoint.map(|c| (c, &warm, &warm_up_diagnostics)),

@@ -55,7 +55,8 @@ pub fn learn_informed(
     let mut env = emo_env::make(env_name)?;
     check_shapes(ds, &mdp, env.as_ref())?;
     let mut learner = new_learner(ds, env.as_ref(), cfg)?;
-    let mut reg = Regulariser::new(&net, cfg)?;
+    // `net` is the warm-up model until a checkpoint is restored into it below.
+    let mut reg = Regulariser::new(&net, &net, cfg)?;
     let warm_sha = crate::dataset::sha256_hex(warm_up_model);
     let identity = checkpoint_identity(Some(Method::EmoInformed), env_name, cfg, &warm_sha, rules);
     let mut ckpt = Checkpointer::new(&files.agent, &identity, &ds.sha256);
