@@ -4,7 +4,9 @@
 //! - `medium`: online SAC stopped at the first evaluation whose return reaches
 //!   `medium_fraction` (default 1/3) of the task's expert reference return, then `size` rows of
 //!   that policy's stochastic actions;
-//! - `medium-replay`: that run's replay buffer up to the stop, with simulator states;
+//! - `medium-replay`: that run's replay buffer up to the stop, with simulator states (where it
+//!   holds more than `size` rows, the last whole episodes within `size`, as a replay buffer of
+//!   that capacity would);
 //! - `expert`: online SAC for the whole step budget, then `size` rows of its stochastic actions;
 //! - `medium-expert`: `size / 2` medium rows then `size / 2` expert rows, from one SAC run.
 //!
@@ -68,7 +70,7 @@ pub struct CollectSpec {
     /// random, medium, medium-replay, expert, medium-expert.
     #[arg(long, value_enum)]
     pub kind: Kind,
-    /// Rows to write (medium-replay: at most this many).
+    /// Rows to write (medium-replay: at most this many, the buffer's last whole episodes).
     #[arg(long)]
     pub size: usize,
     /// The HDF5 file to write.
@@ -506,7 +508,7 @@ fn collect_with_sac(
         Kind::Random => {
             return Err(CollectError::Invalid("random data is made without SAC".into()))
         }
-        Kind::MediumReplay => replay_rows.unwrap_or(empty).truncated(args.size),
+        Kind::MediumReplay => replay_rows.unwrap_or(empty).last_episodes(args.size),
         Kind::Medium => generate(
             data_env,
             args.size,

@@ -113,22 +113,34 @@ impl D4rlRows {
         self.qvel.extend_from_slice(&other.qvel);
     }
 
-    /// The first `n` rows, the last one closed as an episode end.
-    pub fn truncated(&self, n: usize) -> D4rlRows {
-        let n = n.min(self.len());
+    /// At most `n` rows from the end, starting where an episode starts (what a replay buffer of
+    /// capacity `n` would hold, without a cut episode at its front), the last row closed as an
+    /// episode end. Where even the last episode is longer than `n`, its last `n` rows.
+    ///
+    /// Why the end: a medium-replay file is the buffer of a SAC run up to the medium policy, and
+    /// where that run took more steps than the file may hold, the steps nearest the medium
+    /// policy are the ones a capped buffer keeps (the first `n` would lose them).
+    pub fn last_episodes(&self, n: usize) -> D4rlRows {
+        let len = self.len();
+        let earliest = len.saturating_sub(n);
+        // Episode starts: row 0 and every row after an end.
+        let start = (earliest..len)
+            .find(|&i| i == 0 || self.terminals[i - 1] || self.timeouts[i - 1])
+            .unwrap_or(earliest);
+        let rows = |v: &[f32], w: usize| v[start * w..].to_vec();
         let mut out = D4rlRows {
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
             nq: self.nq,
             nv: self.nv,
-            observations: self.observations[..n * self.obs_dim].to_vec(),
-            actions: self.actions[..n * self.act_dim].to_vec(),
-            rewards: self.rewards[..n].to_vec(),
-            next_observations: self.next_observations[..n * self.obs_dim].to_vec(),
-            terminals: self.terminals[..n].to_vec(),
-            timeouts: self.timeouts[..n].to_vec(),
-            qpos: self.qpos[..n * self.nq].to_vec(),
-            qvel: self.qvel[..n * self.nv].to_vec(),
+            observations: rows(&self.observations, self.obs_dim),
+            actions: rows(&self.actions, self.act_dim),
+            rewards: self.rewards[start..].to_vec(),
+            next_observations: rows(&self.next_observations, self.obs_dim),
+            terminals: self.terminals[start..].to_vec(),
+            timeouts: self.timeouts[start..].to_vec(),
+            qpos: self.qpos[start * self.nq..].to_vec(),
+            qvel: self.qvel[start * self.nv..].to_vec(),
         };
         out.close_last_episode();
         out
@@ -212,4 +224,60 @@ pub fn write_d4rl(rows: &D4rlRows, path: &Path) -> Result<(), WriteD4rlError> {
         .map_err(|reason| WriteD4rlError::Encode { path: path.display().to_string(), reason })?;
     write_atomic(path, &bytes)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rows of 1-d states numbered by their index, episodes ending at `ends` (terminal where the
+    /// index is even, a timeout where odd).
+    fn rows(len: usize, ends: &[usize]) -> D4rlRows {
+        let mut out = D4rlRows::new(1, 1, 1, 1);
+        for i in 0..len {
+            let (x, q) = ([i as f32], [i as f64]);
+            let end = ends.contains(&i);
+            out.push(Row {
+                obs: &x,
+                act: &x,
+                reward: i as f32,
+                next_obs: &x,
+                terminal: end && i % 2 == 0,
+                timeout: end && i % 2 == 1,
+                qpos: &q,
+                qvel: &q,
+            });
+        }
+        out
+    }
+
+    #[test]
+    fn the_last_rows_start_at_an_episode_start() {
+        // Episodes 0..=9, 10..=24, 25..=39, 40..=49 (the last still running).
+        let all = rows(50, &[9, 24, 39]);
+        let kept = all.last_episodes(30);
+        // 50 - 30 = 20 is inside the second episode: the file starts at the third, row 25.
+        assert_eq!(kept.len(), 25);
+        assert_eq!(kept.observations[0], 25.0);
+        assert_eq!((kept.qpos[0], kept.qvel[24]), (25.0, 49.0));
+        assert_eq!(kept.rewards.last(), Some(&49.0));
+        // The running episode is closed with a timeout; the earlier ends are kept as they were.
+        assert!(kept.timeouts[24] && !kept.terminals[24]);
+        assert!(kept.timeouts[14] && !kept.terminals[14], "row 39's timeout");
+        // Exactly at a start: the 25 rows from 25 on.
+        assert_eq!(all.last_episodes(25).len(), 25);
+        assert_eq!(all.last_episodes(26).observations[0], 25.0);
+    }
+
+    #[test]
+    fn a_buffer_within_the_cap_is_kept_whole_and_a_long_last_episode_is_cut() {
+        let all = rows(50, &[9, 24, 39]);
+        let whole = all.last_episodes(80);
+        assert_eq!((whole.len(), whole.observations[0]), (50, 0.0));
+        assert_eq!(whole.terminals, all.terminals, "the ends are kept as they were");
+        // No start among the last 8 rows: the last 8 rows of the last episode.
+        let cut = all.last_episodes(8);
+        assert_eq!((cut.len(), cut.observations[0]), (8, 42.0));
+        assert!(cut.timeouts[7]);
+    }
 }
