@@ -361,6 +361,30 @@ fn a_run_killed_in_either_phase_resumes_to_the_same_bytes() {
         assert!(text.contains(resumed), "{name}: {text}");
         assert_eq!(std::fs::read(&out).unwrap(), want, "{name}: the resumed run's model differs");
     }
+    // With the mean anchor, whose targets a resumed run reads from the warm-up model's file
+    // (its network is then the checkpoint's): the uninterrupted anchored run's bytes.
+    let anchored = dir.join("anchored.toml");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&anchored, text.replace("[regularise]\n", "[regularise]\nmean_anchor = 1.0\n"))
+        .unwrap();
+    let reference = dir.join("anchored-ref.emo");
+    assert!(model_command(&anchored, &reference, false).status().unwrap().success());
+    let want_anchored = std::fs::read(&reference).unwrap();
+    assert_ne!(want_anchored, want, "the anchor changes the model");
+    let (out, ckpt) = (dir.join("anchored.emo"), dir.join("anchored.checkpoint.json"));
+    kill_at_checkpoint(model_command(&anchored, &out, false), &ckpt, "\"step\":90", "anchored");
+    let resume =
+        model_command(&anchored, &out, true).stderr(std::process::Stdio::piped()).output().unwrap();
+    let text = String::from_utf8_lossy(&resume.stderr);
+    assert!(
+        resume.status.success() && text.contains("resumed the regularisation at step 90"),
+        "{text}"
+    );
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        want_anchored,
+        "anchored: the resumed run's model differs"
+    );
     // A warm-up started under a smaller epoch cap continues under a larger one (the cap says
     // only where it stops): killed at its first checkpoint and resumed with the reference's
     // config, it gives the reference's bytes.
