@@ -302,7 +302,9 @@ fn is_false(b: &bool) -> bool {
     !*b
 }
 
-fn is_zero(x: &f32) -> bool {
+/// Whether an optional weight is off (serde's skip rule: a field that is 0 is left out, so
+/// configs and stamps written before the field existed stay the same).
+pub(crate) fn is_zero(x: &f32) -> bool {
     *x == 0.0
 }
 

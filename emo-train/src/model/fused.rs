@@ -631,16 +631,22 @@ pub(crate) mod tests {
         }
     }
 
+    /// Fixed anchor targets for `rows` rows of 6 outputs, of no network (a fresh network's
+    /// outputs are all near 0, so any values far from 0 do): `(mu0, lv0)`.
+    fn fixed_targets(rows: usize) -> (Vec<f32>, Vec<f32>) {
+        let mu0 = (0..rows * 6).map(|i| (i as f32 * 0.37).sin()).collect();
+        let lv0 = (0..rows * 6).map(|i| -1.0 + (i as f32 * 0.11).cos()).collect();
+        (mu0, lv0)
+    }
+
     #[test]
     fn the_mean_anchors_gradient_is_candles_through_the_mean_head_and_the_trunk() {
         let (cfg, data) = (config(), data(30));
         let dev = Device::Cpu;
         let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &dev).unwrap();
-        // Targets of no network (a fresh network's outputs are all near 0): any values do.
         let (x, _) = data.gather(&(0..30).collect::<Vec<_>>());
         let xt = Tensor::from_slice(&x, (30, 7), &dev).unwrap();
-        let mu0: Vec<f32> = (0..30 * 6).map(|i| (i as f32 * 0.37).sin()).collect();
-        let lv0: Vec<f32> = (0..30 * 6).map(|i| -1.0 + (i as f32 * 0.11).cos()).collect();
+        let (mu0, lv0) = fixed_targets(30);
         let warm_mean = Tensor::from_slice(&mu0, (30, 6), &dev).unwrap();
         let warm_lv = Tensor::from_slice(&lv0, (30, 6), &dev).unwrap();
         let (mean, _) = net.forward(&xt).unwrap();
@@ -704,9 +710,8 @@ pub(crate) mod tests {
         let mut separate = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
         separate.zero_grad();
         let l1 = separate.add_nll(&x, &y, 1.0);
-        // With an anchor (targets of no network: any fixed values do).
-        let mu0: Vec<f32> = (0..24 * 6).map(|i| (i as f32 * 0.37).sin()).collect();
-        let lv0: Vec<f32> = (0..24 * 6).map(|i| -1.0 + (i as f32 * 0.11).cos()).collect();
+        // With an anchor.
+        let (mu0, lv0) = fixed_targets(24);
         let anchor = Some(Anchor { weight: 0.8, mean: &mu0, log_var: &lv0 });
         let terms = RolloutTerms { x: &xp, alpha: 0.3, head_only: false, anchor };
         let l2 = separate.add_rollout_terms(terms);

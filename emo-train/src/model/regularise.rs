@@ -44,17 +44,13 @@ pub struct RegulariseReport {
     /// `L2` of the last logged step.
     pub last_l2: f32,
     /// The mean anchor's `L3` of the last logged step (0 without one).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "crate::config::is_zero")]
     pub last_anchor: f32,
     /// Holdout MSE at the end.
     pub holdout_mse: f32,
     /// Steps a second in this process (absent, as zero, in reports written before it was).
     #[serde(default)]
     pub rate: super::StepRate,
-}
-
-fn is_zero(x: &f32) -> bool {
-    *x == 0.0
 }
 
 /// Mean `u(s, a)` over rows of `x`, with emo-core's definition of `u`.
