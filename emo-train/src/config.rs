@@ -296,6 +296,13 @@ pub struct PolicyConfig {
     /// `r - lambda u` on the step that leaves. Only with `data_box`.
     #[serde(default, skip_serializing_if = "is_false")]
     pub data_box_ends: bool,
+    /// Behaviour cloning in the actor's loss (not in the paper; TD3+BC's term, docs/decisions.md,
+    /// "An actor kept near D's actions"): `bc_weight * mean|Q| * mean (a~ - a_D)^2` over the
+    /// batch's rows from D and their action dimensions, `mean|Q|` the actor's own batch's,
+    /// held fixed in the step. 0 (the default): SAC's loss alone. TD3+BC's `alpha = 2.5` is
+    /// `bc_weight = 0.4`. Needs rows from D (`real_ratio > 0`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub bc_weight: f32,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -706,6 +713,17 @@ impl ModelConfig {
         if m > 0.0 && !p.data_box {
             return Err(margin_without_box(m.to_string()));
         }
+        if !(p.bc_weight.is_finite() && p.bc_weight >= 0.0) {
+            return invalid("policy.bc_weight", p.bc_weight.to_string(), "must be finite and >= 0");
+        }
+        if p.bc_weight > 0.0 && (p.real_ratio * self.sac.batch_size as f64).round() < 1.0 {
+            return invalid(
+                "policy.bc_weight",
+                p.bc_weight.to_string(),
+                "clones D's actions, but no batch row comes from D: set policy.real_ratio so that \
+                 real_ratio * sac.batch_size >= 0.5",
+            );
+        }
         if p.data_box_ends && !p.data_box {
             return invalid(
                 "policy.data_box_ends",
@@ -1045,6 +1063,31 @@ mod tests {
         assert!(e.unwrap_err().to_string().contains("policy.data_box = true"));
         let on = base.with_toml("c.toml", "[policy]\ndata_box = true\ndata_box_margin = 0.0\n");
         assert!(on.unwrap().policy.data_box);
+    }
+
+    #[test]
+    fn a_bad_bc_weight_or_one_without_rows_from_d_is_refused_by_name() {
+        let mut cfg = ModelConfig::default_preset();
+        cfg.policy.real_ratio = 0.05;
+        for bad in [-0.1f32, f32::NAN, f32::INFINITY] {
+            cfg.policy.bc_weight = bad;
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("policy.bc_weight") && e.contains("finite"), "{e}");
+        }
+        cfg.policy.bc_weight = 0.4;
+        assert!(cfg.validate().is_ok());
+        // Nothing to clone when no batch row is D's: refused, naming the ratio to set.
+        for ratio in [0.0, 0.4 / cfg.sac.batch_size as f64] {
+            cfg.policy.real_ratio = ratio;
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("policy.bc_weight") && e.contains("policy.real_ratio"), "{e}");
+        }
+        // Off is the default, and a config without the key still reads and writes the same.
+        let base = ModelConfig::default_preset();
+        assert_eq!(base.policy.bc_weight, 0.0);
+        assert!(!base.to_toml().contains("bc_weight"));
+        let on = base.with_toml("c.toml", "[policy]\nreal_ratio = 0.05\nbc_weight = 0.4\n");
+        assert_eq!(on.unwrap().policy.bc_weight, 0.4);
     }
 
     #[test]

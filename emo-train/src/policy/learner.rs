@@ -159,7 +159,8 @@ impl Learner {
         seed: u64,
     ) -> candle_core::Result<Learner> {
         let (d, a) = (ds.obs_dim, ds.act_dim);
-        let agent = Sac::new(d, low, high, sac, &mut SplitMix64::new(seed))?;
+        let mut agent = Sac::new(d, low, high, sac, &mut SplitMix64::new(seed))?;
+        agent.bc_weight = cfg.bc_weight;
         let mut real = ReplayBuffer::new(d, a, ds.len());
         for i in 0..ds.len() {
             real.push(ds.obs(i), ds.act(i), ds.rewards[i], ds.next_obs(i), ds.terminals[i]);
@@ -257,6 +258,7 @@ impl Learner {
         let n_real = (n as f64 * self.cfg.real_ratio).round() as usize;
         let mut rows = Rows::default();
         self.real.sample_into(n_real, rng, &mut rows);
+        rows.behaviour = rows.len();
         self.model_buffer.sample_into(n - n_real, rng, &mut rows);
         Ok(self.sac.update_rows(rows.view(), rng)?)
     }

@@ -29,6 +29,9 @@ pub struct UpdateMetrics {
     pub entropy: f32,
     /// Mean `Q_1(s, a)` of the batch.
     pub q: f32,
+    /// The behaviour-cloning gap `mean (a~ - a_D)^2` over the batch's rows from D and their
+    /// action dimensions (0 when [`Sac::bc_weight`] is 0 or no row is D's).
+    pub bc: f32,
 }
 
 /// SAC's optimisers, one per loss.
@@ -72,6 +75,9 @@ pub struct Sac {
     /// Whether each update fits the twin critics on two threads at once (the run's `threads`
     /// of 2 or more): the same gradients, bit for bit, as one after the other (tested).
     pub parallel_critics: bool,
+    /// The weight of behaviour cloning in the actor's loss, `bc_weight * mean|min Q| *
+    /// mean (a~ - a_D)^2` over the batch's rows from D (`policy.bc_weight`; 0: SAC's loss).
+    pub bc_weight: f32,
     /// The fused path's state since the last [`Sac::settle`] ([`Sac::update_rows`]).
     fused: Option<FusedSac>,
     target_entropy: f64,
@@ -119,6 +125,7 @@ impl Sac {
             optimisers,
             updates: 0,
             parallel_critics: false,
+            bc_weight: 0.0,
             fused: None,
             target_entropy: -cfg.target_entropy_scale * act_dim as f64,
             cfg: cfg.clone(),
@@ -177,6 +184,7 @@ impl Sac {
             return Err(candle_core::Error::Msg("the fused state was not loaded".into()));
         };
         fused.parallel = self.parallel_critics;
+        fused.bc_weight = self.bc_weight;
         let metrics = fused.update(rows, lrs, rng);
         self.updates += 1;
         Ok(metrics)
@@ -238,8 +246,19 @@ impl Sac {
         // steps on it.
         let new = self.actor.sample(&batch.obs, &noise(n, a, rng, &dev)?)?;
         let q_new = Self::min_q(&self.critics, &Tensor::cat(&[&batch.obs, &new.action], 1)?)?;
-        let actor_loss = (new.log_prob.broadcast_mul(&alpha)? - q_new)?.mean_all()?;
-        let grads = actor_loss.backward()?;
+        let actor_loss = (new.log_prob.broadcast_mul(&alpha)? - &q_new)?.mean_all()?;
+        // Behaviour cloning on D's rows (the first `batch.behaviour`), weighted by the batch's
+        // mean |min Q| held fixed.
+        let k = batch.behaviour.min(n);
+        let (loss, bc) = if self.bc_weight > 0.0 && k > 0 {
+            let gap =
+                (new.action.narrow(0, 0, k)? - batch.act.narrow(0, 0, k)?)?.sqr()?.mean_all()?;
+            let coef = q_new.abs()?.mean_all()?.detach().affine(f64::from(self.bc_weight), 0.0)?;
+            ((&actor_loss + (&gap * coef)?)?, gap.to_scalar::<f32>()?)
+        } else {
+            (actor_loss.clone(), 0.0)
+        };
+        let grads = loss.backward()?;
         self.optimisers.actor.step(&grads)?;
 
         // Alpha: minimise -log_alpha * (log pi + target entropy).
@@ -264,6 +283,7 @@ impl Sac {
             alpha: self.alpha()?,
             entropy: -log_prob.mean_all()?.to_scalar::<f32>()?,
             q: q1.mean_all()?.to_scalar::<f32>()?,
+            bc,
         })
     }
 
@@ -422,6 +442,7 @@ mod tests {
             reward: draw(64, 1).squeeze(1).unwrap(),
             next_obs: draw(64, 5),
             done: Tensor::zeros(64, candle_core::DType::F32, &dev).unwrap(),
+            behaviour: 0,
         };
         let mut agents = [false, true].map(|parallel| {
             let mut sac = Sac::new(5, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap();
@@ -446,6 +467,59 @@ mod tests {
                 .collect()
         };
         assert_eq!(bits(&agents[0]), bits(&agents[1]), "weights, targets and Adam moments");
+    }
+
+    /// The behaviour-cloning term does what it is for: on a batch of D's rows whose actions
+    /// are a fixed function of the state, it brings the deterministic policy's actions to
+    /// them, where SAC alone (random rewards) does not.
+    #[test]
+    fn behaviour_cloning_draws_the_actions_to_the_data() {
+        let mut cfg = ModelConfig::default_preset().sac;
+        cfg.hidden = vec![32, 32];
+        let (d, a, n) = (4, 2, 128);
+        let (low, high) = ([-1.0f32; 2], [1.0f32; 2]);
+        let mut data = SplitMix64::new(5);
+        let mut draw = |k: usize| -> Vec<f32> {
+            (0..k).map(|_| emo_core::rng::standard_normal(&mut data)).collect()
+        };
+        let obs = draw(n * d);
+        // D's actions: 0.8 tanh of a fixed mix of the state.
+        let act: Vec<f32> = obs
+            .chunks_exact(d)
+            .flat_map(|s| [0.8 * (s[0] - s[1]).tanh(), 0.8 * (0.5 * s[2] + s[3]).tanh()])
+            .collect();
+        // Rewards about 5, so that `mean|Q|`, the term's scale, grows within the test.
+        let reward: Vec<f32> = draw(n).iter().map(|r| 5.0 + r).collect();
+        let (next_obs, done) = (draw(n * d), vec![0.0f32; n]);
+        let gap = |sac: &Sac| {
+            let pi = sac.act(&obs, n, false, &mut SplitMix64::new(0)).unwrap();
+            pi.iter().zip(&act).map(|(p, q)| (p - q) * (p - q)).sum::<f32>() / (n * a) as f32
+        };
+        let mut gaps = Vec::new();
+        for weight in [0.0, 5.0] {
+            let mut sac = Sac::new(d, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap();
+            sac.bc_weight = weight;
+            let start = gap(&sac);
+            let rows = super::BatchRows {
+                obs: &obs,
+                act: &act,
+                reward: &reward,
+                next_obs: &next_obs,
+                done: &done,
+                behaviour: n,
+            };
+            let mut rng = SplitMix64::new(3);
+            let mut last = UpdateMetrics::default();
+            for _ in 0..400 {
+                last = sac.update_rows(rows, &mut rng).unwrap();
+            }
+            assert_eq!(last.bc > 0.0, weight > 0.0, "the gap is measured only when cloning");
+            gaps.push((start, gap(&sac)));
+        }
+        let [(start, sac_alone), (_, cloned)] = [gaps[0], gaps[1]];
+        // Here (AMD EPYC): 0.343 at the start, 0.273 after SAC alone, 0.064 with cloning.
+        assert!(cloned < 0.3 * start, "cloning: {start} -> {cloned}");
+        assert!(cloned < 0.35 * sac_alone, "cloning {cloned} against SAC alone {sac_alone}");
     }
 
     #[test]

@@ -170,6 +170,9 @@ pub struct BatchRows<'a> {
     pub next_obs: &'a [f32],
     /// `[B]`, 1 where the transition ended the episode.
     pub done: &'a [f32],
+    /// How many of the rows, from the first, are D's (their actions the behaviour policy's):
+    /// what the actor's behaviour-cloning term (`Sac::bc_weight`) clones. 0: none.
+    pub behaviour: usize,
 }
 
 /// The actor's sampled actions for a batch, with what the backward pass needs.
@@ -461,6 +464,8 @@ pub struct FusedSac {
     x: Vec<f32>,
     lanes: [Lane; 2],
     d_action: Vec<f32>,
+    /// The behaviour-cloning weight (the agent's `bc_weight`).
+    pub bc_weight: f32,
     /// The actor's loss in two halves of the batch, each its own sample and gradient.
     halves: [ActorHalf; 2],
 }
@@ -559,6 +564,7 @@ impl FusedSac {
             x: Vec::new(),
             lanes: [Lane::default(), Lane::default()],
             d_action: Vec::new(),
+            bc_weight: sac.bc_weight,
             halves: [ActorHalf::default(), ActorHalf::default()],
         })
     }
@@ -685,8 +691,11 @@ impl FusedSac {
         let mut actor_loss = 0.0f64;
         // The smaller critic takes the gradient (the first on a tie).
         let pick: Vec<usize> = (0..n).map(|i| usize::from(q1[i] < q0[i])).collect();
+        let mut abs_q = 0.0f64;
         for i in 0..n {
-            actor_loss += f64::from(alpha * log_prob[i] - q0[i].min(q1[i]));
+            let q = q0[i].min(q1[i]);
+            actor_loss += f64::from(alpha * log_prob[i] - q);
+            abs_q += f64::from(q.abs());
         }
         let pick = &pick;
         // Each critic's gradient at its input for the rows it is the smaller on (none: skipped).
@@ -708,6 +717,23 @@ impl FusedSac {
                 da.iter_mut().zip(&row[d..]).for_each(|(g, x)| *g += x);
             }
         }
+        // Behaviour cloning on D's rows: coef * mean (a~ - a_D)^2, coef = w mean|min Q| held
+        // fixed, so its gradient is coef * 2 (a~ - a_D) / (k |A|) at each of those actions.
+        let bc = match (self.bc_weight, batch.behaviour.min(n)) {
+            (w, k) if w > 0.0 && k > 0 => {
+                let coef = w * (abs_q / n as f64) as f32;
+                let scale = 2.0 * coef / (k * a) as f32;
+                let mut gap = 0.0f64;
+                let pairs = actions.iter().zip(batch.act).take(k * a);
+                for (g, (pi, d)) in self.d_action.iter_mut().zip(pairs) {
+                    let diff = pi - d;
+                    gap += f64::from(diff * diff);
+                    *g += scale * diff;
+                }
+                (gap / (k * a) as f64) as f32
+            }
+            _ => 0.0,
+        };
         // Back through the actor, each half of the batch into its own gradient (on two threads
         // when `par`), summed half 0 then half 1: the same bits either way.
         let g_log_prob = alpha * inv_n;
@@ -744,6 +770,7 @@ impl FusedSac {
             alpha: self.used_alpha(),
             entropy: -mean_log_prob as f32,
             q: q_mean as f32,
+            bc,
         }
     }
 }
@@ -771,12 +798,20 @@ mod tests {
             reward: t(&reward, &[n]),
             next_obs: t(&next_obs, &[n, d]),
             done: t(&done, &[n]),
+            behaviour: 0,
         };
         (vec![obs, act, reward, next_obs, done], b)
     }
 
     fn rows(v: &[Vec<f32>]) -> BatchRows<'_> {
-        BatchRows { obs: &v[0], act: &v[1], reward: &v[2], next_obs: &v[3], done: &v[4] }
+        BatchRows {
+            obs: &v[0],
+            act: &v[1],
+            reward: &v[2],
+            next_obs: &v[3],
+            done: &v[4],
+            behaviour: 0,
+        }
     }
 
     fn close(what: &str, ours: f32, theirs: f32, tol: f32) {
@@ -788,8 +823,7 @@ mod tests {
 
     /// Both paths from the same agent and the same noise stream, for a few updates: the same
     /// metrics and the same variables, optimiser moments and targets, to float rounding.
-    #[test]
-    fn fused_updates_are_the_candle_updates() {
+    fn fused_updates_are_the_candle_updates_with(bc_weight: f32, behaviour: usize) {
         let (d, a, n) = (5, 3, 64);
         let mut cfg = ModelConfig::default_preset().sac;
         cfg.hidden = vec![32, 24];
@@ -798,13 +832,19 @@ mod tests {
         // Bounds the fresh log-std head crosses on some rows, so the clamp's gradient shows.
         (cfg.log_std_min, cfg.log_std_max) = (-0.1, 0.1);
         let (low, high) = ([-1.0f32, -2.0, 0.0], [1.0f32, 2.0, 0.5]);
-        let mut agents =
-            [0, 1].map(|_| Sac::new(d, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap());
-        let (flat, b) = batch(n, d, a);
+        let mut agents = [0, 1].map(|_| {
+            let mut sac = Sac::new(d, &low, &high, &cfg, &mut SplitMix64::new(2)).unwrap();
+            sac.bc_weight = bc_weight;
+            sac
+        });
+        let (flat, mut b) = batch(n, d, a);
+        b.behaviour = behaviour;
         let mut rngs = [SplitMix64::new(4), SplitMix64::new(4)];
         for step in 0..4 {
             let theirs = agents[0].update(&b, &mut rngs[0]).unwrap();
-            let ours = agents[1].update_rows(rows(&flat), &mut rngs[1]).unwrap();
+            let ours = agents[1]
+                .update_rows(BatchRows { behaviour, ..rows(&flat) }, &mut rngs[1])
+                .unwrap();
             assert_eq!(rngs[0].state(), rngs[1].state(), "the same draws");
             let what = |m: &str| format!("update {step}: {m}");
             close(&what("critic loss"), ours.critic_loss, theirs.critic_loss, 1e-4);
@@ -812,6 +852,8 @@ mod tests {
             close(&what("alpha"), ours.alpha, theirs.alpha, 1e-5);
             close(&what("entropy"), ours.entropy, theirs.entropy, 1e-4);
             close(&what("q"), ours.q, theirs.q, 1e-4);
+            close(&what("bc"), ours.bc, theirs.bc, 1e-4);
+            assert_eq!(ours.bc > 0.0, bc_weight > 0.0 && behaviour > 0, "{ours:?}");
         }
         assert!(agents[1].unsettled());
         agents[1].settle().unwrap();
@@ -825,6 +867,18 @@ mod tests {
                 assert!((p - q).abs() <= 1e-4 * scale, "{name}[{i}]: candle {p}, fused {q}");
             }
         }
+    }
+
+    #[test]
+    fn fused_updates_are_the_candle_updates() {
+        fused_updates_are_the_candle_updates_with(0.0, 0);
+    }
+
+    /// Behaviour cloning on the first 16 rows, at a weight where its gradient is of the
+    /// critics' size, so a wrong one shows in the actor's weights.
+    #[test]
+    fn fused_updates_are_the_candle_updates_with_behaviour_cloning() {
+        fused_updates_are_the_candle_updates_with(2.0, 16);
     }
 
     #[test]

@@ -25,6 +25,8 @@ pub struct Batch {
     pub next_obs: Tensor,
     /// `[B]`, 1 where the next state is terminal.
     pub done: Tensor,
+    /// How many rows, from the first, are D's: what behaviour cloning clones (0: none).
+    pub behaviour: usize,
 }
 
 /// The buffer.
@@ -52,9 +54,21 @@ pub struct Rows {
     reward: Vec<f32>,
     next_obs: Vec<f32>,
     done: Vec<f32>,
+    /// How many rows, from the first, are D's (the learner sets it after drawing them).
+    pub behaviour: usize,
 }
 
 impl Rows {
+    /// Rows held.
+    pub fn len(&self) -> usize {
+        self.reward.len()
+    }
+
+    /// Whether no row is held.
+    pub fn is_empty(&self) -> bool {
+        self.reward.is_empty()
+    }
+
     /// The rows as flat slices, for the fused update.
     pub fn view(&self) -> super::fused::BatchRows<'_> {
         super::fused::BatchRows {
@@ -63,6 +77,7 @@ impl Rows {
             reward: &self.reward,
             next_obs: &self.next_obs,
             done: &self.done,
+            behaviour: self.behaviour,
         }
     }
 
@@ -80,6 +95,7 @@ impl Rows {
             reward: Tensor::from_vec(self.reward, n, dev)?,
             next_obs: Tensor::from_vec(self.next_obs, (n, obs_dim), dev)?,
             done: Tensor::from_vec(self.done, n, dev)?,
+            behaviour: self.behaviour,
         })
     }
 }
