@@ -297,9 +297,9 @@ pub struct PolicyConfig {
     #[serde(default, skip_serializing_if = "is_false")]
     pub data_box_ends: bool,
     /// Behaviour cloning in the actor's loss (not in the paper; TD3+BC's term, docs/decisions.md,
-    /// "An actor kept near D's actions"): `bc_weight * mean|Q| * mean (a~ - a_D)^2` over the
-    /// batch's rows from D and their action dimensions, `mean|Q|` the actor's own batch's,
-    /// held fixed in the step. 0 (the default): SAC's loss alone. TD3+BC's `alpha = 2.5` is
+    /// "An actor kept near D's actions"): `bc_weight * mean|Q| * mean (pi(s) - a_D)^2` over the
+    /// batch's rows from D and their action dimensions, `pi(s)` the deterministic action
+    /// `mid + half tanh(mu(s))` and `mean|Q|` the actor's own batch's, held fixed in the step. 0 (the default): SAC's loss alone. TD3+BC's `alpha = 2.5` is
     /// `bc_weight = 0.4`. Needs rows from D (`real_ratio > 0`).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub bc_weight: f32,

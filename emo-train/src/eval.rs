@@ -10,6 +10,7 @@ use emo_env::{Env, EnvError};
 use serde::{Deserialize, Serialize};
 
 use crate::files::{load_emo, read_emo, EmoFileError};
+use crate::path_check::{PathCheck, PathChecker};
 use crate::score::{mean_std, normalised_score, task_of};
 
 /// What evaluation can fail on.
@@ -63,6 +64,9 @@ pub struct EvalReport {
     pub score_mean: Option<f64>,
     /// Its std.
     pub score_std: Option<f64>,
+    /// The file's model along the policy's path (`eval --model-check`; none otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_check: Option<PathCheck>,
 }
 
 /// Runs `episodes` episodes of `model`'s policy in `env`.
@@ -86,6 +90,26 @@ pub fn run_episodes(
     seed: u64,
     policy: &mut DeterministicPolicy<'_>,
 ) -> Result<EvalReport, EvalError> {
+    run_episodes_observed(env, episodes, seed, policy, &mut |_| Ok(()))
+}
+
+/// What [`run_episodes_observed`] shows its observer.
+#[derive(Debug)]
+pub enum Seen<'s> {
+    /// A step: the observation, the action, and the simulator's answer.
+    Step { obs: &'s [f32], act: &'s [f32], step: &'s emo_env::Step },
+    /// The episode ended (after its last `Step`).
+    End { terminated: bool },
+}
+
+/// As [`run_episodes`], showing `observer` every step and every episode's end.
+pub fn run_episodes_observed(
+    env: &mut dyn Env,
+    episodes: usize,
+    seed: u64,
+    policy: &mut DeterministicPolicy<'_>,
+    observer: &mut dyn FnMut(Seen<'_>) -> Result<(), EvalError>,
+) -> Result<EvalReport, EvalError> {
     let (mut returns, mut lengths) = (Vec::new(), Vec::new());
     let mut action = vec![0.0f32; env.act_dim()];
     for k in 0..episodes {
@@ -96,9 +120,11 @@ pub fn run_episodes(
             policy(&s, &mut action)?;
             let a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
             let step = env.step(&a)?;
+            observer(Seen::Step { obs: &s, act: &action, step: &step })?;
             ret += step.reward;
             len += 1;
             if step.done() {
+                observer(Seen::End { terminated: step.terminated })?;
                 break;
             }
             obs = step.obs;
@@ -126,16 +152,19 @@ pub fn run_episodes(
         return_std,
         score_mean,
         score_std,
+        model_check: None,
     })
 }
 
 /// The policy of the agent file at `agent` evaluated in `env_name` (as [`evaluate`]), after
-/// checking that the file has a policy and the environment's shapes.
+/// checking that the file has a policy and the environment's shapes; with `model_check`, the
+/// file's model is also asked for every real step ([`crate::path_check`]).
 pub fn evaluate_file(
     agent: &Path,
     env_name: &str,
     episodes: usize,
     seed: u64,
+    model_check: bool,
 ) -> Result<EvalReport, EvalError> {
     let bytes = read_emo(agent)?;
     let model = load_emo(&bytes, agent)?;
@@ -153,5 +182,23 @@ pub fn evaluate_file(
             env_act: env.act_dim(),
         });
     }
-    evaluate(&model, env.as_mut(), episodes, seed)
+    if !model_check {
+        return evaluate(&model, env.as_mut(), episodes, seed);
+    }
+    let mut checker = PathChecker::new(&model);
+    let mut report = run_episodes_observed(
+        env.as_mut(),
+        episodes,
+        seed,
+        &mut |s, a| model.act(s, a).map_err(EvalError::Query),
+        &mut |seen| match seen {
+            Seen::Step { obs, act, step } => checker.step(obs, act, &step.obs, step.reward),
+            Seen::End { terminated } => {
+                checker.end(terminated);
+                Ok(())
+            }
+        },
+    )?;
+    report.model_check = Some(checker.finish());
+    Ok(report)
 }

@@ -46,6 +46,7 @@ pub mod model;
 pub mod nn;
 pub mod observer;
 pub mod output;
+pub mod path_check;
 pub mod pipeline;
 pub mod policy;
 pub mod sac;

@@ -64,7 +64,7 @@ fn bad_agents_are_refused_with_the_reason() {
     std::fs::create_dir_all(&dir).unwrap();
     let agent = dir.join("a.emo");
     std::fs::write(&agent, constant_policy(0.1)).unwrap();
-    let report = evaluate_file(&agent, "Pendulum-v1", 2, 0).unwrap();
+    let report = evaluate_file(&agent, "Pendulum-v1", 2, 0, false).unwrap();
     // The command writes the same evaluation beside the agent.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
         .args(["eval", "--env", "Pendulum-v1", "--episodes", "2", "--agent"])
@@ -84,7 +84,7 @@ fn bad_agents_are_refused_with_the_reason() {
     let mut bytes = vec![0u8; file.encoded_len().unwrap()];
     file.encode(&mut bytes).unwrap();
     std::fs::write(&cheetah, &bytes).unwrap();
-    let e = evaluate_file(&cheetah, "Pendulum-v1", 1, 0).unwrap_err();
+    let e = evaluate_file(&cheetah, "Pendulum-v1", 1, 0, false).unwrap_err();
     assert!(matches!(e, EvalError::Shapes { .. }) && e.to_string().contains("obs 17 act 6"), "{e}");
 
     let none = dir.join("n.emo");
@@ -95,14 +95,14 @@ fn bad_agents_are_refused_with_the_reason() {
     file.encode(&mut bytes).unwrap();
     std::fs::write(&none, &bytes).unwrap();
     assert!(matches!(
-        evaluate_file(&none, "HalfCheetah-v4", 1, 0).unwrap_err(),
+        evaluate_file(&none, "HalfCheetah-v4", 1, 0, false).unwrap_err(),
         EvalError::NoPolicy { .. }
     ));
-    assert!(evaluate_file(&dir.join("missing.emo"), "Pendulum-v1", 1, 0)
+    assert!(evaluate_file(&dir.join("missing.emo"), "Pendulum-v1", 1, 0, false)
         .unwrap_err()
         .to_string()
         .contains("missing.emo"));
-    assert!(evaluate_file(&agent, "Ant-v4", 1, 0).is_err());
+    assert!(evaluate_file(&agent, "Ant-v4", 1, 0, false).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -145,4 +145,112 @@ fn the_default_build_runs_the_mujoco_tasks() {
     let text = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "HalfCheetah-v4 in the default build: {text}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `eval --model-check` replayed by hand: the same episodes stepped with the policy's actions,
+/// the model asked for each real `(s, a)`, give every figure of the check.
+fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
+    let dir =
+        std::env::temp_dir().join(format!("emo-eval-check-{env_name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let agent = dir.join("a.emo");
+    std::fs::write(&agent, bytes).unwrap();
+    let report = evaluate_file(&agent, env_name, episodes, seed, true).unwrap();
+    let check = report.model_check.as_ref().unwrap();
+    let model = Model::load(bytes).unwrap();
+    let lambda = f64::from(model.file().rules.penalty.lambda);
+    assert_eq!(check.lambda, lambda);
+    assert_eq!(check.episodes.len(), episodes);
+    let (d, a) = (model.obs_dim(), model.act_dim());
+    let (mut next, mut var, mut act) = (vec![0.0f32; d], vec![0.0f32; d + 1], vec![0.0f32; a]);
+    let mut falls = (0, 0);
+    for (k, ep) in check.episodes.iter().enumerate() {
+        let mut env = emo_env::make(env_name).unwrap();
+        let mut obs = env.reset(Some(seed + k as u64)).unwrap();
+        let (mut model_return, mut penalised, mut true_return, mut u) = (0.0, 0.0, 0.0, 0.0);
+        let mut error = 0.0;
+        let (mut len, mut false_ends) = (0, 0);
+        let (last_done, fell) = loop {
+            let s: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
+            model.act(&s, &mut act).unwrap();
+            let step = env.step(&act.iter().map(|&v| f64::from(v)).collect::<Vec<_>>()).unwrap();
+            let m = model.predict(&s, &act, &mut next, &mut var).unwrap();
+            model_return += f64::from(m.reward);
+            penalised += f64::from(m.penalised_reward);
+            u += f64::from(m.uncertainty);
+            let sq = next.iter().zip(&step.obs).map(|(p, t)| (f64::from(*p) - t).powi(2));
+            error += sq.sum::<f64>().sqrt();
+            true_return += step.reward;
+            len += 1;
+            if step.done() {
+                break (m.done, step.terminated);
+            }
+            false_ends += usize::from(m.done);
+            obs = step.obs;
+        };
+        assert_eq!((ep.length, ep.fell, ep.false_ends), (len, fell, false_ends), "episode {k}");
+        assert_eq!(ep.length, report.lengths[k]);
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * y.abs().max(1.0);
+        assert!(close(ep.true_return, true_return) && close(ep.true_return, report.returns[k]));
+        assert!(close(ep.model_return, model_return), "{} vs {model_return}", ep.model_return);
+        assert!(close(ep.penalised_return, penalised));
+        assert!(close(ep.mean_u, u / len as f64));
+        assert!(close(ep.mean_error, error / len as f64) && ep.mean_error > 0.0);
+        // emo-core forms `r - lambda u` in f32 a step: the same sum to f32 rounding.
+        let rebuilt = ep.model_return - lambda * ep.mean_u * len as f64;
+        assert!((ep.penalised_return - rebuilt).abs() <= 1e-5 * rebuilt.abs().max(len as f64));
+        assert_eq!(ep.fall_predicted, fell.then_some(last_done));
+        assert_eq!(ep.u_before_fall.is_some(), fell);
+        if fell {
+            falls = (falls.0 + 1, falls.1 + usize::from(last_done));
+        }
+    }
+    let share = (falls.0 > 0).then(|| falls.1 as f64 / falls.0 as f64);
+    assert_eq!(check.falls_predicted, share);
+    // The command prints the check and saves it beside the agent.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["eval", "--model-check", "--env", env_name, "--agent"])
+        .arg(&agent)
+        .args(["--episodes", &episodes.to_string(), "--seed", &seed.to_string()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && text.contains("model along the policy's path"), "{text}");
+    let saved: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("a.eval.json")).unwrap()).unwrap();
+    assert_eq!(saved["model_check"]["episodes"].as_array().unwrap().len(), episodes);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_model_check_is_the_models_answers_at_the_policys_real_steps() {
+    // Pendulum never ends by itself: no falls.
+    check_by_hand(&constant_policy(0.5), "Pendulum-v1", 2, 3);
+}
+
+/// A hopper under a random policy falls within its first steps: the check says whether the
+/// model's termination rule saw each fall.
+#[cfg(feature = "mujoco")]
+#[test]
+fn the_model_check_sees_hopper_fall() {
+    let spec = RandomSpec {
+        obs_dim: 11,
+        act_dim: 3,
+        hidden: &[64, 64],
+        policy_hidden: Some(&[32]),
+        rules: Rules {
+            penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
+            reward: RewardRule::Velocity(emo_core::Task::Hopper),
+            termination: TerminationRule::Task(emo_core::Task::Hopper),
+        },
+    };
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(5, &mut scratch).unwrap();
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    let report =
+        evaluate(&Model::load(&bytes).unwrap(), emo_env::make("Hopper-v4").unwrap().as_mut(), 3, 0)
+            .unwrap();
+    assert!(report.lengths.iter().any(|&l| l < 1000), "a fall to check: {:?}", report.lengths);
+    check_by_hand(&bytes, "Hopper-v4", 3, 0);
 }

@@ -25,11 +25,16 @@ pub struct EvalArgs {
     /// Where to write the JSON report (default: beside the agent, NAME.eval.json).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Also ask the file's model for every real step of the policy's episodes and set its
+    /// answers against the simulator's: the return its MDP gives the same steps, its error and
+    /// `u`, and whether it saw each fall coming (the report's `model_check`).
+    #[arg(long)]
+    model_check: bool,
 }
 
 /// Runs `emo-train eval`.
 pub fn run(args: &EvalArgs) -> Result<(), CliError> {
-    let report = evaluate_file(&args.agent, &args.env, args.episodes, args.seed)?;
+    let report = evaluate_file(&args.agent, &args.env, args.episodes, args.seed, args.model_check)?;
     let score = match (report.score_mean, report.score_std) {
         (Some(m), Some(s)) => format!(", D4RL normalised score {m:.2} +- {s:.2}"),
         _ => String::new(),
@@ -38,8 +43,37 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
         "{}: {} episodes, return {:.2} +- {:.2}{score}",
         report.env, report.episodes, report.return_mean, report.return_std
     );
+    if let Some(c) = &report.model_check {
+        print_check(c);
+    }
     let out = args.out.clone().unwrap_or_else(|| AgentFiles::new(&args.agent).eval());
     write_json(&out, &report)?;
     println!("wrote {}", out.display());
     Ok(())
+}
+
+/// The model check's lines: the means, then one line an episode.
+fn print_check(c: &emo_train::path_check::PathCheck) {
+    println!(
+        "the model along the policy's path (lambda {}): r a step {:.3} (simulator {:.3}), u {:.3}, one-step error {:.3}",
+        c.lambda, c.model_reward_per_step, c.true_reward_per_step, c.mean_u, c.mean_error
+    );
+    if let Some(p) = c.falls_predicted {
+        println!("falls the model's rule saw: {:.0} %", 100.0 * p);
+    }
+    for (k, e) in c.episodes.iter().enumerate() {
+        let fall = match (e.fall_predicted, e.u_before_fall) {
+            (Some(seen), Some(u)) => {
+                format!(
+                    ", fell ({}), u over the last 10 steps {u:.3}",
+                    if seen { "seen" } else { "not seen" }
+                )
+            }
+            _ => String::new(),
+        };
+        println!(
+            "  episode {k}: {} steps, return {:.1}, the model's {:.1} (penalised {:.1}), u {:.3}, error {:.3}, false ends {}{fall}",
+            e.length, e.true_return, e.model_return, e.penalised_return, e.mean_u, e.mean_error, e.false_ends
+        );
+    }
 }

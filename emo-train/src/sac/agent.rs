@@ -29,7 +29,7 @@ pub struct UpdateMetrics {
     pub entropy: f32,
     /// Mean `Q_1(s, a)` of the batch.
     pub q: f32,
-    /// The behaviour-cloning gap `mean (a~ - a_D)^2` over the batch's rows from D and their
+    /// The behaviour-cloning gap `mean (pi(s) - a_D)^2` (deterministic actions) over the batch's rows from D and their
     /// action dimensions (0 when [`Sac::bc_weight`] is 0 or no row is D's).
     pub bc: f32,
 }
@@ -76,7 +76,7 @@ pub struct Sac {
     /// of 2 or more): the same gradients, bit for bit, as one after the other (tested).
     pub parallel_critics: bool,
     /// The weight of behaviour cloning in the actor's loss, `bc_weight * mean|min Q| *
-    /// mean (a~ - a_D)^2` over the batch's rows from D (`policy.bc_weight`; 0: SAC's loss).
+    /// mean (pi(s) - a_D)^2` over the batch's rows from D (`pi(s)` deterministic) (`policy.bc_weight`; 0: SAC's loss).
     pub bc_weight: f32,
     /// The fused path's state since the last [`Sac::settle`] ([`Sac::update_rows`]).
     fused: Option<FusedSac>,
@@ -247,12 +247,12 @@ impl Sac {
         let new = self.actor.sample(&batch.obs, &noise(n, a, rng, &dev)?)?;
         let q_new = Self::min_q(&self.critics, &Tensor::cat(&[&batch.obs, &new.action], 1)?)?;
         let actor_loss = (new.log_prob.broadcast_mul(&alpha)? - &q_new)?.mean_all()?;
-        // Behaviour cloning on D's rows (the first `batch.behaviour`), weighted by the batch's
-        // mean |min Q| held fixed.
+        // Behaviour cloning on D's rows (the first `batch.behaviour`): their deterministic
+        // actions against D's, weighted by the batch's mean |min Q| held fixed.
         let k = batch.behaviour.min(n);
         let (loss, bc) = if self.bc_weight > 0.0 && k > 0 {
-            let gap =
-                (new.action.narrow(0, 0, k)? - batch.act.narrow(0, 0, k)?)?.sqr()?.mean_all()?;
+            let det = self.actor.deterministic(&batch.obs.narrow(0, 0, k)?)?;
+            let gap = (det - batch.act.narrow(0, 0, k)?)?.sqr()?.mean_all()?;
             let coef = q_new.abs()?.mean_all()?.detach().affine(f64::from(self.bc_weight), 0.0)?;
             ((&actor_loss + (&gap * coef)?)?, gap.to_scalar::<f32>()?)
         } else {
@@ -471,7 +471,7 @@ mod tests {
 
     /// The behaviour-cloning term does what it is for: on a batch of D's rows whose actions
     /// are a fixed function of the state, it brings the deterministic policy's actions to
-    /// them, where SAC alone (random rewards) does not.
+    /// them, where SAC alone (rewards about 5 with noise) does not.
     #[test]
     fn behaviour_cloning_draws_the_actions_to_the_data() {
         let mut cfg = ModelConfig::default_preset().sac;
@@ -517,7 +517,7 @@ mod tests {
             gaps.push((start, gap(&sac)));
         }
         let [(start, sac_alone), (_, cloned)] = [gaps[0], gaps[1]];
-        // Here (AMD EPYC): 0.343 at the start, 0.273 after SAC alone, 0.064 with cloning.
+        // Here (AMD EPYC): 0.343 at the start, 0.273 after SAC alone, 0.043 with cloning.
         assert!(cloned < 0.3 * start, "cloning: {start} -> {cloned}");
         assert!(cloned < 0.35 * sac_alone, "cloning {cloned} against SAC alone {sac_alone}");
     }

@@ -464,6 +464,8 @@ pub struct FusedSac {
     x: Vec<f32>,
     lanes: [Lane; 2],
     d_action: Vec<f32>,
+    /// Behaviour cloning's gradient at the mean head's output, `[B, A]` (0 past D's rows).
+    bc_mean: Vec<f32>,
     /// The behaviour-cloning weight (the agent's `bc_weight`).
     pub bc_weight: f32,
     /// The actor's loss in two halves of the batch, each its own sample and gradient.
@@ -487,8 +489,14 @@ fn layer_dims(layers: &[&crate::nn::Dense]) -> Vec<(usize, usize)> {
 
 /// The gradient of the actor's loss from one half of the batch, into `h.grads` (set): from
 /// `d_action` (`dL/da~` of the half's rows, from the critics) and `alpha log pi`'s own part
-/// (`g_log_prob = alpha / B`) through the squashing, the two heads and the trunk.
-fn actor_half(policy: &Policy, h: &mut ActorHalf, d_action: &[f32], g_log_prob: f32) {
+/// (`g_log_prob = alpha / B`) through the squashing, and `d_mu` (behaviour cloning's gradient
+/// at the mean head's output, the half's rows), through the two heads and the trunk.
+fn actor_half(
+    policy: &Policy,
+    h: &mut ActorHalf,
+    (d_action, d_mu): (&[f32], &[f32]),
+    g_log_prob: f32,
+) {
     let ActorHalf { sample: s, grads, d, scratch, d_heads: [d_mean, d_log_std] } = h;
     let (rows, a) = (s.trunk.rows, policy.act_dim);
     grads.resize(policy.params.len(), Vec::new());
@@ -501,7 +509,7 @@ fn actor_half(policy: &Policy, h: &mut ActorHalf, d_action: &[f32], g_log_prob: 
     for i in 0..rows * a {
         let (th, j) = (s.tanh_u[i], i % a);
         let g_u = d_action[i] * policy.half[j] * (1.0 - th * th) + g_log_prob * 2.0 * th;
-        d_mean[i] = g_u;
+        d_mean[i] = g_u + d_mu[i];
         d_log_std[i] = (g_u * s.log_std[i].exp() * s.eps[i] - g_log_prob) * s.inside[i];
     }
     let h_out = s.trunk.out();
@@ -564,6 +572,7 @@ impl FusedSac {
             x: Vec::new(),
             lanes: [Lane::default(), Lane::default()],
             d_action: Vec::new(),
+            bc_mean: Vec::new(),
             bc_weight: sac.bc_weight,
             halves: [ActorHalf::default(), ActorHalf::default()],
         })
@@ -717,18 +726,26 @@ impl FusedSac {
                 da.iter_mut().zip(&row[d..]).for_each(|(g, x)| *g += x);
             }
         }
-        // Behaviour cloning on D's rows: coef * mean (a~ - a_D)^2, coef = w mean|min Q| held
-        // fixed, so its gradient is coef * 2 (a~ - a_D) / (k |A|) at each of those actions.
+        // Behaviour cloning on D's rows: coef * mean (mid + half tanh(mu) - a_D)^2, on the
+        // deterministic action (what evaluation runs; the spread stays SAC's), coef =
+        // w mean|min Q| held fixed: its gradient at mu is coef * 2 (diff) / (k |A|) * half *
+        // (1 - tanh^2 mu), for the half of the batch each row is in.
+        self.bc_mean.clear();
+        self.bc_mean.resize(n * a, 0.0);
         let bc = match (self.bc_weight, batch.behaviour.min(n)) {
             (w, k) if w > 0.0 && k > 0 => {
                 let coef = w * (abs_q / n as f64) as f32;
                 let scale = 2.0 * coef / (k * a) as f32;
+                let means = self.halves[0].sample.mean.iter().chain(&self.halves[1].sample.mean);
+                let policy = &self.policy;
                 let mut gap = 0.0f64;
-                let pairs = actions.iter().zip(batch.act).take(k * a);
-                for (g, (pi, d)) in self.d_action.iter_mut().zip(pairs) {
-                    let diff = pi - d;
+                for (i, ((g, mu), d)) in
+                    self.bc_mean.iter_mut().zip(means).zip(batch.act).take(k * a).enumerate()
+                {
+                    let (j, th) = (i % a, mu.tanh());
+                    let diff = policy.mid[j] + policy.half[j] * th - d;
                     gap += f64::from(diff * diff);
-                    *g += scale * diff;
+                    *g = scale * diff * policy.half[j] * (1.0 - th * th);
                 }
                 (gap / (k * a) as f64) as f32
             }
@@ -738,11 +755,12 @@ impl FusedSac {
         // when `par`), summed half 0 then half 1: the same bits either way.
         let g_log_prob = alpha * inv_n;
         let (policy, (da_0, da_1)) = (&self.policy, self.d_action.split_at(rows_0 * a));
+        let (bm_0, bm_1) = self.bc_mean.split_at(rows_0 * a);
         let [h0, h1] = &mut self.halves;
         both(
             par,
-            || actor_half(policy, h0, da_0, g_log_prob),
-            || actor_half(policy, h1, da_1, g_log_prob),
+            || actor_half(policy, h0, (da_0, bm_0), g_log_prob),
+            || actor_half(policy, h1, (da_1, bm_1), g_log_prob),
         );
         for (i, p) in self.policy.params.iter_mut().enumerate() {
             let (g0, g1) = (&self.halves[0].grads[i], &self.halves[1].grads[i]);

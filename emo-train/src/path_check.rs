@@ -1,0 +1,184 @@
+//! `emo-train eval --model-check`: the file's model along its own policy's path in the real
+//! simulator (beyond the paper).
+//!
+//! A policy learnt in a model's MDP earns what the model promises along the states the policy
+//! itself visits. `calibrate` measures the model near D and along random actions; this measures
+//! it where it matters for the policy: at every real step of the policy's evaluation episodes,
+//! the model is asked for the same `(s, a)` and its answer is set against MuJoCo's. Per episode:
+//! the return the model's MDP would give those steps (`sum r - lambda u`, and `sum r`), the
+//! model's one-step error and `u`, and, where the episode ended by a fall, whether the model's
+//! termination rule said so on its own prediction of that step, and how `u` stood in the last
+//! steps before it. A model that does not see the fall coming, with a `u` that does not rise
+//! before it, is one the policy can exploit.
+
+use emo_core::Model;
+use serde::{Deserialize, Serialize};
+
+use crate::eval::EvalError;
+
+/// How many steps before a fall count as "before the fall" in [`EpisodeCheck::u_before_fall`].
+pub const BEFORE_FALL: usize = 10;
+
+/// The model along one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeCheck {
+    /// Steps.
+    pub length: usize,
+    /// The simulator's return.
+    pub true_return: f64,
+    /// `sum r(s, a)` of the model at the same steps.
+    pub model_return: f64,
+    /// `sum r(s, a) - lambda u(s, a)`: what the policy was trained to raise.
+    pub penalised_return: f64,
+    /// Mean `u(s, a)` over the steps.
+    pub mean_u: f64,
+    /// Mean `|| predicted s' - true s' ||` over the steps.
+    pub mean_error: f64,
+    /// Whether the episode ended by the task's termination (a fall), not the time limit.
+    pub fell: bool,
+    /// Where it fell: whether the model's rule on its own prediction of the last step said
+    /// `done`. `None` when it did not fall.
+    pub fall_predicted: Option<bool>,
+    /// Steps before the last on which the model said `done` where the simulator went on.
+    pub false_ends: usize,
+    /// Where it fell: mean `u` over the last [`BEFORE_FALL`] steps.
+    pub u_before_fall: Option<f64>,
+}
+
+/// The model along every episode, and their means.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PathCheck {
+    /// The MDP's lambda (the file's rules).
+    pub lambda: f64,
+    /// Each episode.
+    pub episodes: Vec<EpisodeCheck>,
+    /// Mean model reward a step over all steps.
+    pub model_reward_per_step: f64,
+    /// Mean simulator reward a step over all steps.
+    pub true_reward_per_step: f64,
+    /// Mean `u` over all steps.
+    pub mean_u: f64,
+    /// Mean one-step error over all steps.
+    pub mean_error: f64,
+    /// Of the episodes that fell, the share whose fall the model's rule predicted (`None`:
+    /// none fell).
+    pub falls_predicted: Option<f64>,
+}
+
+/// One step's figures, as they come.
+#[derive(Debug, Clone, Copy)]
+struct StepCheck {
+    model_reward: f64,
+    penalised: f64,
+    true_reward: f64,
+    u: f64,
+    error: f64,
+    model_done: bool,
+}
+
+/// Gathers [`PathCheck`] step by step: [`PathChecker::step`] after each real step,
+/// [`PathChecker::end`] at each episode's end.
+#[derive(Debug)]
+pub struct PathChecker<'m, 'f> {
+    model: &'m Model<'f>,
+    lambda: f64,
+    next: Vec<f32>,
+    variance: Vec<f32>,
+    current: Vec<StepCheck>,
+    episodes: Vec<EpisodeCheck>,
+    totals: [f64; 4],
+    steps: usize,
+}
+
+impl<'m, 'f> PathChecker<'m, 'f> {
+    /// A checker of `model` (its rules give lambda).
+    pub fn new(model: &'m Model<'f>) -> PathChecker<'m, 'f> {
+        let d = model.obs_dim();
+        PathChecker {
+            model,
+            lambda: f64::from(model.file().rules.penalty.lambda),
+            next: vec![0.0; d],
+            variance: vec![0.0; d + 1],
+            current: Vec::new(),
+            episodes: Vec::new(),
+            totals: [0.0; 4],
+            steps: 0,
+        }
+    }
+
+    /// The model's answer for the real step `(obs, act) -> (true_next, true_reward)`.
+    pub fn step(
+        &mut self,
+        obs: &[f32],
+        act: &[f32],
+        true_next: &[f64],
+        true_reward: f64,
+    ) -> Result<(), EvalError> {
+        let step = self
+            .model
+            .predict(obs, act, &mut self.next, &mut self.variance)
+            .map_err(EvalError::Query)?;
+        let error = self
+            .next
+            .iter()
+            .zip(true_next)
+            .map(|(p, t)| (f64::from(*p) - t).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let s = StepCheck {
+            model_reward: f64::from(step.reward),
+            penalised: f64::from(step.penalised_reward),
+            true_reward,
+            u: f64::from(step.uncertainty),
+            error,
+            model_done: step.done,
+        };
+        for (t, v) in self.totals.iter_mut().zip([s.model_reward, s.true_reward, s.u, s.error]) {
+            *t += v;
+        }
+        self.steps += 1;
+        self.current.push(s);
+        Ok(())
+    }
+
+    /// Closes the episode whose steps came since the last call; `fell`: it ended by the task's
+    /// termination.
+    pub fn end(&mut self, fell: bool) {
+        let steps = std::mem::take(&mut self.current);
+        let n = steps.len().max(1) as f64;
+        let sum = |f: fn(&StepCheck) -> f64| steps.iter().map(f).sum::<f64>();
+        let last = steps.last().map(|s| s.model_done);
+        let tail = &steps[steps.len().saturating_sub(BEFORE_FALL)..];
+        let before = steps.len().saturating_sub(1);
+        self.episodes.push(EpisodeCheck {
+            length: steps.len(),
+            true_return: sum(|s| s.true_reward),
+            model_return: sum(|s| s.model_reward),
+            penalised_return: sum(|s| s.penalised),
+            mean_u: sum(|s| s.u) / n,
+            mean_error: sum(|s| s.error) / n,
+            fell,
+            fall_predicted: if fell { last } else { None },
+            false_ends: steps[..before].iter().filter(|s| s.model_done).count(),
+            u_before_fall: (fell && !tail.is_empty())
+                .then(|| tail.iter().map(|s| s.u).sum::<f64>() / tail.len() as f64),
+        });
+    }
+
+    /// The figures of every closed episode.
+    pub fn finish(self) -> PathCheck {
+        let n = self.steps.max(1) as f64;
+        let falls: Vec<bool> = self.episodes.iter().filter_map(|e| e.fall_predicted).collect();
+        let [model_reward, true_reward, u, error] = self.totals;
+        PathCheck {
+            lambda: self.lambda,
+            model_reward_per_step: model_reward / n,
+            true_reward_per_step: true_reward / n,
+            mean_u: u / n,
+            mean_error: error / n,
+            falls_predicted: (!falls.is_empty())
+                .then(|| falls.iter().filter(|&&p| p).count() as f64 / falls.len() as f64),
+            episodes: self.episodes,
+        }
+    }
+}
