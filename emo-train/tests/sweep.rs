@@ -256,6 +256,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("report-hc-medium-200", 3),
         ("report-hc-medium-replay-200", 3),
         ("report-hopper-medium-replay-200", 3),
+        ("report-hopper-medium-200", 3),
         ("report-walker2d-medium-200", 3),
         ("report-walker2d-medium-replay-200", 3),
     ] {
