@@ -86,8 +86,6 @@ pub struct PathChecker<'m, 'f> {
     variance: Vec<f32>,
     current: Vec<StepCheck>,
     episodes: Vec<EpisodeCheck>,
-    totals: [f64; 4],
-    steps: usize,
 }
 
 impl<'m, 'f> PathChecker<'m, 'f> {
@@ -101,8 +99,6 @@ impl<'m, 'f> PathChecker<'m, 'f> {
             variance: vec![0.0; d + 1],
             current: Vec::new(),
             episodes: Vec::new(),
-            totals: [0.0; 4],
-            steps: 0,
         }
     }
 
@@ -133,10 +129,6 @@ impl<'m, 'f> PathChecker<'m, 'f> {
             error,
             model_done: step.done,
         };
-        for (t, v) in self.totals.iter_mut().zip([s.model_reward, s.true_reward, s.u, s.error]) {
-            *t += v;
-        }
-        self.steps += 1;
         self.current.push(s);
         Ok(())
     }
@@ -165,17 +157,19 @@ impl<'m, 'f> PathChecker<'m, 'f> {
         });
     }
 
-    /// The figures of every closed episode.
+    /// The figures of every closed episode, and their means over all steps (each episode's
+    /// weighted by its length).
     pub fn finish(self) -> PathCheck {
-        let n = self.steps.max(1) as f64;
-        let falls: Vec<bool> = self.episodes.iter().filter_map(|e| e.fall_predicted).collect();
-        let [model_reward, true_reward, u, error] = self.totals;
+        let e = &self.episodes;
+        let n = e.iter().map(|e| e.length).sum::<usize>().max(1) as f64;
+        let per_step = |f: fn(&EpisodeCheck) -> f64| e.iter().map(f).sum::<f64>() / n;
+        let falls: Vec<bool> = e.iter().filter_map(|e| e.fall_predicted).collect();
         PathCheck {
             lambda: self.lambda,
-            model_reward_per_step: model_reward / n,
-            true_reward_per_step: true_reward / n,
-            mean_u: u / n,
-            mean_error: error / n,
+            model_reward_per_step: per_step(|e| e.model_return),
+            true_reward_per_step: per_step(|e| e.true_return),
+            mean_u: per_step(|e| e.mean_u * e.length as f64),
+            mean_error: per_step(|e| e.mean_error * e.length as f64),
             falls_predicted: (!falls.is_empty())
                 .then(|| falls.iter().filter(|&&p| p).count() as f64 / falls.len() as f64),
             episodes: self.episodes,

@@ -164,6 +164,7 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
     let (d, a) = (model.obs_dim(), model.act_dim());
     let (mut next, mut var, mut act) = (vec![0.0f32; d], vec![0.0f32; d + 1], vec![0.0f32; a]);
     let mut falls = (0, 0);
+    let (mut all_model_reward, mut all_steps) = (0.0, 0usize);
     for (k, ep) in check.episodes.iter().enumerate() {
         let mut env = emo_env::make(env_name).unwrap();
         let mut obs = env.reset(Some(seed + k as u64)).unwrap();
@@ -190,6 +191,7 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
         };
         assert_eq!((ep.length, ep.fell, ep.false_ends), (len, fell, false_ends), "episode {k}");
         assert_eq!(ep.length, report.lengths[k]);
+        (all_model_reward, all_steps) = (all_model_reward + model_return, all_steps + len);
         let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * y.abs().max(1.0);
         assert!(close(ep.true_return, true_return) && close(ep.true_return, report.returns[k]));
         assert!(close(ep.model_return, model_return), "{} vs {model_return}", ep.model_return);
@@ -207,6 +209,8 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
     }
     let share = (falls.0 > 0).then(|| falls.1 as f64 / falls.0 as f64);
     assert_eq!(check.falls_predicted, share);
+    let per_step = all_model_reward / all_steps as f64;
+    assert!((check.model_reward_per_step - per_step).abs() <= 1e-9 * per_step.abs().max(1.0));
     // The command prints the check and saves it beside the agent.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
         .args(["eval", "--model-check", "--env", env_name, "--agent"])

@@ -65,8 +65,9 @@ fn print_check(c: &emo_train::path_check::PathCheck) {
         let fall = match (e.fall_predicted, e.u_before_fall) {
             (Some(seen), Some(u)) => {
                 format!(
-                    ", fell ({}), u over the last 10 steps {u:.3}",
-                    if seen { "seen" } else { "not seen" }
+                    ", fell ({}), u over the last {} steps {u:.3}",
+                    if seen { "seen" } else { "not seen" },
+                    emo_train::path_check::BEFORE_FALL
                 )
             }
             _ => String::new(),
