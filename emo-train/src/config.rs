@@ -303,6 +303,21 @@ pub struct PolicyConfig {
     /// `bc_weight = 0.4`. Needs rows from D (`real_ratio > 0`).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub bc_weight: f32,
+    /// Which of D's rows behaviour cloning clones: those of the best `bc_best_episodes` share
+    /// of D's episodes, ranked by return (1, the default: every row). A replay buffer's
+    /// episodes run from a learner's first falls to its best walks, and cloning them all pulls
+    /// the actor to their average (docs/decisions.md, "An actor kept near D's actions"). The
+    /// critics still learn from every row. In (0, 1]; below 1 only with `bc_weight > 0`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub bc_best_episodes: f32,
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+fn is_one(x: &f32) -> bool {
+    *x == 1.0
 }
 
 fn is_false(b: &bool) -> bool {
@@ -724,6 +739,17 @@ impl ModelConfig {
                  real_ratio * sac.batch_size >= 0.5",
             );
         }
+        let share = p.bc_best_episodes;
+        if !(share > 0.0 && share <= 1.0) {
+            return invalid("policy.bc_best_episodes", share.to_string(), "must be in (0, 1]");
+        }
+        if share < 1.0 && p.bc_weight == 0.0 {
+            return invalid(
+                "policy.bc_best_episodes",
+                share.to_string(),
+                "chooses the rows behaviour cloning clones, but policy.bc_weight is 0: set it",
+            );
+        }
         if p.data_box_ends && !p.data_box {
             return invalid(
                 "policy.data_box_ends",
@@ -1090,6 +1116,29 @@ mod tests {
         assert!(!base.to_toml().contains("bc_weight"));
         let on = base.with_toml("c.toml", "[policy]\nreal_ratio = 0.05\nbc_weight = 0.4\n");
         assert_eq!(on.unwrap().policy.bc_weight, 0.4);
+    }
+
+    #[test]
+    fn a_bad_share_of_cloned_episodes_or_one_without_cloning_is_refused_by_name() {
+        let mut cfg = ModelConfig::default_preset();
+        cfg.policy.real_ratio = 0.05;
+        cfg.policy.bc_weight = 2.5;
+        for bad in [0.0f32, -0.5, 1.5, f32::NAN, f32::INFINITY] {
+            cfg.policy.bc_best_episodes = bad;
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("policy.bc_best_episodes") && e.contains("(0, 1]"), "{e}");
+        }
+        cfg.policy.bc_best_episodes = 0.25;
+        assert!(cfg.validate().is_ok());
+        cfg.policy.bc_weight = 0.0;
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("policy.bc_best_episodes") && e.contains("policy.bc_weight"), "{e}");
+        // Every row is the default, and a config without the key reads and writes the same.
+        let base = ModelConfig::default_preset();
+        assert_eq!(base.policy.bc_best_episodes, 1.0);
+        assert!(!base.to_toml().contains("bc_best_episodes"));
+        let toml = "[policy]\nreal_ratio = 0.05\nbc_weight = 2.5\nbc_best_episodes = 0.25\n";
+        assert_eq!(base.with_toml("c.toml", toml).unwrap().policy.bc_best_episodes, 0.25);
     }
 
     #[test]

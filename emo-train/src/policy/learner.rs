@@ -15,6 +15,7 @@ use emo_core::SplitMix64;
 use emo_env::Env;
 use serde::{Deserialize, Serialize};
 
+use super::cloning;
 use super::mdp::{Forward, LearnedMdp};
 use crate::config::{PolicyConfig, SacConfig};
 use crate::curve::EvalPoint;
@@ -126,6 +127,9 @@ pub struct Learner {
     /// The data's box (`cfg.data_box`, widened by `cfg.data_box_margin`): per state dimension,
     /// the lowest and highest value a rollout's next state may take (from D's states).
     data_box: Option<(Vec<f32>, Vec<f32>)>,
+    /// Per row of D, whether behaviour cloning clones it (`cfg.bc_best_episodes` below 1);
+    /// `None`: every row from D is cloned.
+    cloned: Option<Vec<bool>>,
     cfg: PolicyConfig,
 }
 
@@ -174,6 +178,8 @@ impl Learner {
             throughput: Throughput::default(),
             rollout_threads: 1,
             data_box: cfg.data_box.then(|| data_box(ds, cfg.data_box_margin)),
+            cloned: (cfg.bc_best_episodes < 1.0)
+                .then(|| cloning::best_episode_rows(ds, cfg.bc_best_episodes)),
             cfg: cfg.clone(),
         })
     }
@@ -254,13 +260,26 @@ impl Learner {
     /// path: [`Learner::run_epochs`] settles the agent before each rollout round and at each
     /// epoch's end, so everything that reads it (acting, evaluation, `after`) sees every step.
     pub fn update(&mut self, rng: &mut SplitMix64) -> Result<UpdateMetrics, OnlineError> {
+        let rows = self.draw_batch(rng);
+        Ok(self.sac.update_rows(rows.view(), rng)?)
+    }
+
+    /// An update's batch: `real_ratio` of it from D, then the rest from the model buffer.
+    fn draw_batch(&self, rng: &mut SplitMix64) -> Rows {
         let n = self.sac.batch_size();
         let n_real = (n as f64 * self.cfg.real_ratio).round() as usize;
         let mut rows = Rows::default();
-        self.real.sample_into(n_real, rng, &mut rows);
-        rows.behaviour = rows.len();
+        // The rows from D come first; those behaviour cloning clones are the first
+        // `rows.behaviour` of them (all, unless `bc_best_episodes` chose some).
+        rows.behaviour = match &self.cloned {
+            None => {
+                self.real.sample_into(n_real, rng, &mut rows);
+                rows.len()
+            }
+            Some(cloned) => self.real.sample_into_marked_first(n_real, rng, cloned, &mut rows),
+        };
         self.model_buffer.sample_into(n - n_real, rng, &mut rows);
-        Ok(self.sac.update_rows(rows.view(), rng)?)
+        rows
     }
 
     /// Runs epochs until `until` (at most `cfg.epochs`) in `mdp`, evaluating in `env`; `after`
@@ -502,6 +521,34 @@ mod tests {
             qpos: None,
             qvel: None,
             warnings: vec![],
+        }
+    }
+
+    #[test]
+    fn behaviour_cloning_takes_the_rows_of_the_best_episodes_only_where_asked() {
+        let cfg = crate::config::ModelConfig::default_preset();
+        // Episodes: rows 0-2, 3-5 (the best: reward 1 a step) and 6-7.
+        let mut ds = dataset();
+        (ds.terminals[2], ds.terminals[5]) = (true, true);
+        ds.rewards[3..6].fill(1.0);
+        let mut policy_cfg = cfg.policy.clone();
+        (policy_cfg.real_ratio, policy_cfg.bc_weight) = (0.5, 2.5);
+        let n_real = (cfg.sac.batch_size as f64 * 0.5).round() as usize;
+        for share in [1.0, 0.3] {
+            policy_cfg.bc_best_episodes = share;
+            let learner = Learner::new(&ds, &[-1.0], &[1.0], &cfg.sac, &policy_cfg, 1).unwrap();
+            let rows = learner.draw_batch(&mut SplitMix64::new(3));
+            let batch = rows.view();
+            // The model buffer is empty: the batch is D's rows.
+            assert_eq!(batch.reward.len(), n_real);
+            if share == 1.0 {
+                assert_eq!(batch.behaviour, n_real, "every row from D is cloned");
+            } else {
+                let k = batch.behaviour;
+                assert!(k > 0 && k < n_real, "{k} of {n_real}");
+                assert!(batch.reward[..k].iter().all(|&r| r == 1.0), "cloned: the best only");
+                assert!(batch.reward[k..].iter().all(|&r| r == 0.0), "the rest after them");
+            }
         }
     }
 

@@ -161,18 +161,46 @@ impl ReplayBuffer {
 
     /// Appends `n` rows drawn uniformly (with replacement) to `rows`.
     pub fn sample_into(&self, n: usize, rng: &mut SplitMix64, rows: &mut Rows) {
-        let (d, a) = (self.obs_dim, self.act_dim);
         if self.len == 0 {
             return;
         }
         for _ in 0..n {
             let i = (rng.next_u64() % self.len as u64) as usize;
-            rows.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
-            rows.act.extend_from_slice(&self.act[i * a..(i + 1) * a]);
-            rows.reward.push(self.reward[i]);
-            rows.next_obs.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
-            rows.done.push(self.done[i]);
+            self.append(i, rows);
         }
+    }
+
+    /// Appends the `n` rows [`ReplayBuffer::sample_into`] would draw (the same draws from
+    /// `rng`), those that `first` marks before the others, each group in draw order; returns
+    /// how many are marked. `first` holds a flag per slot (for a buffer filled once and never
+    /// overwritten, as D's is, slot `i` is the `i`-th row pushed); a slot past its end is
+    /// unmarked.
+    pub fn sample_into_marked_first(
+        &self,
+        n: usize,
+        rng: &mut SplitMix64,
+        first: &[bool],
+        rows: &mut Rows,
+    ) -> usize {
+        if self.len == 0 {
+            return 0;
+        }
+        let drawn: Vec<usize> =
+            (0..n).map(|_| (rng.next_u64() % self.len as u64) as usize).collect();
+        let marked = |i: usize| first.get(i).copied().unwrap_or(false);
+        drawn.iter().filter(|&&i| marked(i)).for_each(|&i| self.append(i, rows));
+        drawn.iter().filter(|&&i| !marked(i)).for_each(|&i| self.append(i, rows));
+        drawn.iter().filter(|&&i| marked(i)).count()
+    }
+
+    /// Appends the row in slot `i` to `rows`.
+    fn append(&self, i: usize, rows: &mut Rows) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        rows.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
+        rows.act.extend_from_slice(&self.act[i * a..(i + 1) * a]);
+        rows.reward.push(self.reward[i]);
+        rows.next_obs.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+        rows.done.push(self.done[i]);
     }
 
     /// `n` rows drawn uniformly, as a batch.
@@ -274,5 +302,60 @@ impl ReplayBuffer {
             next_obs,
             done,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A buffer of `n` rows whose every value is the row's index.
+    fn buffer(n: usize) -> ReplayBuffer {
+        let mut b = ReplayBuffer::new(2, 1, n);
+        for i in 0..n {
+            let v = i as f32;
+            b.push(&[v, v], &[v], v, &[v, v], false);
+        }
+        b
+    }
+
+    /// The rows' indices (their rewards), checking that every array moved with its row.
+    fn indices(rows: &Rows) -> Vec<usize> {
+        (0..rows.len())
+            .map(|k| {
+                let v = rows.reward[k];
+                assert_eq!(rows.obs[2 * k..2 * k + 2], [v, v]);
+                assert_eq!(rows.next_obs[2 * k..2 * k + 2], [v, v]);
+                assert_eq!(rows.act[k], v);
+                v as usize
+            })
+            .collect()
+    }
+
+    #[test]
+    fn marked_rows_come_first_and_the_draws_are_the_plain_samples() {
+        let b = buffer(10);
+        let marked: Vec<bool> = (0..10).map(|i| i % 3 == 0).collect();
+        let (mut plain, mut ordered) = (Rows::default(), Rows::default());
+        let (mut r1, mut r2) = (SplitMix64::new(7), SplitMix64::new(7));
+        b.sample_into(40, &mut r1, &mut plain);
+        let k = b.sample_into_marked_first(40, &mut r2, &marked, &mut ordered);
+        // The same draws: the generators stay in step, and the same rows in another order.
+        assert_eq!(r1.next_u64(), r2.next_u64());
+        let (plain, ordered) = (indices(&plain), indices(&ordered));
+        let first: Vec<usize> = plain.iter().copied().filter(|i| i % 3 == 0).collect();
+        let rest: Vec<usize> = plain.iter().copied().filter(|i| i % 3 != 0).collect();
+        assert!(k > 0 && k < 40, "both kinds drawn: {k}");
+        assert_eq!(k, first.len());
+        assert_eq!(ordered[..k], first[..]);
+        assert_eq!(ordered[k..], rest[..]);
+        // Nothing marked: the plain sample, none counted; an empty buffer draws nothing.
+        let mut none = Rows::default();
+        assert_eq!(b.sample_into_marked_first(40, &mut SplitMix64::new(7), &[], &mut none), 0);
+        assert_eq!(indices(&none), plain);
+        let mut empty = Rows::default();
+        let e = ReplayBuffer::new(2, 1, 4);
+        assert_eq!(e.sample_into_marked_first(5, &mut SplitMix64::new(7), &marked, &mut empty), 0);
+        assert!(empty.is_empty());
     }
 }

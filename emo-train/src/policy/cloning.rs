@@ -1,0 +1,89 @@
+//! Which of D's rows behaviour cloning clones (`[policy] bc_best_episodes`), and how a batch's
+//! rows from D are ordered so that the cloned ones come first.
+//!
+//! The actor's cloning term (`Sac::bc_weight`, TD3+BC's; not in the paper) pulls the
+//! deterministic action towards D's actions on the batch's rows from D. On a medium file those
+//! come from one policy, and their average is that policy. A replay buffer's episodes run from
+//! a learning agent's first falls to its best walks, and their average is a mediocre policy:
+//! so the term may clone only the rows of D's best episodes, ranked by return, while the
+//! critics still learn from every row (%BC's filter, Chen et al. 2021, applied to the term).
+
+use crate::dataset::Dataset;
+
+/// Per row of `ds`: whether it belongs to one of the best `share` of its episodes by return
+/// (`ceil(share * episodes)` of them, at least one; ties go to the earlier episode). `share`
+/// is in (0, 1] (the config's validation sees to it); 1 marks every row.
+pub fn best_episode_rows(ds: &Dataset, share: f32) -> Vec<bool> {
+    let episodes = ds.episodes();
+    let returns: Vec<f64> = episodes
+        .iter()
+        .map(|e| ds.rewards[e.clone()].iter().map(|&r| f64::from(r)).sum())
+        .collect();
+    let mut ranked: Vec<usize> = (0..episodes.len()).collect();
+    // Best first; `total_cmp` orders every float, and the stable sort keeps ties in file order.
+    ranked.sort_by(|&i, &j| returns[j].total_cmp(&returns[i]));
+    let kept =
+        ((f64::from(share) * episodes.len() as f64).ceil() as usize).clamp(1, episodes.len());
+    let mut cloned = vec![false; ds.len()];
+    for &e in &ranked[..kept.min(ranked.len())] {
+        cloned[episodes[e].clone()].iter_mut().for_each(|c| *c = true);
+    }
+    cloned
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four episodes of returns 3, 10, 1 and 6 (rows 0-1, 2-4, 5, 6-8; the last one has no
+    /// end flag: the data ran out).
+    fn dataset() -> Dataset {
+        let rewards = vec![1.0, 2.0, 5.0, 2.5, 2.5, 1.0, 2.0, 2.0, 2.0];
+        let n = rewards.len();
+        let mut terminals = vec![false; n];
+        let mut timeouts = vec![false; n];
+        (terminals[1], timeouts[4], terminals[5]) = (true, true, true);
+        Dataset {
+            path: "cloning".into(),
+            sha256: String::new(),
+            format: crate::dataset::Format::D4rlHdf5,
+            obs_dim: 1,
+            act_dim: 1,
+            observations: vec![0.0; n],
+            actions: vec![0.0; n],
+            rewards,
+            next_observations: vec![0.0; n],
+            terminals,
+            timeouts,
+            qpos: None,
+            qvel: None,
+            warnings: vec![],
+        }
+    }
+
+    fn rows(flags: &[bool]) -> Vec<usize> {
+        flags.iter().enumerate().filter(|(_, &f)| f).map(|(i, _)| i).collect()
+    }
+
+    #[test]
+    fn the_best_episodes_rows_are_marked_and_no_others() {
+        let ds = dataset();
+        // 1 of 4 episodes: the return-10 one.
+        assert_eq!(rows(&best_episode_rows(&ds, 0.25)), [2, 3, 4]);
+        // ceil(0.3 * 4) = 2: returns 10 and 6 (the unterminated last episode counts).
+        assert_eq!(rows(&best_episode_rows(&ds, 0.3)), [2, 3, 4, 6, 7, 8]);
+        assert_eq!(rows(&best_episode_rows(&ds, 0.75)), [0, 1, 2, 3, 4, 6, 7, 8]);
+        assert_eq!(rows(&best_episode_rows(&ds, 1.0)), (0..9).collect::<Vec<_>>());
+        // At least one episode, however small the share.
+        assert_eq!(rows(&best_episode_rows(&ds, 1e-6)), [2, 3, 4]);
+    }
+
+    #[test]
+    fn ties_go_to_the_earlier_episode() {
+        let mut ds = dataset();
+        // Episodes 1 and 3 both return 10 now.
+        ds.rewards[6..9].copy_from_slice(&[4.0, 3.0, 3.0]);
+        assert_eq!(rows(&best_episode_rows(&ds, 0.25)), [2, 3, 4]);
+        assert_eq!(rows(&best_episode_rows(&ds, 0.5)), [2, 3, 4, 6, 7, 8]);
+    }
+}
