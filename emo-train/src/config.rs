@@ -1056,12 +1056,14 @@ mod tests {
         assert!(cfg.network.learn_log_var_max);
         assert!(!cfg.policy.data_box, "the Kit has no data's box");
         assert_eq!(cfg.policy.bc_weight, 0.0, "nor behaviour cloning");
+        assert_eq!(cfg.policy.bc_best_episodes, 1.0, "nor a choice of rows to clone");
         // The dataset preset's MOPO values: walker2d-medium-replay is h 1, lambda 2.5.
         assert_eq!((cfg.ensemble.horizon, cfg.ensemble.lambda), (Some(1), 2.5));
         // Without the method, the dataset preset alone (EMO's recipe, chosen in session 12).
         let emo = ConfigChoice::default().resolve(&data).unwrap();
         assert_eq!((emo.policy.real_ratio, emo.sac.max_alpha), (0.05, Some(1.0)));
         assert_eq!((emo.policy.bc_weight, emo.mdp.lambda), (2.5, 1.0));
+        assert_eq!(emo.policy.bc_best_episodes, 0.25, "D's best quarter of episodes (session 13)");
         // A --config file goes over the method preset.
         let f = dir.join("c.toml");
         std::fs::write(&f, "[policy]\nreal_ratio = 0.0\n").unwrap();
