@@ -1,5 +1,5 @@
-//! Which of D's rows behaviour cloning clones (`[policy] bc_best_episodes`), and how a batch's
-//! rows from D are ordered so that the cloned ones come first.
+//! Which of D's rows behaviour cloning clones (`[policy] bc_best_episodes`). The learner puts
+//! those rows first among a batch's rows from D (`ReplayBuffer::sample_into_marked_first`).
 //!
 //! The actor's cloning term (`Sac::bc_weight`, TD3+BC's; not in the paper) pulls the
 //! deterministic action towards D's actions on the batch's rows from D. On a medium file those
@@ -22,10 +22,11 @@ pub fn best_episode_rows(ds: &Dataset, share: f32) -> Vec<bool> {
     let mut ranked: Vec<usize> = (0..episodes.len()).collect();
     // Best first; `total_cmp` orders every float, and the stable sort keeps ties in file order.
     ranked.sort_by(|&i, &j| returns[j].total_cmp(&returns[i]));
+    // At least one episode, and none of an empty D (where `clamp(1, 0)` would panic).
     let kept =
-        ((f64::from(share) * episodes.len() as f64).ceil() as usize).clamp(1, episodes.len());
+        ((f64::from(share) * episodes.len() as f64).ceil() as usize).max(1).min(episodes.len());
     let mut cloned = vec![false; ds.len()];
-    for &e in &ranked[..kept.min(ranked.len())] {
+    for &e in &ranked[..kept] {
         cloned[episodes[e].clone()].iter_mut().for_each(|c| *c = true);
     }
     cloned
@@ -76,6 +77,17 @@ mod tests {
         assert_eq!(rows(&best_episode_rows(&ds, 1.0)), (0..9).collect::<Vec<_>>());
         // At least one episode, however small the share.
         assert_eq!(rows(&best_episode_rows(&ds, 1e-6)), [2, 3, 4]);
+    }
+
+    #[test]
+    fn an_empty_dataset_marks_nothing() {
+        let mut ds = dataset();
+        for v in [&mut ds.observations, &mut ds.actions, &mut ds.rewards, &mut ds.next_observations]
+        {
+            v.clear();
+        }
+        (ds.terminals, ds.timeouts) = (vec![], vec![]);
+        assert!(best_episode_rows(&ds, 0.25).is_empty());
     }
 
     #[test]
