@@ -247,7 +247,7 @@ fn bad_grids_are_refused_naming_the_problem() {
 fn the_shipped_grids_expand_and_every_cell_config_resolves() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = dir("shipped");
-    for (grid, cells) in [
+    let grids = [
         ("tune", 6 * 3),
         ("report", 6 * 2 * 3),
         ("tune-hc-medium-ratio", 2),
@@ -259,7 +259,22 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("report-hopper-medium-200", 3),
         ("report-walker2d-medium-200", 3),
         ("report-walker2d-medium-replay-200", 3),
-    ] {
+        ("report-mopo-200", 6 * 3),
+        ("report-ablation-200", 4 * 2 * 3),
+        ("report-alpha-walker2d-medium-replay-200", 2 * 4 * 3),
+        ("report-informed-200", 2 * 3),
+    ];
+    // Every grid the docs ship is one of these: a new grid file fails here until it is listed.
+    let mut shipped: Vec<String> = std::fs::read_dir(root.join("docs/runs/grids"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter_map(|n| n.strip_suffix(".toml").map(str::to_owned))
+        .collect();
+    shipped.sort();
+    let mut listed: Vec<String> = grids.iter().map(|(g, _)| g.to_string()).collect();
+    listed.sort();
+    assert_eq!(shipped, listed, "docs/runs/grids and this test's list");
+    for (grid, cells) in grids {
         let target = out.join(grid);
         let text = run(emo_train(&root)
             .args(["sweep", "--grid", &format!("docs/runs/grids/{grid}.toml"), "--slurm", "--out"])
