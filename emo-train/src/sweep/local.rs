@@ -46,6 +46,61 @@ impl SweepObserver for Silent {
     fn ended(&mut self, _: &Cell, _: Option<&str>) {}
 }
 
+/// What [`claim`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Claim {
+    /// This process holds the cell's lock now.
+    Taken,
+    /// The cell's `report.json` is written.
+    Finished,
+    /// Another live process holds its lock.
+    Elsewhere,
+}
+
+/// Takes `cell`'s lock for this process just before its run starts.
+///
+/// The lock is made whole in a file of this process's own and then hard-linked into place,
+/// which fails when a lock is there already: of two sweeps reaching a free cell at once, one
+/// takes it, and neither ever reads a half-written lock. A stale lock (its process gone) is
+/// removed and the claim tried once more. What is left open: two sweeps that find the same
+/// stale lock in the same instant, where the later one's removal can meet the earlier one's
+/// new lock.
+fn claim(plan: &Plan, cell: &Cell) -> Result<Claim, SweepError> {
+    let lock = lock_file(plan, cell);
+    let mine = lock.with_file_name(format!("sweep.lock.{}", std::process::id()));
+    let failed = |e: std::io::Error| SweepError::Spawn {
+        what: cell.name.clone(),
+        reason: format!("cannot take its lock {}: {e}", lock.display()),
+    };
+    for _ in 0..2 {
+        match cell_state(plan, cell) {
+            CellState::Finished => return Ok(Claim::Finished),
+            CellState::Running(_) => return Ok(Claim::Elsewhere),
+            CellState::Unfinished => {}
+        }
+        if let Some(parent) = lock.parent() {
+            std::fs::create_dir_all(parent).map_err(failed)?;
+        }
+        std::fs::write(&mine, lock_text(std::process::id())).map_err(failed)?;
+        let linked = std::fs::hard_link(&mine, &lock);
+        let _ = std::fs::remove_file(&mine);
+        match linked {
+            Ok(()) => return Ok(Claim::Taken),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                // Unfinished with a lock there: stale, or another sweep's of a moment ago.
+                if cell_state(plan, cell) == CellState::Unfinished {
+                    let _ = std::fs::remove_file(&lock);
+                }
+            }
+            Err(e) => return Err(failed(e)),
+        }
+    }
+    match cell_state(plan, cell) {
+        CellState::Finished => Ok(Claim::Finished),
+        _ => Ok(Claim::Elsewhere),
+    }
+}
+
 /// Starts `cell`'s pipeline with `exe` (the `emo-train` binary), its output to `log` (or this
 /// process's own when `None`), and writes the cell's lock.
 fn spawn(plan: &Plan, cell: &Cell, exe: &Path, log: Option<&Path>) -> Result<Child, SweepError> {
@@ -133,12 +188,31 @@ pub fn run_local(
     while !queue.is_empty() || !running.is_empty() {
         while running.len() < jobs.max(1) {
             let Some(cell) = queue.pop_front() else { break };
+            // The queue was planned at the start: another sweep may have taken or finished
+            // this cell since.
+            match claim(plan, cell) {
+                Ok(Claim::Taken) => {}
+                Ok(Claim::Finished) => {
+                    summary.kept.push(cell.name.clone());
+                    continue;
+                }
+                Ok(Claim::Elsewhere) => {
+                    summary.running_elsewhere.push(cell.name.clone());
+                    continue;
+                }
+                Err(e) => {
+                    observer.ended(cell, Some(&e.to_string()));
+                    summary.failed.push((cell.name.clone(), e.to_string()));
+                    continue;
+                }
+            }
             match spawn(plan, cell, exe, Some(&log_of(plan, cell))) {
                 Ok(child) => {
                     observer.started(cell);
                     running.push((cell, child));
                 }
                 Err(e) => {
+                    let _ = std::fs::remove_file(lock_file(plan, cell));
                     observer.ended(cell, Some(&e.to_string()));
                     summary.failed.push((cell.name.clone(), e.to_string()));
                 }
@@ -186,19 +260,26 @@ pub fn run_cell(plan: &Plan, index: usize, exe: &Path) -> Result<bool, SweepErro
         dir: plan.dir.clone(),
         cells: plan.cells.len(),
     })?;
-    match cell_state(plan, cell) {
-        CellState::Finished => {
+    match claim(plan, cell)? {
+        Claim::Finished => {
             println!("{}: finished earlier, kept", cell.name);
             return Ok(true);
         }
-        CellState::Running(pid) => {
-            println!("{}: process {pid} is running it; left to it", cell.name);
+        Claim::Elsewhere => {
+            let holder = std::fs::read_to_string(lock_file(plan, cell)).unwrap_or_default();
+            println!(
+                "{}: another process ({}) is running it; left to it",
+                cell.name,
+                holder.trim()
+            );
             return Ok(false);
         }
-        CellState::Unfinished => {}
+        Claim::Taken => {}
     }
     println!("{}: emo-train {}", cell.name, shell_words(&plan.pipeline_args(cell)));
-    let mut child = spawn(plan, cell, exe, None)?;
+    let mut child = spawn(plan, cell, exe, None).inspect_err(|_| {
+        let _ = std::fs::remove_file(lock_file(plan, cell));
+    })?;
     let status = child.wait();
     match finish(plan, cell, status) {
         Ok(()) => Ok(true),
@@ -212,4 +293,99 @@ pub fn run_cell(plan: &Plan, index: usize, exe: &Path) -> Result<bool, SweepErro
 /// Arguments as one line to read (not to be parsed back).
 pub fn shell_words(args: &[std::ffi::OsString]) -> String {
     args.iter().map(|a| a.to_string_lossy().into_owned()).collect::<Vec<_>>().join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+    use super::*;
+    use crate::pipeline::Method;
+    use std::os::unix::fs::PermissionsExt;
+
+    fn plan(tag: &str, names: &[&str]) -> Plan {
+        let dir = std::env::temp_dir().join(format!("emo-sweep-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cells: Vec<Cell> = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| Cell {
+                name: (*n).into(),
+                dataset: "d.hdf5".into(),
+                env: "Pendulum-v1".into(),
+                method: Method::Emo,
+                seed: i as u64,
+                overrides: vec![],
+            })
+            .collect();
+        for c in &cells {
+            std::fs::create_dir_all(dir.join(&c.name)).unwrap();
+        }
+        Plan { dir, preset: None, cells }
+    }
+
+    #[test]
+    fn a_cell_taken_or_finished_by_another_sweep_after_planning_is_left_to_it() {
+        let plan = plan("claim", &["a", "b", "c"]);
+        // A live process standing for another sweep's run of cell b.
+        let mut other = Command::new("sleep").arg("30").spawn().unwrap();
+        // The `emo-train` this sweep runs: it records each cell it is started for and, while
+        // running cell a, has "another sweep" take cell b and finish cell c.
+        let calls = plan.dir.join("calls");
+        let exe = plan.dir.join("fake-emo-train");
+        std::fs::write(
+            &exe,
+            format!(
+                "#!/bin/sh\nwhile [ $# -gt 0 ]; do [ \"$1\" = --out ] && out=\"$2\"; shift; done\n\
+                 echo \"$(basename \"$out\")\" >> {calls}\n\
+                 if [ \"$(basename \"$out\")\" = a ]; then\n\
+                 printf '%s' '{lock}' > {dir}/b/sweep.lock\n\
+                 echo '{{}}' > {dir}/c/report.json\nfi\n",
+                calls = calls.display(),
+                lock = lock_text(other.id()),
+                dir = plan.dir.display(),
+            ),
+        )
+        .unwrap();
+        std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let summary = run_local(&plan, &exe, 1, &mut Silent).unwrap();
+        other.kill().unwrap();
+        let _ = other.wait();
+        assert_eq!(std::fs::read_to_string(&calls).unwrap(), "a\n");
+        assert_eq!(summary.finished, ["a"]);
+        assert_eq!(summary.running_elsewhere, ["b"]);
+        assert_eq!(summary.kept, ["c"]);
+        assert!(summary.failed.is_empty(), "{:?}", summary.failed);
+        // The finished run's lock is gone; the other process's is left as it was.
+        assert!(!lock_file(&plan, &plan.cells[0]).exists());
+        assert_eq!(
+            std::fs::read_to_string(lock_file(&plan, &plan.cells[1])).unwrap(),
+            lock_text(other.id())
+        );
+        let _ = std::fs::remove_dir_all(&plan.dir);
+    }
+
+    #[test]
+    fn a_stale_lock_is_taken_over_and_a_live_one_is_not() {
+        let plan = plan("stale", &["a"]);
+        let cell = &plan.cells[0];
+        let mut gone = Command::new("true").spawn().unwrap();
+        gone.wait().unwrap();
+        std::fs::write(lock_file(&plan, cell), lock_text(gone.id())).unwrap();
+        assert_eq!(claim(&plan, cell).unwrap(), Claim::Taken);
+        assert_eq!(
+            std::fs::read_to_string(lock_file(&plan, cell)).unwrap(),
+            lock_text(std::process::id())
+        );
+        // This process is alive, so a second claim finds the cell held.
+        assert_eq!(claim(&plan, cell).unwrap(), Claim::Elsewhere);
+        // No temporary lock is left beside it.
+        let names: Vec<String> = std::fs::read_dir(plan.dir.join("a"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["sweep.lock"]);
+        std::fs::write(plan.folder(cell).report_json(), "{}").unwrap();
+        assert_eq!(claim(&plan, cell).unwrap(), Claim::Finished);
+        let _ = std::fs::remove_dir_all(&plan.dir);
+    }
 }

@@ -7,8 +7,9 @@
 //! started again continues its unfinished cells where their checkpoints are and keeps the
 //! finished ones, a requeued Slurm task does the same, and a resume's identity checks (dataset,
 //! config, model) apply to every cell. A cell is finished when its `report.json` is written; it
-//! is running while its lock file names a live process, so two sweeps (or a sweep and a Slurm
-//! task) never run one cell twice at once.
+//! is running while its lock file names a live process. A sweep takes a cell's lock just before
+//! it starts the cell (not when it plans its queue), so two sweeps of one grid, or a sweep and
+//! a Slurm task, share its cells and never run one twice at once.
 
 pub mod grid;
 pub mod local;
