@@ -225,6 +225,30 @@ fn bad_grids_are_refused_naming_the_problem() {
     let g = grid("twice.toml", &format!("methods = [\"emo\"]\nseeds = [1, 1]\n{ds}"));
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
     assert!(e.contains("share the folder"), "{e}");
+    let g = grid(
+        "env.toml",
+        "methods = [\"emo\"]\nseeds = [1]\n[[datasets]]\npath = \"pendulum-random.hdf5\"\nenv = \"Pendulm-v1\"\n",
+    );
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("Pendulm-v1") && e.contains("known: Pendulum-v1"), "{e}");
+    let g = grid(
+        "config.toml",
+        &format!("methods = [\"emo\"]\nseeds = [1]\nconfig = \"nope.toml\"\n{ds}"),
+    );
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("nope.toml") && e.contains("relative to the working directory"), "{e}");
+    // A dataset missing for one of two datasets: refused before any cell starts (the other
+    // dataset's cells too), naming the file; writing a Slurm job for it is still allowed.
+    let g = grid(
+        "missing.toml",
+        &format!(
+            "methods = [\"emo\"]\nseeds = [1]\nconfig = \"tiny.toml\"\n{ds}             [[datasets]]\npath = \"gone.hdf5\"\nenv = \"Pendulum-v1\"\n"
+        ),
+    );
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "missing", "--jobs", "1"]));
+    assert!(e.contains("cannot start") && e.contains("gone.hdf5"), "{e}");
+    assert!(!d.join("missing/pendulum-random_emo_seed-1/log.txt").exists(), "a cell started");
+    run(emo_train(&d).args(["sweep", "--grid", &g, "--out", "missing", "--slurm"]));
     // A folder holding another grid's plan: refused, not mixed.
     let one = grid(
         "one.toml",

@@ -186,6 +186,7 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
     }
     let jobs =
         args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    sweep::check_inputs(&plan)?;
     let mut progress = Progress::new(args.quiet);
     let summary = sweep::run_local(&plan, &exe, jobs, &mut progress)?;
     drop(progress);

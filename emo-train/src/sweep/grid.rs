@@ -215,8 +215,13 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Plan, SweepEr
     let dir = absolute(dir);
     let base: toml::Table = match &grid.config {
         Some(p) => {
-            let text = std::fs::read_to_string(absolute(p))
-                .map_err(|e| bad(format!("config {}: {e}", p.display())))?;
+            let text = std::fs::read_to_string(absolute(p)).map_err(|e| {
+                bad(format!(
+                    "config {}: {e} (a grid's paths are relative to the working directory, {})",
+                    p.display(),
+                    cwd.display()
+                ))
+            })?;
             text.parse().map_err(|e| bad(format!("config {}: {e}", p.display())))?
         }
         None => toml::Table::new(),
@@ -232,6 +237,14 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Plan, SweepEr
     let mut cells = Vec::new();
     let mut names = std::collections::HashSet::new();
     for d in &grid.datasets {
+        if !emo_env::KNOWN_ENVS.contains(&d.env.as_str()) {
+            return Err(bad(format!(
+                "dataset {}: unknown environment {:?} (known: {})",
+                d.path.display(),
+                d.env,
+                emo_env::KNOWN_ENVS.join(", ")
+            )));
+        }
         let dataset = absolute(&d.path);
         let stem =
             dataset.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();

@@ -39,6 +39,9 @@ pub enum SweepError {
     /// `--cell` names no cell of the plan.
     #[error("cell {index}: the plan in {dir} has {cells} cells (0 to {last})", last = cells.saturating_sub(1))]
     NoCell { index: usize, dir: PathBuf, cells: usize },
+    /// Cells still to run whose datasets cannot be read.
+    #[error("the sweep cannot start: {0}")]
+    Inputs(String),
     /// A run cannot be started.
     #[error("cannot start {what}: {reason}")]
     Spawn { what: String, reason: String },
@@ -100,6 +103,27 @@ pub fn cell_state(plan: &Plan, cell: &Cell) -> CellState {
     match pid {
         Some(pid) if alive(pid) => CellState::Running(pid),
         _ => CellState::Unfinished,
+    }
+}
+
+/// Checks that every cell still to run can start here: its dataset is a file this process can
+/// open. A sweep runs for hours; a missing or misspelt file is refused before the first cell
+/// starts, with every such cell named, rather than when its turn comes. (Not part of
+/// [`expand`]: a Slurm job is written where its data need not be.)
+pub fn check_inputs(plan: &Plan) -> Result<(), SweepError> {
+    let mut problems: Vec<String> = Vec::new();
+    let mut seen = std::collections::BTreeSet::new();
+    for cell in &plan.cells {
+        if cell_state(plan, cell) == CellState::Finished || !seen.insert(&cell.dataset) {
+            continue;
+        }
+        if let Err(e) = std::fs::File::open(&cell.dataset) {
+            problems.push(format!("{}: {e}", cell.dataset.display()));
+        }
+    }
+    match problems.is_empty() {
+        true => Ok(()),
+        false => Err(SweepError::Inputs(problems.join("; "))),
     }
 }
 
