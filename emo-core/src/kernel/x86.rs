@@ -181,6 +181,22 @@ pub(super) unsafe fn dense_avx2<const H: bool>(w: &[u8], b: &[u8], x: &[f32], y:
     // SAFETY (all blocks): each block touches columns [col, col + width) with
     // col + width <= n_out, of rows 0..x.len(): inside `w`, `b` and `y`.
     unsafe {
+        if H {
+            // bf16: columns 16 at a time as pairs (`pairs_bf16_avx2`); the last < 16 below.
+            let w = Wts::<true> { p: w.p, len: w.len };
+            while col + 64 <= n_out {
+                pairs_bf16_avx2::<4, 1>(w, b, x, out, n_out, col);
+                col += 64;
+            }
+            if col + 32 <= n_out {
+                pairs_bf16_avx2::<2, 2>(w, b, x, out, n_out, col);
+                col += 32;
+            }
+            if col + 16 <= n_out {
+                pairs_bf16_avx2::<1, 4>(w, b, x, out, n_out, col);
+                col += 16;
+            }
+        }
         while col + 64 <= n_out {
             block_avx2::<H, 8, 1>(w, b, x, out, n_out, col);
             col += 64;
@@ -242,6 +258,74 @@ unsafe fn block_avx2<const H: bool, const R: usize, const S: usize>(
                 sum = _mm256_add_ps(sum, acc[r]);
             }
             _mm256_storeu_ps(y.add(col + 8 * r), sum);
+        }
+    }
+}
+
+/// bf16 weights, the `16 P` columns from `col`. Each row's weights there are read 16 at a time
+/// as 8 `u32` lanes, a pair of bf16 weights each: `<< 16` is the even column's `f32` and
+/// `& 0xffff0000` the odd one's. That is two plain ALU operations and one load per 16
+/// weights, where widening 8 bf16 lanes costs a load, a shuffle and a shift per 8: on a CPU
+/// without AVX-512 the widening, not the bytes, was what bf16 queries waited on (as fast as
+/// `f32` ones). The even and odd accumulators are interleaved back once at the end. With
+/// `P < 4` the inputs are split over `S` accumulator sets, for 8 independent FMA chains; `P`
+/// stops at 4 because 8 accumulators, the input, the mask and a loaded row fill the 16
+/// registers.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn pairs_bf16_avx2<const P: usize, const S: usize>(
+    w: Wts<true>,
+    b: *const f32,
+    x: &[f32],
+    y: *mut f32,
+    n_out: usize,
+    col: usize,
+) {
+    let n_in = x.len();
+    let upper = _mm256_set1_epi32(0xffff_0000u32 as i32);
+    let (mut even, mut odd) = ([[_mm256_setzero_ps(); P]; S], [[_mm256_setzero_ps(); P]; S]);
+    let mut j = 0;
+    // SAFETY: see `dense_avx2`: every load is 16 columns < col + 16 P <= n_out of a row < n_in.
+    unsafe {
+        // Row `j` into accumulator set `s` (a macro, not a closure: a closure would not
+        // inherit this function's target features).
+        macro_rules! row_into {
+            ($j:expr, $s:expr) => {
+                let xv = _mm256_set1_ps(*x.get_unchecked($j));
+                let row = $j * n_out + col;
+                for p in 0..P {
+                    let v = _mm256_loadu_si256(w.p.add(2 * (row + 16 * p)).cast());
+                    let e = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(v));
+                    let o = _mm256_castsi256_ps(_mm256_and_si256(v, upper));
+                    even[$s][p] = _mm256_fmadd_ps(xv, e, even[$s][p]);
+                    odd[$s][p] = _mm256_fmadd_ps(xv, o, odd[$s][p]);
+                }
+            };
+        }
+        while j + S <= n_in {
+            for s in 0..S {
+                row_into!(j + s, s);
+            }
+            j += S;
+        }
+        while j < n_in {
+            row_into!(j, 0);
+            j += 1;
+        }
+        for p in 0..P {
+            let (mut e, mut o) = (even[0][p], odd[0][p]);
+            for s in 1..S {
+                e = _mm256_add_ps(e, even[s][p]);
+                o = _mm256_add_ps(o, odd[s][p]);
+            }
+            // Lane k of `e` is column 2k of the 16, of `o` column 2k + 1.
+            let lo = _mm256_unpacklo_ps(e, o); // columns 0 1 2 3 | 8 9 10 11
+            let hi = _mm256_unpackhi_ps(e, o); // columns 4 5 6 7 | 12 13 14 15
+            let c = col + 16 * p;
+            let first = _mm256_permute2f128_ps::<0x20>(lo, hi);
+            let second = _mm256_permute2f128_ps::<0x31>(lo, hi);
+            _mm256_storeu_ps(y.add(c), _mm256_add_ps(first, _mm256_loadu_ps(b.add(c))));
+            _mm256_storeu_ps(y.add(c + 8), _mm256_add_ps(second, _mm256_loadu_ps(b.add(c + 8))));
         }
     }
 }
