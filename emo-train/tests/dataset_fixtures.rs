@@ -233,3 +233,27 @@ fn a_missing_file_is_an_io_error_naming_it() {
 fn read<T: Copy + hdf5_reader::H5Type>(h5: &hdf5_reader::Hdf5File, key: &str) -> Vec<T> {
     h5.dataset(key).unwrap().read_array::<T>().unwrap().iter().copied().collect()
 }
+
+#[test]
+fn dataset_info_describes_the_best_episodes_that_cloning_would_take() {
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+            .arg("dataset-info")
+            .arg(fixture("hopper-random-5k.hdf5"))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = run(&["--best-episodes", "0.1"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    // 231 episodes: the best ceil(23.1) = 24, against the marks cloning itself makes.
+    let d = load("hopper-random-5k.hdf5");
+    let marked = emo_train::policy::cloning::best_episode_rows(&d, 0.1);
+    let rows = count(&marked);
+    assert!(text.contains(&format!(": 24 episodes, {rows} rows,")), "{text}");
+    assert!(text.contains(&format!("all episodes: 231 episodes, {} rows", d.len())), "{text}");
+    let out = run(&["--best-episodes", "1.5"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--best-episodes 1.5"));
+}

@@ -32,6 +32,43 @@ pub fn best_episode_rows(ds: &Dataset, share: f32) -> Vec<bool> {
     cloned
 }
 
+/// What [`best_episode_rows`] clones, in numbers: what `emo-train dataset-info --best-episodes`
+/// prints, so that a share can be read against the data before a run (on one walker2d
+/// collection the best quarter was the slow, long episodes, on another fast ones that fell).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClonedEpisodes {
+    /// Episodes kept.
+    pub episodes: usize,
+    /// Their rows.
+    pub rows: usize,
+    /// Their mean return.
+    pub return_mean: f64,
+    /// Their mean length.
+    pub length_mean: f64,
+    /// Their reward a step (total return over total rows): the gait's speed on the locomotion
+    /// tasks.
+    pub reward_per_step: f64,
+}
+
+/// [`ClonedEpisodes`] of `ds` at `share` (`None` for an empty `ds`).
+pub fn cloned_episodes(ds: &Dataset, share: f32) -> Option<ClonedEpisodes> {
+    let marked = best_episode_rows(ds, share);
+    // An episode is kept whole or not at all, so its first row says which.
+    let kept: Vec<_> = ds.episodes().into_iter().filter(|e| marked[e.start]).collect();
+    if kept.is_empty() {
+        return None;
+    }
+    let rows: usize = kept.iter().map(|e| e.len()).sum();
+    let total: f64 = kept.iter().flat_map(|e| &ds.rewards[e.clone()]).map(|&r| f64::from(r)).sum();
+    Some(ClonedEpisodes {
+        episodes: kept.len(),
+        rows,
+        return_mean: total / kept.len() as f64,
+        length_mean: rows as f64 / kept.len() as f64,
+        reward_per_step: total / rows as f64,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -80,6 +117,19 @@ mod tests {
     }
 
     #[test]
+    fn the_cloned_episodes_summary_counts_the_marked_ones() {
+        let ds = dataset();
+        // ceil(0.3 * 4) = 2: returns 10 (3 rows) and 6 (3 rows).
+        let c = cloned_episodes(&ds, 0.3).unwrap();
+        assert_eq!((c.episodes, c.rows), (2, 6));
+        assert_eq!((c.return_mean, c.length_mean), (8.0, 3.0));
+        assert!((c.reward_per_step - 16.0 / 6.0).abs() < 1e-12);
+        // Every episode: returns 3, 10, 1, 6 over 2, 3, 1, 3 rows.
+        let all = cloned_episodes(&ds, 1.0).unwrap();
+        assert_eq!((all.episodes, all.rows, all.return_mean), (4, 9, 5.0));
+    }
+
+    #[test]
     fn an_empty_dataset_marks_nothing() {
         let mut ds = dataset();
         for v in [&mut ds.observations, &mut ds.actions, &mut ds.rewards, &mut ds.next_observations]
@@ -88,6 +138,7 @@ mod tests {
         }
         (ds.terminals, ds.timeouts) = (vec![], vec![]);
         assert!(best_episode_rows(&ds, 0.25).is_empty());
+        assert_eq!(cloned_episodes(&ds, 0.25), None);
     }
 
     #[test]
