@@ -7,7 +7,10 @@
 set -euo pipefail
 bin=${EMO_TRAIN:-target/release/emo-train}
 mkdir -p runs/data
-for seed in "${@:-1 2}"; do
+# (Not "${@:-1 2}": quoted, that default is one word, "1 2".)
+seeds=("$@")
+[ ${#seeds[@]} -gt 0 ] || seeds=(1 2)
+for seed in "${seeds[@]}"; do
   for env in HalfCheetah-v4 Hopper-v4 Walker2d-v4; do
     task=$(echo "${env%-v4}" | tr '[:upper:]' '[:lower:]')
     for kind in medium medium-replay; do
