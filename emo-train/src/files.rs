@@ -158,9 +158,16 @@ impl AgentFiles {
         beside(&self.agent, ".metrics.jsonl")
     }
 
-    /// The final evaluation, `NAME.eval.json` (what `emo-train eval` writes by default).
+    /// The policy stage's final evaluation, `NAME.eval.json`.
     pub fn eval(&self) -> PathBuf {
         beside(&self.agent, ".eval.json")
+    }
+
+    /// What `emo-train eval` writes by default, `NAME.eval-sSEED-nEPISODES.json`: named by its
+    /// settings, so that a later evaluation never overwrites the run's own final one (or one
+    /// made with other settings).
+    pub fn extra_eval(&self, episodes: usize, seed: u64) -> PathBuf {
+        beside(&self.agent, &format!(".eval-s{seed}-n{episodes}.json"))
     }
 
     /// Whether a finished run's outputs are all there.
@@ -236,6 +243,7 @@ mod tests {
         assert_eq!(run.model().model, Path::new("runs/r/model.emo"));
         assert_eq!(run.agent().report(), Path::new("runs/r/agent.policy.json"));
         assert_eq!(run.agent().eval(), Path::new("runs/r/agent.eval.json"));
+        assert_eq!(run.agent().extra_eval(20, 1000), Path::new("runs/r/agent.eval-s1000-n20.json"));
         assert_eq!(beside(Path::new("a.emo"), ""), Path::new("a"));
     }
 }

@@ -65,7 +65,7 @@ fn bad_agents_are_refused_with_the_reason() {
     let agent = dir.join("a.emo");
     std::fs::write(&agent, constant_policy(0.1)).unwrap();
     let report = evaluate_file(&agent, "Pendulum-v1", 2, 0, false).unwrap();
-    // The command writes the same evaluation beside the agent.
+    // The command writes the same evaluation beside the agent, named by its settings.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
         .args(["eval", "--env", "Pendulum-v1", "--episodes", "2", "--agent"])
         .arg(&agent)
@@ -73,7 +73,8 @@ fn bad_agents_are_refused_with_the_reason() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let saved: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("a.eval.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(dir.join("a.eval-s0-n2.json")).unwrap()).unwrap();
+    assert!(!dir.join("a.eval.json").exists(), "the run's own evaluation's name is left alone");
     assert_eq!(saved["returns"].as_array().unwrap().len(), 2);
     assert!((saved["return_mean"].as_f64().unwrap() - report.return_mean).abs() < 1e-12);
 
@@ -220,8 +221,10 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && text.contains("model along the policy's path"), "{text}");
-    let saved: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("a.eval.json")).unwrap()).unwrap();
+    let saved: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.join(format!("a.eval-s{seed}-n{episodes}.json"))).unwrap(),
+    )
+    .unwrap();
     assert_eq!(saved["model_check"]["episodes"].as_array().unwrap().len(), episodes);
     std::fs::remove_dir_all(&dir).unwrap();
 }

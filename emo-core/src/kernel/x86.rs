@@ -313,19 +313,20 @@ unsafe fn pairs_bf16_avx2<const P: usize, const S: usize>(
             j += 1;
         }
         for p in 0..P {
-            let (mut e, mut o) = (even[0][p], odd[0][p]);
-            for s in 1..S {
-                e = _mm256_add_ps(e, even[s][p]);
-                o = _mm256_add_ps(o, odd[s][p]);
-            }
-            // Lane k of `e` is column 2k of the 16, of `o` column 2k + 1.
-            let lo = _mm256_unpacklo_ps(e, o); // columns 0 1 2 3 | 8 9 10 11
-            let hi = _mm256_unpackhi_ps(e, o); // columns 4 5 6 7 | 12 13 14 15
+            // The bias first, then each set in turn: the sums `block_avx2` makes, in its
+            // order, so a bf16 file and its f32 widening answer bit for bit alike.
             let c = col + 16 * p;
-            let first = _mm256_permute2f128_ps::<0x20>(lo, hi);
-            let second = _mm256_permute2f128_ps::<0x31>(lo, hi);
-            _mm256_storeu_ps(y.add(c), _mm256_add_ps(first, _mm256_loadu_ps(b.add(c))));
-            _mm256_storeu_ps(y.add(c + 8), _mm256_add_ps(second, _mm256_loadu_ps(b.add(c + 8))));
+            let (mut first, mut second) =
+                (_mm256_loadu_ps(b.add(c)), _mm256_loadu_ps(b.add(c + 8)));
+            for s in 0..S {
+                // Lane k of `even` is column 2k of the 16, of `odd` column 2k + 1.
+                let lo = _mm256_unpacklo_ps(even[s][p], odd[s][p]); // columns 0 1 2 3 | 8 9 10 11
+                let hi = _mm256_unpackhi_ps(even[s][p], odd[s][p]); // columns 4 5 6 7 | 12 13 14 15
+                first = _mm256_add_ps(first, _mm256_permute2f128_ps::<0x20>(lo, hi));
+                second = _mm256_add_ps(second, _mm256_permute2f128_ps::<0x31>(lo, hi));
+            }
+            _mm256_storeu_ps(y.add(c), first);
+            _mm256_storeu_ps(y.add(c + 8), second);
         }
     }
 }

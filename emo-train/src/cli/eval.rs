@@ -22,7 +22,8 @@ pub struct EvalArgs {
     /// Seed of the first episode's reset (episode k uses seed + k).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Where to write the JSON report (default: beside the agent, NAME.eval.json).
+    /// Where to write the JSON report (default: beside the agent, NAME.eval-sSEED-nEPISODES.json,
+    /// so that the run's own final evaluation, NAME.eval.json, is never overwritten).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Also ask the file's model for every real step of the policy's episodes and set its
@@ -46,7 +47,10 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
     if let Some(c) = &report.model_check {
         print_check(c);
     }
-    let out = args.out.clone().unwrap_or_else(|| AgentFiles::new(&args.agent).eval());
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| AgentFiles::new(&args.agent).extra_eval(args.episodes, args.seed));
     write_json(&out, &report)?;
     println!("wrote {}", out.display());
     Ok(())
