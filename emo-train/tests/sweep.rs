@@ -249,6 +249,18 @@ fn bad_grids_are_refused_naming_the_problem() {
     assert!(e.contains("cannot start") && e.contains("gone.hdf5"), "{e}");
     assert!(!d.join("missing/pendulum-random_emo_seed-1/log.txt").exists(), "a cell started");
     run(emo_train(&d).args(["sweep", "--grid", &g, "--out", "missing", "--slurm"]));
+    // `--only` runs the cells that can run, and checks only their inputs; the rest wait.
+    let text = run(emo_train(&d)
+        .args(["sweep", "--out", "missing", "--only", "random", "--jobs", "1", "--quiet"]));
+    assert!(text.contains("1 finished now"), "{text}");
+    let status = run(emo_train(&d).args(["sweep", "--out", "missing", "--status"]));
+    assert!(status.contains("1 finished, 0 running, 1 unfinished"), "{status}");
+    let status =
+        run(emo_train(&d).args(["sweep", "--out", "missing", "--status", "--only", "gone"]));
+    assert!(status.contains("gone_emo_seed-1") && !status.contains("random_emo"), "{status}");
+    assert!(status.contains("0 finished, 0 running, 1 unfinished"), "{status}");
+    let e = fails(emo_train(&d).args(["sweep", "--out", "missing", "--only", "seed-9"]));
+    assert!(e.contains("--only [\"seed-9\"]") && e.contains("no cell"), "{e}");
     // A folder holding another grid's plan: refused, not mixed.
     let one = grid(
         "one.toml",

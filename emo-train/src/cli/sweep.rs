@@ -39,6 +39,11 @@ pub struct SweepArgs {
     /// Print each cell's state (finished, running, unfinished, with where it is) and exit.
     #[arg(long, conflicts_with_all = ["slurm", "cell"])]
     status: bool,
+    /// Only the cells whose names contain TEXT (repeatable: any of them), here or in
+    /// --status; the others are left as they are. For part of a grid, such as the cells of
+    /// the datasets already collected, or one seed: `--only seed-3`.
+    #[arg(long, value_name = "TEXT", conflicts_with_all = ["slurm", "cell"])]
+    only: Vec<String>,
     /// No progress view: one line per cell as it ends.
     #[arg(long)]
     quiet: bool,
@@ -157,6 +162,8 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         }
         None => Plan::load(&args.out)?,
     };
+    // What runs or is shown; `sweep.json` above keeps every cell of the grid.
+    let plan = plan.only(&args.only)?;
     if args.status {
         status(&plan);
         return Ok(());

@@ -140,6 +140,25 @@ impl Plan {
         a
     }
 
+    /// The plan with only the cells whose names contain one of `only` (all of them when
+    /// `only` is empty): a part of a grid run, or looked at, on its own, such as the cells
+    /// of the datasets already collected. The sweep's own `sweep.json` keeps every cell.
+    pub fn only(&self, only: &[String]) -> Result<Plan, SweepError> {
+        if only.is_empty() {
+            return Ok(self.clone());
+        }
+        let cells: Vec<Cell> = self
+            .cells
+            .iter()
+            .filter(|c| only.iter().any(|o| c.name.contains(o.as_str())))
+            .cloned()
+            .collect();
+        if cells.is_empty() {
+            return Err(SweepError::NoMatch { only: only.to_vec(), dir: self.dir.clone() });
+        }
+        Ok(Plan { cells, ..self.clone() })
+    }
+
     /// Reads `sweep.json` of the sweep in `dir`.
     pub fn load(dir: &Path) -> Result<Plan, SweepError> {
         let path = plan_file(dir);

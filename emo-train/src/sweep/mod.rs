@@ -39,6 +39,9 @@ pub enum SweepError {
     /// `--cell` names no cell of the plan.
     #[error("cell {index}: the plan in {dir} has {cells} cells (0 to {last})", last = cells.saturating_sub(1))]
     NoCell { index: usize, dir: PathBuf, cells: usize },
+    /// `--only` matches no cell of the plan.
+    #[error("--only {only:?}: no cell of the plan in {dir} has a name containing it (the names: emo-train sweep --out {dir} --status)")]
+    NoMatch { only: Vec<String>, dir: PathBuf },
     /// Cells still to run whose datasets cannot be read.
     #[error("the sweep cannot start: {0}")]
     Inputs(String),
