@@ -289,6 +289,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("tune-hc-medium-ratio", 2),
         ("tune-hc-medium-model-seeds", 3),
         ("tune-emo-kit-stage", 2),
+        ("tune-walker2d-gamma-200", 2 * 2 * 2),
         ("report-hc-medium-200", 3),
         ("report-hc-medium-replay-200", 3),
         ("report-hopper-medium-replay-200", 3),
