@@ -12,7 +12,7 @@ data=$out/halfcheetah-random-50k.hdf5
 
 ./scripts/setup-mujoco.sh
 cargo build --release -p emo-train
-bin=target/release/emo-train
+bin="${CARGO_TARGET_DIR:-target}/release/emo-train"
 mkdir -p "$out"
 [ -f "$data" ] || "$bin" collect --env HalfCheetah-v4 --kind random --size 50000 --out "$data"
 "$bin" dataset-info "$data"
