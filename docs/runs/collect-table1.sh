@@ -5,7 +5,7 @@
 # root; each file takes 10 to 30 minutes; a killed collect resumes with the same command.
 #   docs/runs/collect-table1.sh [SEED...]      (default: 1 2)
 set -euo pipefail
-bin=${EMO_TRAIN:-target/release/emo-train}
+bin=${EMO_TRAIN:-${CARGO_TARGET_DIR:-target}/release/emo-train}
 mkdir -p runs/data
 # (Not "${@:-1 2}": quoted, that default is one word, "1 2".)
 seeds=("$@")
