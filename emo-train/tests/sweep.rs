@@ -290,6 +290,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("tune-hc-medium-model-seeds", 3),
         ("tune-emo-kit-stage", 2),
         ("tune-walker2d-gamma-200", 2 * 2 * 2),
+        ("tune-random-200", 3 * 3),
         ("report-hc-medium-200", 3),
         ("report-hc-medium-replay-200", 3),
         ("report-hopper-medium-replay-200", 3),
@@ -300,6 +301,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("report-ablation-200", 4 * 2 * 3),
         ("report-alpha-walker2d-medium-replay-200", 2 * 4 * 3),
         ("report-informed-200", 2 * 3),
+        ("report-random-200", 3 * 2 * 3),
     ];
     // Every grid the docs ship is one of these: a new grid file fails here until it is listed.
     let mut shipped: Vec<String> = std::fs::read_dir(root.join("docs/runs/grids"))
