@@ -740,7 +740,7 @@ impl ModelConfig {
             );
         }
         let share = p.bc_best_episodes;
-        if !(share > 0.0 && share <= 1.0) {
+        if !crate::policy::cloning::is_episode_share(share) {
             return invalid("policy.bc_best_episodes", share.to_string(), "must be in (0, 1]");
         }
         if share < 1.0 && p.bc_weight == 0.0 {

@@ -29,7 +29,7 @@ pub fn run(args: &DatasetInfoArgs) -> Result<(), CliError> {
     )?;
     print!("{}", emo_train::dataset::describe(&ds));
     if let Some(share) = args.best_episodes {
-        if !(share > 0.0 && share <= 1.0) {
+        if !emo_train::policy::cloning::is_episode_share(share) {
             return Err(format!("--best-episodes {share}: must be in (0, 1]").into());
         }
         let line = |what: &str, c: &emo_train::policy::cloning::ClonedEpisodes| {

@@ -10,24 +10,39 @@
 
 use crate::dataset::Dataset;
 
-/// Per row of `ds`: whether it belongs to one of the best `share` of its episodes by return
-/// (`ceil(share * episodes)` of them, at least one; ties go to the earlier episode). `share`
-/// is in (0, 1] (the config's validation sees to it); 1 marks every row.
-pub fn best_episode_rows(ds: &Dataset, share: f32) -> Vec<bool> {
-    let episodes = ds.episodes();
-    let returns: Vec<f64> = episodes
-        .iter()
-        .map(|e| ds.rewards[e.clone()].iter().map(|&r| f64::from(r)).sum())
+/// Whether `share` is a share of episodes `bc_best_episodes` takes: in (0, 1] (NaN is not).
+pub fn is_episode_share(share: f32) -> bool {
+    share > 0.0 && share <= 1.0
+}
+
+/// The best `share` of `ds`'s episodes by return, each with its return: `ceil(share *
+/// episodes)` of them, at least one (none of an empty D); ties go to the earlier episode.
+fn best_episodes(ds: &Dataset, share: f32) -> Vec<(std::ops::Range<usize>, f64)> {
+    let mut episodes: Vec<_> = ds
+        .episodes()
+        .into_iter()
+        .map(|e| {
+            let ret: f64 = ds.rewards[e.clone()].iter().map(|&r| f64::from(r)).sum();
+            (e, ret)
+        })
         .collect();
-    let mut ranked: Vec<usize> = (0..episodes.len()).collect();
     // Best first; `total_cmp` orders every float, and the stable sort keeps ties in file order.
-    ranked.sort_by(|&i, &j| returns[j].total_cmp(&returns[i]));
+    episodes.sort_by(|a, b| b.1.total_cmp(&a.1));
     // At least one episode, and none of an empty D (where `clamp(1, 0)` would panic).
     let kept =
         ((f64::from(share) * episodes.len() as f64).ceil() as usize).max(1).min(episodes.len());
+    episodes.truncate(kept);
+    episodes
+}
+
+/// Per row of `ds`: whether it belongs to one of the best `share` of its episodes by return
+/// (`ceil(share * episodes)` of them, at least one; ties go to the earlier episode). `share`
+/// is in (0, 1] (the config's validation sees to it, by [`is_episode_share`]); 1 marks every
+/// row.
+pub fn best_episode_rows(ds: &Dataset, share: f32) -> Vec<bool> {
     let mut cloned = vec![false; ds.len()];
-    for &e in &ranked[..kept] {
-        cloned[episodes[e].clone()].iter_mut().for_each(|c| *c = true);
+    for (e, _) in best_episodes(ds, share) {
+        cloned[e].iter_mut().for_each(|c| *c = true);
     }
     cloned
 }
@@ -52,14 +67,12 @@ pub struct ClonedEpisodes {
 
 /// [`ClonedEpisodes`] of `ds` at `share` (`None` for an empty `ds`).
 pub fn cloned_episodes(ds: &Dataset, share: f32) -> Option<ClonedEpisodes> {
-    let marked = best_episode_rows(ds, share);
-    // An episode is kept whole or not at all, so its first row says which.
-    let kept: Vec<_> = ds.episodes().into_iter().filter(|e| marked[e.start]).collect();
+    let kept = best_episodes(ds, share);
     if kept.is_empty() {
         return None;
     }
-    let rows: usize = kept.iter().map(|e| e.len()).sum();
-    let total: f64 = kept.iter().flat_map(|e| &ds.rewards[e.clone()]).map(|&r| f64::from(r)).sum();
+    let rows: usize = kept.iter().map(|(e, _)| e.len()).sum();
+    let total: f64 = kept.iter().map(|(_, ret)| ret).sum();
     Some(ClonedEpisodes {
         episodes: kept.len(),
         rows,
