@@ -1057,6 +1057,7 @@ mod tests {
         assert!(!cfg.policy.data_box, "the Kit has no data's box");
         assert_eq!(cfg.policy.bc_weight, 0.0, "nor behaviour cloning");
         assert_eq!(cfg.policy.bc_best_episodes, 1.0, "nor a choice of rows to clone");
+        assert_eq!(cfg.sac.gamma, 0.99, "the Kit's discount, whatever the dataset preset's");
         // The dataset preset's MOPO values: walker2d-medium-replay is h 1, lambda 2.5.
         assert_eq!((cfg.ensemble.horizon, cfg.ensemble.lambda), (Some(1), 2.5));
         // Without the method, the dataset preset alone (EMO's recipe, chosen in session 12).
