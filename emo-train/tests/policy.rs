@@ -108,7 +108,7 @@ fn the_ensemble_penalty_is_the_largest_member_uncertainty() {
     let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
     let nets = networks(&models);
     let rules = models[0].file().rules;
-    let mdp = EnsembleMdp::new(nets, rules, 17, 6, 0);
+    let mdp = EnsembleMdp::new(nets, rules, 17, 6, 0).unwrap();
     let n = 200;
     let (obs, act) = inputs(n, 17, 6, &mut SplitMix64::new(5));
     let t = mdp.step(&obs, &act, &mut SplitMix64::new(1)).unwrap();
@@ -162,8 +162,8 @@ fn the_kit_variant_of_the_ensemble_penalises_over_every_member_and_samples() {
     let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
     let nets = networks(&models);
     let rules = models[0].file().rules;
-    let mut mdp = EnsembleMdp::new(nets[..2].to_vec(), rules, 17, 6, 0);
-    mdp.penalty_members = Some(nets.clone());
+    let mut mdp = EnsembleMdp::with_penalty_over_all(nets, vec![0, 1], rules, 17, 6, 0).unwrap();
+    assert_eq!(mdp.members().len(), 3, "each network once, the elites' shared with the penalty's");
     let n = 300;
     let (obs, act) = inputs(n, 17, 6, &mut SplitMix64::new(8));
     let mean_step = mdp.step(&obs, &act, &mut SplitMix64::new(2)).unwrap();
@@ -190,6 +190,47 @@ fn the_kit_variant_of_the_ensemble_penalises_over_every_member_and_samples() {
         );
     }
     assert!(third_was_largest > 0, "the non-elite member decides some penalties");
+}
+
+/// The elites' steps with the penalty over the whole ensemble are the elites-only MDP's steps
+/// bit for bit (the same draws pick the same elite; the elites' forward passes serve both the
+/// step and the penalty), with a penalty that also reads the other members; an elite that is
+/// no member, or no elite, is refused by name.
+#[test]
+fn the_whole_ensemble_penalty_shares_the_elites_forward_passes() {
+    std::env::set_var("RAYON_NUM_THREADS", "1");
+    let spec = RandomSpec { policy_hidden: None, ..RandomSpec::halfcheetah() };
+    let files: Vec<Vec<u8>> = (0..3).map(|s| encoded(&spec, 70 + s)).collect();
+    let models: Vec<Model<'_>> = files.iter().map(|b| Model::load(b).unwrap()).collect();
+    let nets = networks(&models);
+    let rules = models[0].file().rules;
+    // Elites 2 then 0 (best first), as `Ensemble::elite_members` orders them.
+    let mut all =
+        EnsembleMdp::with_penalty_over_all(nets.clone(), vec![2, 0], rules, 17, 6, 0).unwrap();
+    let mut elites =
+        EnsembleMdp::new(vec![nets[2].clone(), nets[0].clone()], rules, 17, 6, 0).unwrap();
+    let n = 400;
+    let (obs, act) = inputs(n, 17, 6, &mut SplitMix64::new(12));
+    for stochastic in [false, true] {
+        (all.stochastic, elites.stochastic) = (stochastic, stochastic);
+        let (mut r1, mut r2) = (SplitMix64::new(3), SplitMix64::new(3));
+        let (a, e) =
+            (all.step(&obs, &act, &mut r1).unwrap(), elites.step(&obs, &act, &mut r2).unwrap());
+        assert_eq!(r1.state(), r2.state(), "the same draws");
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a.next_obs), bits(&e.next_obs), "stochastic {stochastic}: next states");
+        assert_eq!(bits(&a.reward), bits(&e.reward), "stochastic {stochastic}: rewards");
+        assert!(a.uncertainty.iter().zip(&e.uncertainty).all(|(x, y)| x >= y));
+        let raised = a.uncertainty.iter().zip(&e.uncertainty).filter(|(x, y)| x > y).count();
+        assert!(raised > 0, "member 1, no elite, sets some penalties");
+    }
+    for (bad, what) in [(vec![3], "[3]"), (vec![], "[]")] {
+        let err =
+            EnsembleMdp::with_penalty_over_all(nets.clone(), bad, rules, 17, 6, 0).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains(what) && msg.contains("3 members"), "{msg}");
+    }
+    assert!(EnsembleMdp::new(Vec::new(), rules, 17, 6, 0).is_err(), "no elite");
 }
 
 #[test]
@@ -241,7 +282,7 @@ fn a_step_on_two_threads_is_the_step_on_one_and_bf16_is_near_f32() {
     let rules = models[0].file().rules;
     let mut emo = EmoMdp::from_file(models[0].file(), false).unwrap();
     emo.stochastic = true;
-    let mut ensemble = EnsembleMdp::new(nets, rules, 17, 6, 0);
+    let mut ensemble = EnsembleMdp::new(nets, rules, 17, 6, 0).unwrap();
     ensemble.stochastic = true;
     // 2,500 rows: three forward chunks, split 1,024 / 1,476 between the threads.
     let n = 2500;

@@ -64,6 +64,8 @@ pub struct Ensemble {
     pub elite_files: Vec<Vec<u8>>,
     /// Every member's network, in member order (MOPO's penalty may run over all of them).
     pub all: Vec<GaussianNet>,
+    /// The elites as indices into `all`, best first (`elites[i]` is `all[elite_members[i]]`).
+    pub elite_members: Vec<usize>,
     /// Every member.
     pub members: Vec<MemberReport>,
     /// Weights and biases of all members together.
@@ -129,7 +131,7 @@ pub fn train_ensemble(
     // Clones share their variables with `all`: nothing trains them after this.
     let elites = order.iter().map(|&i| all[i].clone()).collect();
     let elite_files = order.iter().map(|&i| files[i].clone()).collect();
-    Ok(Ensemble { elites, elite_files, all, members, parameter_count })
+    Ok(Ensemble { elites, elite_files, all, elite_members: order, members, parameter_count })
 }
 
 /// Member `k` of an earlier run in `dir`, when its file and report are there and its recipe is

@@ -289,17 +289,24 @@ pub fn policy_stage(
             let best = load_emo(&e.elite_files[0], &run.folder.ensemble())?;
             let mut rules = best.file().rules;
             rules.penalty.lambda = cfg.ensemble.lambda;
-            let mut mdp = EnsembleMdp::new(
-                e.elites.clone(),
-                rules,
-                ds.obs_dim,
-                ds.act_dim,
-                e.parameter_count,
-            );
+            let (obs, act, params) = (ds.obs_dim, ds.act_dim, e.parameter_count);
+            let mut mdp = match cfg.ensemble.penalty_members {
+                PenaltyMembers::All => {
+                    let elites = e.elite_members.clone();
+                    EnsembleMdp::with_penalty_over_all(
+                        e.all.clone(),
+                        elites,
+                        rules,
+                        obs,
+                        act,
+                        params,
+                    )
+                }
+                PenaltyMembers::Elites => {
+                    EnsembleMdp::new(e.elites.clone(), rules, obs, act, params)
+                }
+            }?;
             mdp.stochastic = cfg.policy.stochastic_model;
-            if cfg.ensemble.penalty_members == PenaltyMembers::All {
-                mdp.penalty_members = Some(e.all.clone());
-            }
             learn_policy(&policy_run(&mdp, best.file(), rules), observer)?
         }
         (Method::Mopo, ModelStage::Single(_)) => {

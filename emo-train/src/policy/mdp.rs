@@ -6,7 +6,8 @@
 //! `emo_core::Model::predict` in `tests/policy.rs`).
 //!
 //! Two models: [`EmoMdp`], the paper's single Gaussian network, and [`EnsembleMdp`], the MOPO
-//! baseline (a random elite's mean as the next state, `u = max_k u_k` over the elites).
+//! baseline (a random elite's mean as the next state, `u = max_k u_k` over the elites or, as
+//! OfflineRL-Kit's, over every member).
 
 use candle_core::Device;
 use emo_core::format::Rules;
@@ -249,13 +250,21 @@ fn by_rows(
     first
 }
 
-/// The MOPO baseline: elites of an ensemble, each a Gaussian network.
+/// The MOPO baseline: an ensemble of Gaussian networks, a random elite's step, and the
+/// largest member uncertainty as the penalty.
+///
+/// Every network runs once a step, whatever it serves: with OfflineRL-Kit's penalty over the
+/// whole ensemble (`penalty_members = "all"`) the elites are among the members the penalty
+/// reads, and their forward passes are shared rather than run twice (5 of the 7 members).
 #[derive(Debug, Clone)]
 pub struct EnsembleMdp {
-    /// The elites: each step's next state and reward come from one, drawn uniformly.
-    pub members: Vec<GaussianNet>,
-    /// The members the penalty `max_k u_k` runs over (none: the elites).
-    pub penalty_members: Option<Vec<GaussianNet>>,
+    /// Every network a step runs.
+    members: Vec<GaussianNet>,
+    /// The elites, as indices into `members`, best first: each step's next state and reward
+    /// come from one, drawn uniformly.
+    elites: Vec<usize>,
+    /// The members the penalty `max_k u_k` runs over, as indices into `members`.
+    penalised: Vec<usize>,
     /// Rules: the reward and termination rules, and lambda of `max_k u_k`.
     pub rules: Rules,
     /// Sample the next state and reward from the drawn elite's Gaussian instead of taking its
@@ -268,24 +277,59 @@ pub struct EnsembleMdp {
 }
 
 impl EnsembleMdp {
-    /// The MDP of `members` (the elites) with `rules`: the mean of a drawn elite, the penalty
-    /// over the elites.
+    /// The MDP of `elites` with `rules`: the mean of a drawn elite, the penalty over the
+    /// elites. At least one elite, or [`PolicyError::Shapes`].
     pub fn new(
-        members: Vec<GaussianNet>,
+        elites: Vec<GaussianNet>,
         rules: Rules,
         obs_dim: usize,
         act_dim: usize,
         trained_parameters: usize,
-    ) -> EnsembleMdp {
-        EnsembleMdp {
+    ) -> Result<EnsembleMdp, PolicyError> {
+        let every: Vec<usize> = (0..elites.len()).collect();
+        EnsembleMdp::with_penalty_over_all(
+            elites,
+            every,
+            rules,
+            obs_dim,
+            act_dim,
+            trained_parameters,
+        )
+    }
+
+    /// The MDP of a whole ensemble, `members`, whose elites are `elites` (indices into
+    /// `members`, best first): a drawn elite's mean, the penalty over every member (the Kit's
+    /// `np.amax` over the ensemble). At least one elite and every index a member, or
+    /// [`PolicyError::Shapes`].
+    pub fn with_penalty_over_all(
+        members: Vec<GaussianNet>,
+        elites: Vec<usize>,
+        rules: Rules,
+        obs_dim: usize,
+        act_dim: usize,
+        trained_parameters: usize,
+    ) -> Result<EnsembleMdp, PolicyError> {
+        if elites.is_empty() || elites.iter().any(|&k| k >= members.len()) {
+            return Err(PolicyError::Shapes(format!(
+                "an ensemble MDP needs at least one elite, each one of its {} members: elites {elites:?}",
+                members.len()
+            )));
+        }
+        Ok(EnsembleMdp {
+            penalised: (0..members.len()).collect(),
             members,
-            penalty_members: None,
+            elites,
             rules,
             stochastic: false,
             trained_parameters,
             obs_dim,
             act_dim,
-        }
+        })
+    }
+
+    /// The networks a step runs (elites and the penalty's members, each once).
+    pub fn members(&self) -> &[GaussianNet] {
+        &self.members
     }
 }
 
@@ -311,24 +355,18 @@ impl LearnedMdp for EnsembleMdp {
         how: Forward,
     ) -> candle_core::Result<Transitions> {
         let (d, a) = (self.obs_dim, self.act_dim);
-        let rows = |nets: &[GaussianNet]| {
-            nets.iter()
-                .map(|m| gaussian_rows(m, obs, act, (d, a), how))
-                .collect::<candle_core::Result<Vec<_>>>()
-        };
-        let outputs = rows(&self.members)?;
-        let penalty_outputs = match &self.penalty_members {
-            Some(nets) => rows(nets)?,
-            None => Vec::new(),
-        };
-        let penalty_outputs =
-            if self.penalty_members.is_some() { &penalty_outputs } else { &outputs };
+        let outputs = self
+            .members
+            .iter()
+            .map(|m| gaussian_rows(m, obs, act, (d, a), how))
+            .collect::<candle_core::Result<Vec<_>>>()?;
         let w = d + 1;
         // Each row's elite, then (stochastic) its draws, in row order as before, all first.
         let n = obs.len() / d;
         let (mut picks, mut noise) = (Vec::with_capacity(n), Vec::new());
         for _ in 0..n {
-            picks.push((rng.next_u64() % outputs.len() as u64) as usize);
+            // `new` made `elites` non-empty.
+            picks.push(self.elites[(rng.next_u64() % self.elites.len() as u64) as usize]);
             if self.stochastic {
                 noise.extend((0..w).map(|_| standard_normal(rng)));
             }
@@ -353,9 +391,11 @@ impl LearnedMdp for EnsembleMdp {
                 }
                 let act_i = &act[i * a..(i + 1) * a];
                 // MOPO's penalty: the largest member uncertainty, each u_k by emo-core's rule.
-                let u = penalty_outputs
+                let u = self
+                    .penalised
                     .iter()
-                    .map(|(_, lv)| uncertainty(self.rules.penalty.kind, &lv[i * w..(i + 1) * w]))
+                    .map(|&k| &outputs[k].1[i * w..(i + 1) * w])
+                    .map(|lv| uncertainty(self.rules.penalty.kind, lv))
                     .fold(f32::NEG_INFINITY, f32::max);
                 let r = reward(self.rules.reward, mean[d], act_i);
                 let step = Step {
