@@ -1065,6 +1065,13 @@ mod tests {
         assert_eq!((emo.policy.real_ratio, emo.sac.max_alpha), (0.05, Some(1.0)));
         assert_eq!((emo.policy.bc_weight, emo.mdp.lambda), (2.5, 1.0));
         assert_eq!(emo.policy.bc_best_episodes, 0.25, "D's best quarter of episodes (session 13)");
+        // walker2d-medium's EMO discount is 0.995 (session 16); MOPO keeps the Kit's 0.99.
+        let walker = dir.join("walker2d-medium-s3-100k.hdf5");
+        assert_eq!(ConfigChoice::default().resolve(&walker).unwrap().sac.gamma, 0.995);
+        assert_eq!(
+            ConfigChoice::default().resolve_for(&walker, Some("mopo")).unwrap().sac.gamma,
+            0.99
+        );
         // A --config file goes over the method preset.
         let f = dir.join("c.toml");
         std::fs::write(&f, "[policy]\nreal_ratio = 0.0\n").unwrap();
