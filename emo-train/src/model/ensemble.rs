@@ -58,13 +58,11 @@ pub fn recipe(ds: &Dataset, cfg: &ModelConfig) -> String {
 /// The trained ensemble.
 #[derive(Debug)]
 pub struct Ensemble {
-    /// The elites' networks, best first.
-    pub elites: Vec<GaussianNet>,
     /// The elites' files (same order).
     pub elite_files: Vec<Vec<u8>>,
     /// Every member's network, in member order (MOPO's penalty may run over all of them).
     pub all: Vec<GaussianNet>,
-    /// The elites as indices into `all`, best first (`elites[i]` is `all[elite_members[i]]`).
+    /// The elites as indices into `all`, best first.
     pub elite_members: Vec<usize>,
     /// Every member.
     pub members: Vec<MemberReport>,
@@ -128,10 +126,16 @@ pub fn train_ensemble(
     let mut order: Vec<usize> = (0..members.len()).collect();
     order.sort_by(|&a, &b| members[a].holdout_mse.total_cmp(&members[b].holdout_mse));
     order.truncate(e.elites);
-    // Clones share their variables with `all`: nothing trains them after this.
-    let elites = order.iter().map(|&i| all[i].clone()).collect();
     let elite_files = order.iter().map(|&i| files[i].clone()).collect();
-    Ok(Ensemble { elites, elite_files, all, elite_members: order, members, parameter_count })
+    Ok(Ensemble { elite_files, all, elite_members: order, members, parameter_count })
+}
+
+impl Ensemble {
+    /// The elites' networks, best first: clones of members of `all`, sharing their variables
+    /// (nothing trains them after the warm-up).
+    pub fn elites(&self) -> Vec<GaussianNet> {
+        self.elite_members.iter().map(|&i| self.all[i].clone()).collect()
+    }
 }
 
 /// Member `k` of an earlier run in `dir`, when its file and report are there and its recipe is

@@ -198,7 +198,7 @@ pub fn model_stage(
         observer.message(&format!(
             "ensemble: {} members, {} elites, {} parameters in all",
             e.members.len(),
-            e.elites.len(),
+            e.elite_members.len(),
             e.parameter_count
         ));
         return Ok(ModelStage::Ensemble(e));
@@ -302,9 +302,7 @@ pub fn policy_stage(
                         params,
                     )
                 }
-                PenaltyMembers::Elites => {
-                    EnsembleMdp::new(e.elites.clone(), rules, obs, act, params)
-                }
+                PenaltyMembers::Elites => EnsembleMdp::new(e.elites(), rules, obs, act, params),
             }?;
             mdp.stochastic = cfg.policy.stochastic_model;
             learn_policy(&policy_run(&mdp, best.file(), rules), observer)?

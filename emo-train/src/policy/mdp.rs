@@ -258,13 +258,11 @@ fn by_rows(
 /// reads, and their forward passes are shared rather than run twice (5 of the 7 members).
 #[derive(Debug, Clone)]
 pub struct EnsembleMdp {
-    /// Every network a step runs.
+    /// Every network a step runs; the penalty `max_k u_k` runs over all of them.
     members: Vec<GaussianNet>,
     /// The elites, as indices into `members`, best first: each step's next state and reward
     /// come from one, drawn uniformly.
     elites: Vec<usize>,
-    /// The members the penalty `max_k u_k` runs over, as indices into `members`.
-    penalised: Vec<usize>,
     /// Rules: the reward and termination rules, and lambda of `max_k u_k`.
     pub rules: Rules,
     /// Sample the next state and reward from the drawn elite's Gaussian instead of taking its
@@ -316,7 +314,6 @@ impl EnsembleMdp {
             )));
         }
         Ok(EnsembleMdp {
-            penalised: (0..members.len()).collect(),
             members,
             elites,
             rules,
@@ -391,11 +388,9 @@ impl LearnedMdp for EnsembleMdp {
                 }
                 let act_i = &act[i * a..(i + 1) * a];
                 // MOPO's penalty: the largest member uncertainty, each u_k by emo-core's rule.
-                let u = self
-                    .penalised
+                let u = outputs
                     .iter()
-                    .map(|&k| &outputs[k].1[i * w..(i + 1) * w])
-                    .map(|lv| uncertainty(self.rules.penalty.kind, lv))
+                    .map(|(_, lv)| uncertainty(self.rules.penalty.kind, &lv[i * w..(i + 1) * w]))
                     .fold(f32::NEG_INFINITY, f32::max);
                 let r = reward(self.rules.reward, mean[d], act_i);
                 let step = Step {
