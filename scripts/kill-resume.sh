@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 n=${1:-10}
 seed=${2:-1}
-bin=${EMO_TRAIN:-target/debug/emo-train}
+bin=${EMO_TRAIN:-${CARGO_TARGET_DIR:-target}/debug/emo-train}  # where cargo builds it, as scripts/quickstart.sh
 [ -x "$bin" ] || cargo build -q -p emo-train
 work=target/kill-resume
 rm -rf "$work"
