@@ -58,6 +58,15 @@ impl RandomSpec<'static> {
             },
         }
     }
+
+    /// Walker2d's shapes and rules at the paper's network sizes: obs 17 and act 6 as
+    /// halfcheetah's, so only the rules tell the two apart.
+    pub const fn walker2d() -> Self {
+        let mut spec = RandomSpec::halfcheetah();
+        spec.rules.reward = RewardRule::Velocity(Task::Walker2d);
+        spec.rules.termination = TerminationRule::Task(Task::Walker2d);
+        spec
+    }
 }
 
 impl<'a> RandomSpec<'a> {

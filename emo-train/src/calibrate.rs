@@ -39,6 +39,9 @@ pub enum CalibrateError {
     /// Shapes disagree.
     #[error("{what}")]
     Shapes { what: String },
+    /// The model's rules are another task's than the environment's.
+    #[error("the model's rules were {0}")]
+    WrongTask(#[from] crate::score::WrongTask),
     /// The environment failed.
     #[error(transparent)]
     Env(#[from] EnvError),
@@ -188,6 +191,8 @@ pub fn calibrate(
             ),
         });
     }
+    let made_for = crate::score::task_of_rules(&model.file().rules);
+    crate::score::check_task(made_for, env.name(), env.obs_dim(), env.act_dim())?;
     let d = model.obs_dim();
     let (mut next, mut var) = (vec![0.0f32; d], vec![0.0f32; d + 1]);
     let mut rng = SplitMix64::new(seed);

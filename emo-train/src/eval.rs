@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::files::{load_emo, read_emo, EmoFileError};
 use crate::path_check::{PathCheck, PathChecker};
-use crate::score::{mean_std, normalised_score, task_of};
+use crate::score::{check_task, mean_std, normalised_score, task_of, task_of_rules, WrongTask};
 
 /// What evaluation can fail on.
 #[derive(Debug, thiserror::Error)]
@@ -31,6 +31,12 @@ pub enum EvalError {
     /// The environment cannot be made or stepped.
     #[error(transparent)]
     Env(#[from] EnvError),
+    /// The file's rules are another task's than the environment's.
+    #[error("{path}: its rules were {source}")]
+    WrongTask { path: PathBuf, source: WrongTask },
+    /// An evaluation of no episodes.
+    #[error("0 episodes: an evaluation needs at least one")]
+    NoEpisodes,
     /// The file's shapes are not the environment's.
     #[error("{path}: the model has obs {model_obs} act {model_act}, {env} has obs {env_obs} act {env_act}")]
     Shapes {
@@ -110,6 +116,9 @@ pub fn run_episodes_observed(
     policy: &mut DeterministicPolicy<'_>,
     observer: &mut dyn FnMut(Seen<'_>) -> Result<(), EvalError>,
 ) -> Result<EvalReport, EvalError> {
+    if episodes == 0 {
+        return Err(EvalError::NoEpisodes);
+    }
     let (mut returns, mut lengths) = (Vec::new(), Vec::new());
     let mut action = vec![0.0f32; env.act_dim()];
     for k in 0..episodes {
@@ -182,6 +191,8 @@ pub fn evaluate_file(
             env_act: env.act_dim(),
         });
     }
+    check_task(task_of_rules(&model.file().rules), env.name(), env.obs_dim(), env.act_dim())
+        .map_err(|source| EvalError::WrongTask { path: agent.into(), source })?;
     if !model_check {
         return evaluate(&model, env.as_mut(), episodes, seed);
     }

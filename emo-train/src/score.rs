@@ -1,6 +1,7 @@
 //! The D4RL normalised score: `100 * (return - random) / (expert - random)`, with the reference
 //! returns of D4RL's `infos.py` (v2 reuses v0's; docs/reference.md section 1).
 
+use emo_core::format::{RewardRule, Rules, TerminationRule};
 use emo_core::Task;
 
 /// `(random, expert)` reference returns of a task.
@@ -29,6 +30,44 @@ pub fn task_of(file_name: &str, obs_dim: usize, act_dim: usize) -> Option<Task> 
         .or_else(|| (obs_dim, act_dim).eq(&(11, 3)).then_some(Task::Hopper))
 }
 
+/// A model, agent or config made for one task, used with another task's environment.
+/// halfcheetah and walker2d share their shapes (obs 17, act 6), so shape checks let a walker2d
+/// agent run in HalfCheetah: it would learn or score nonsense without a word.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("made for {}, but {env} is {}", .made_for.name(), .env_task.map_or("no D4RL task", Task::name))]
+pub struct WrongTask {
+    /// The task the file's rules (or the config's `mdp.task`) name.
+    pub made_for: Task,
+    /// The environment's name.
+    pub env: String,
+    /// The environment's task, if it is one.
+    pub env_task: Option<Task>,
+}
+
+/// The task `rules` were made for: their termination's, else their reward's; none for a
+/// generic file (a learned reward and the generic termination).
+pub fn task_of_rules(rules: &Rules) -> Option<Task> {
+    match (rules.termination, rules.reward) {
+        (TerminationRule::Task(t), _) | (_, RewardRule::Velocity(t)) => Some(t),
+        (TerminationRule::Generic { .. }, RewardRule::Learned) => None,
+    }
+}
+
+/// Refuses `made_for` (a task, or none for a generic model) with an environment of another
+/// task: the one rule `eval`, `policy` and `pipeline` check before they start.
+pub fn check_task(
+    made_for: Option<Task>,
+    env: &str,
+    obs_dim: usize,
+    act_dim: usize,
+) -> Result<(), WrongTask> {
+    let env_task = task_of(env, obs_dim, act_dim);
+    match made_for {
+        Some(t) if env_task != Some(t) => Err(WrongTask { made_for: t, env: env.into(), env_task }),
+        _ => Ok(()),
+    }
+}
+
 /// Mean and (population) standard deviation.
 pub fn mean_std(xs: &[f64]) -> (f64, f64) {
     let n = xs.len().max(1) as f64;
@@ -50,6 +89,38 @@ mod tests {
         }
         // A hand-computed point: halfcheetah return 4000 -> 100 * 4280.178953 / 12415.178953.
         assert!((normalised_score(Task::HalfCheetah, 4000.0) - 34.475_9).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_task_s_file_is_refused_with_another_task_s_environment() {
+        use emo_core::format::{Penalty, PenaltyKind};
+        let rules = |reward, termination| Rules {
+            penalty: Penalty { kind: PenaltyKind::Trace, lambda: 1.0 },
+            reward,
+            termination,
+        };
+        let walker =
+            rules(RewardRule::Velocity(Task::Walker2d), TerminationRule::Task(Task::Walker2d));
+        let generic = rules(RewardRule::Learned, TerminationRule::Generic { max_abs: 100.0 });
+        assert_eq!(task_of_rules(&walker), Some(Task::Walker2d));
+        assert_eq!(task_of_rules(&generic), None);
+        let reward_only = rules(
+            RewardRule::Velocity(Task::HalfCheetah),
+            TerminationRule::Generic { max_abs: 100.0 },
+        );
+        assert_eq!(task_of_rules(&reward_only), Some(Task::HalfCheetah));
+
+        assert_eq!(check_task(Some(Task::Walker2d), "Walker2d-v4", 17, 6), Ok(()));
+        let e = check_task(Some(Task::Walker2d), "HalfCheetah-v4", 17, 6).unwrap_err();
+        assert_eq!(e.env_task, Some(Task::HalfCheetah));
+        assert_eq!(e.to_string(), "made for walker2d, but HalfCheetah-v4 is halfcheetah");
+        let e = check_task(Some(Task::Hopper), "Pendulum-v1", 3, 1).unwrap_err();
+        assert_eq!(e.to_string(), "made for hopper, but Pendulum-v1 is no D4RL task");
+        assert_eq!(
+            check_task(None, "HalfCheetah-v4", 17, 6),
+            Ok(()),
+            "a generic file runs anywhere"
+        );
     }
 
     #[test]

@@ -126,5 +126,18 @@ fn the_command_writes_json_and_png_and_refuses_data_without_states() {
     // A model of another task's shapes.
     let e = refusal("HalfCheetah-v4", "halfcheetah-random-4k-f64.hdf5");
     assert!(matches!(e, CalibrateError::Shapes { .. }), "{e}");
+    // A model of another task with the same shapes (walker2d's rules, halfcheetah's obs 17
+    // and act 6): refused by its task, not measured.
+    let spec = RandomSpec { policy_hidden: None, ..RandomSpec::walker2d() };
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(2, &mut scratch).unwrap();
+    let mut walker = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut walker).unwrap();
+    let ds =
+        Dataset::load(&fixture("halfcheetah-random-4k-f64.hdf5"), &LoadOptions::default()).unwrap();
+    let env = &mut emo_env::make("HalfCheetah-v4").unwrap();
+    let e = calibrate(&Model::load(&walker).unwrap(), env.as_mut(), &ds, &settings).unwrap_err();
+    assert!(matches!(e, CalibrateError::WrongTask(_)), "{e}");
+    assert!(e.to_string().contains("made for walker2d, but HalfCheetah-v4 is halfcheetah"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

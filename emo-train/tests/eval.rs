@@ -104,6 +104,17 @@ fn bad_agents_are_refused_with_the_reason() {
         .to_string()
         .contains("missing.emo"));
     assert!(evaluate_file(&agent, "Ant-v4", 1, 0, false).is_err());
+    // No episodes is no evaluation: refused, here and by the command, and nothing written.
+    let e = evaluate_file(&agent, "Pendulum-v1", 0, 0, false).unwrap_err();
+    assert!(matches!(e, EvalError::NoEpisodes), "{e}");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+        .args(["eval", "--env", "Pendulum-v1", "--episodes", "0", "--agent"])
+        .arg(&agent)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("at least one"));
+    assert!(!dir.join("a.eval-s0-n0.json").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

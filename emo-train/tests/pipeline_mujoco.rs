@@ -19,6 +19,14 @@ fn run(c: &mut Command) -> String {
     text
 }
 
+/// Runs `c`, which must fail; returns its stderr.
+fn refused(c: &mut Command) -> String {
+    let out = c.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "{c:?} ran: {err}");
+    err
+}
+
 #[test]
 fn the_pipeline_on_collected_halfcheetah_data() {
     let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pipeline-mujoco");
@@ -101,4 +109,71 @@ fn the_pipeline_on_collected_halfcheetah_data() {
         "the policy answers one action to every state"
     );
     assert!((env.state().0[0] - x0).abs() > 1e-3, "the cheetah did not move");
+
+    // The agent is halfcheetah's: `eval` refuses it in Walker2d-v4 (the same shapes, obs 17 and
+    // act 6) by its rules' task, and runs it in HalfCheetah-v4.
+    let e =
+        emo_train::evaluate_file(&out.join("agent.emo"), "Walker2d-v4", 1, 0, false).unwrap_err();
+    assert!(matches!(e, emo_train::EvalError::WrongTask { .. }), "{e}");
+    assert!(
+        e.to_string().ends_with("its rules were made for halfcheetah, but Walker2d-v4 is walker2d"),
+        "{e}"
+    );
+    assert!(emo_train::evaluate_file(&out.join("agent.emo"), "HalfCheetah-v4", 1, 0, false).is_ok());
+
+    // The same rows under a walker2d name take walker2d's preset: with --env HalfCheetah-v4 the
+    // pipeline refuses before any training, naming the file and both tasks.
+    let walker = d.join("walker2d-random-3k.hdf5");
+    std::fs::copy(&data, &walker).unwrap();
+    let wrong = d.join("wrong");
+    let err = refused(
+        Command::new(env!("CARGO_BIN_EXE_emo-train"))
+            .args(["pipeline", "--quiet", "--env", "HalfCheetah-v4", "--config"])
+            .arg(&cfg)
+            .arg("--dataset")
+            .arg(&walker)
+            .arg("--out")
+            .arg(&wrong),
+    );
+    assert!(
+        err.contains("walker2d-random-3k.hdf5")
+            && err.contains("mdp.task")
+            && err.contains("made for walker2d, but HalfCheetah-v4 is halfcheetah"),
+        "{err}"
+    );
+    assert!(!wrong.join("model.emo").exists(), "refused before the model stage");
+}
+
+/// `emo-train policy` with a model whose rules are walker2d's, on halfcheetah rows in
+/// HalfCheetah-v4 (the same shapes): refused before any SAC update, naming both tasks.
+#[test]
+fn a_model_of_another_task_is_refused_by_the_policy_stage() {
+    use emo_core::random::RandomSpec;
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("policy-wrong-task");
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let spec = RandomSpec { policy_hidden: None, ..RandomSpec::walker2d() };
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(2, &mut scratch).unwrap();
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    let model = d.join("walker-model.emo");
+    std::fs::write(&model, &bytes).unwrap();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/halfcheetah-random-4k-f64.hdf5");
+    let agent = d.join("agent.emo");
+    let err = refused(
+        Command::new(env!("CARGO_BIN_EXE_emo-train"))
+            .args(["policy", "--quiet", "--env", "HalfCheetah-v4", "--model"])
+            .arg(&model)
+            .arg("--dataset")
+            .arg(&data)
+            .arg("--out")
+            .arg(&agent),
+    );
+    assert!(
+        err.contains("the model's rules were made for walker2d, but HalfCheetah-v4 is halfcheetah"),
+        "{err}"
+    );
+    assert!(!agent.exists());
 }

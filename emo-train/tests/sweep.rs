@@ -290,6 +290,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("tune-hc-medium-model-seeds", 3),
         ("tune-emo-kit-stage", 2),
         ("tune-walker2d-gamma-200", 2 * 2 * 2),
+        ("tune-walker2d-mr-stage-200", 2 * 2 * 2),
         ("tune-random-200", 3 * 3),
         ("report-hc-medium-200", 3),
         ("report-hc-medium-replay-200", 3),

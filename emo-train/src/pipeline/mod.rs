@@ -57,6 +57,10 @@ pub enum PipelineError {
         env_obs: usize,
         env_act: usize,
     },
+    /// The config's `mdp.task` (from the dataset's preset) is another task's than the
+    /// environment's.
+    #[error("{path}: the config (its mdp.task, from the preset) was {source}")]
+    WrongTask { path: PathBuf, source: crate::score::WrongTask },
     /// The model stage failed.
     #[error(transparent)]
     Model(#[from] ModelRunError),
@@ -137,6 +141,8 @@ impl PipelineRun {
                 env_act: probe.act_dim(),
             });
         }
+        crate::score::check_task(cfg.mdp.task, probe.name(), probe.obs_dim(), probe.act_dim())
+            .map_err(|source| PipelineError::WrongTask { path: dataset.into(), source })?;
         Ok(PipelineRun { dataset: ds, env: env.into(), config: cfg, method, folder, resume })
     }
 }
