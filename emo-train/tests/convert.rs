@@ -58,5 +58,10 @@ fn a_bf16_agent_runs_and_converts_back_exactly() {
     let (ok, text) = convert(&junk, "bf16", &dir.join("never.emo"));
     assert!(!ok && text.contains("junk.emo") && text.contains("not an .emo file"), "{text}");
     assert!(!dir.join("never.emo").exists());
+    // Narrowing a file onto itself would lose its f32 weights: refused, the file unchanged.
+    let before = std::fs::read(&f32_file).unwrap();
+    let (ok, text) = convert(&f32_file, "bf16", &f32_file);
+    assert!(!ok && text.contains("cannot be undone"), "{text}");
+    assert_eq!(std::fs::read(&f32_file).unwrap(), before);
     std::fs::remove_dir_all(&dir).unwrap();
 }

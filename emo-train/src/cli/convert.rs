@@ -1,6 +1,6 @@
 //! `emo-train convert` ([`emo_train::convert`]).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use emo_core::format::WeightType;
 use emo_train::write_atomic;
@@ -35,13 +35,30 @@ pub struct ConvertArgs {
     seed: u64,
 }
 
+/// `--out` names the file being narrowed to bf16: its f32 weights would be gone.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "{0}: --out is the file being converted; rounding to bf16 cannot be undone, so write the \
+     bf16 copy to another path"
+)]
+struct NarrowedInPlace(PathBuf);
+
+/// Whether `a` and `b` name one file (the same path, or two paths to one existing file).
+fn same_file(a: &Path, b: &Path) -> bool {
+    a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+}
+
 /// Converts, writes atomically, and prints what changed.
 pub fn run(args: &ConvertArgs) -> Result<(), CliError> {
-    let bytes = emo_train::read_emo(&args.file)?;
     let to = match args.weights {
         Weights::Bf16 => WeightType::Bf16,
         Weights::F32 => WeightType::F32,
     };
+    // Widening to f32 is exact, so only narrowing in place loses anything.
+    if to == WeightType::Bf16 && same_file(&args.file, &args.out) {
+        return Err(NarrowedInPlace(args.out.clone()).into());
+    }
+    let bytes = emo_train::read_emo(&args.file)?;
     let c = emo_train::convert::convert(&bytes, to, args.samples, args.seed)
         .map_err(|source| emo_train::EmoFileError::Invalid { path: args.file.clone(), source })?;
     write_atomic(&args.out, &c.bytes)?;
