@@ -122,7 +122,8 @@ pub fn run_episodes_observed(
     let (mut returns, mut lengths) = (Vec::new(), Vec::new());
     let mut action = vec![0.0f32; env.act_dim()];
     for k in 0..episodes {
-        let mut obs = env.reset(Some(seed + k as u64))?;
+        // Seeds wrap at 2^64: `--seed 18446744073709551615` runs its second episode from 0.
+        let mut obs = env.reset(Some(seed.wrapping_add(k as u64)))?;
         let (mut ret, mut len) = (0.0, 0);
         loop {
             let s: Vec<f32> = obs.iter().map(|&v| v as f32).collect();

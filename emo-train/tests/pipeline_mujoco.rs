@@ -141,7 +141,7 @@ fn the_pipeline_on_collected_halfcheetah_data() {
             && err.contains("made for walker2d, but HalfCheetah-v4 is halfcheetah"),
         "{err}"
     );
-    assert!(!wrong.join("model.emo").exists(), "refused before the model stage");
+    assert!(!wrong.exists(), "refused before anything is written, the folder included");
 }
 
 /// `emo-train policy` with a model whose rules are walker2d's, on halfcheetah rows in

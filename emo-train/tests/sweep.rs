@@ -277,6 +277,16 @@ fn bad_grids_are_refused_naming_the_problem() {
     assert!(e.contains("cell 7") && e.contains("1 cells"), "{e}");
     let e = fails(emo_train(&d).args(["table", "nowhere"]));
     assert!(e.contains("sweep.json"), "{e}");
+    // No runs at a time is no sweep (Slurm would refuse `%0` only at submission).
+    for slurm in [false, true] {
+        let mut c = emo_train(&d);
+        c.args(["sweep", "--out", "mixed", "--jobs", "0"]);
+        if slurm {
+            c.arg("--slurm");
+        }
+        let e = fails(&mut c);
+        assert!(e.contains("--jobs") && e.contains("zero"), "{e}");
+    }
 }
 
 #[test]

@@ -22,9 +22,9 @@ pub struct SweepArgs {
     #[arg(long)]
     out: PathBuf,
     /// Runs at a time on this machine (default: the cores); with --slurm, the most array
-    /// tasks running at once (default: no limit).
+    /// tasks running at once (default: no limit). At least 1.
     #[arg(long)]
-    jobs: Option<usize>,
+    jobs: Option<std::num::NonZeroUsize>,
     /// Write a Slurm job array (DIR/slurm/sweep.sbatch) instead of running here.
     #[arg(long)]
     slurm: bool,
@@ -175,7 +175,9 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         };
     }
     if args.slurm {
-        let Some(script) = slurm::write_job(&plan, &exe, &args.slurm_options, args.jobs)? else {
+        let Some(script) =
+            slurm::write_job(&plan, &exe, &args.slurm_options, args.jobs.map(|j| j.get()))?
+        else {
             println!(
                 "every cell of {} is finished or running: nothing to submit",
                 plan.dir.display()
@@ -192,7 +194,7 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         return Ok(());
     }
     let jobs =
-        args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        args.jobs.or_else(|| std::thread::available_parallelism().ok()).map_or(1, |n| n.get());
     sweep::check_inputs(&plan)?;
     let mut progress = Progress::new(args.quiet);
     let summary = sweep::run_local(&plan, &exe, jobs, &mut progress)?;

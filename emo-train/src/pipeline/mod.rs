@@ -127,8 +127,6 @@ impl PipelineRun {
             cfg.policy.horizon = h;
         }
         cfg.apply_threads();
-        std::fs::create_dir_all(&folder.dir)
-            .map_err(|source| WriteError { path: folder.dir.clone(), source })?;
         let ds = Dataset::load(dataset, &LoadOptions::default())?;
         let probe = emo_env::make(env).map_err(EvalError::from)?;
         if (probe.obs_dim(), probe.act_dim()) != (ds.obs_dim, ds.act_dim) {
@@ -143,6 +141,9 @@ impl PipelineRun {
         }
         crate::score::check_task(cfg.mdp.task, probe.name(), probe.obs_dim(), probe.act_dim())
             .map_err(|source| PipelineError::WrongTask { path: dataset.into(), source })?;
+        // Only now the folder: a refused run leaves nothing behind.
+        std::fs::create_dir_all(&folder.dir)
+            .map_err(|source| WriteError { path: folder.dir.clone(), source })?;
         Ok(PipelineRun { dataset: ds, env: env.into(), config: cfg, method, folder, resume })
     }
 }
