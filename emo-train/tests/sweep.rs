@@ -169,10 +169,17 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     assert!(text.contains("2 finished now"), "{text}");
     assert_eq!(table(&d, "killed"), whole, "the resumed sweep's table is the uninterrupted one's");
     let text = run(emo_train(&d).args(["sweep", "--out", "killed", "--status"]));
-    assert!(
-        text.contains("2 finished, 0 running, 0 unfinished") && text.contains("policy epoch 4"),
-        "{text}"
+    assert!(text.contains("2 finished, 0 running, 0 unfinished"), "{text}");
+    // A finished cell is shown by its report's figures, as the table gives them.
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(first.join("report.json")).unwrap()).unwrap();
+    let want = format!(
+        "score {:.1} (last {}), final policy {:.1}",
+        report["score"].as_f64().unwrap(),
+        report["score_last"].as_u64().unwrap(),
+        report["final_eval"]["return_mean"].as_f64().unwrap()
     );
+    assert!(text.lines().any(|l| l.contains(names[0]) && l.ends_with(&want)), "{want}:\n{text}");
     // A reader that closes the pipe first (`| head`) ends the command quietly, not in a panic.
     let mut child = emo_train(&d)
         .args(["sweep", "--out", "killed", "--status"])

@@ -59,7 +59,12 @@ fn status(plan: &Plan) {
             sweep::CellState::Unfinished => (2, "unfinished".to_string()),
         };
         counts[i] += 1;
-        let at = sweep::local::where_it_is(&plan.folder(cell).metrics());
+        let folder = plan.folder(cell);
+        // A finished cell by its report (the score every table gives), else where it stopped.
+        let at = (i == 0)
+            .then(|| sweep::local::result_of(&folder.report_json()))
+            .flatten()
+            .unwrap_or_else(|| sweep::local::where_it_is(&folder.metrics()));
         println!("{:60} {state:24} {at}", cell.name);
     }
     println!("{} finished, {} running, {} unfinished", counts[0], counts[1], counts[2]);

@@ -148,6 +148,19 @@ pub fn where_it_is(metrics: &Path) -> String {
     format!("{phase}{count}{score}")
 }
 
+/// A finished cell's result from its `report.json`: the score (the mean of the last evaluations,
+/// as every table gives it) and the final policy's; `None` when it cannot be read.
+pub fn result_of(report: &Path) -> Option<String> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(report).ok()?).ok()?;
+    let last = v["score_last"].as_u64().map_or(String::new(), |n| format!(" (last {n})"));
+    let score = v["score"].as_f64()?;
+    let final_eval = v["final_eval"]["score_mean"]
+        .as_f64()
+        .or_else(|| v["final_eval"]["return_mean"].as_f64())
+        .map_or(String::new(), |f| format!(", final policy {f:.1}"));
+    Some(format!("score {score:.1}{last}{final_eval}"))
+}
+
 fn log_of(plan: &Plan, cell: &Cell) -> PathBuf {
     plan.dir.join(&cell.name).join("log.txt")
 }
