@@ -28,6 +28,11 @@ pub enum ConfigError {
     Invalid { key: &'static str, value: String, reason: &'static str },
 }
 
+/// The first of `counts` (config keys and their values) that is 0.
+fn first_zero(counts: &[(&'static str, usize)]) -> Option<&'static str> {
+    counts.iter().find(|(_, v)| *v == 0).map(|(key, _)| *key)
+}
+
 /// Whether the model's last output is the reward or the task's forward velocity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -645,26 +650,26 @@ impl ModelConfig {
         // One output at least: the widest models are checked where their size is known.
         self.check_log_var_bounds(1)?;
         let w = &self.warm_up;
-        if w.batch_size == 0 || !(0.0..1.0).contains(&w.holdout_fraction) || w.max_epochs == 0 {
-            return invalid(
-                "warm_up",
-                format!("{w:?}"),
-                "batch_size and max_epochs must be > 0, holdout_fraction in [0, 1)",
-            );
+        if let Some(key) = first_zero(&[
+            ("warm_up.batch_size", w.batch_size),
+            ("warm_up.max_epochs", w.max_epochs),
+        ]) {
+            return invalid(key, "0".into(), "must be > 0");
+        }
+        if !(0.0..1.0).contains(&w.holdout_fraction) {
+            let f = w.holdout_fraction.to_string();
+            return invalid("warm_up.holdout_fraction", f, "must be in [0, 1)");
         }
         let r = &self.regularise;
-        if r.batch_size == 0
-            || r.rollout_batch_size == 0
-            || r.rollout_starts == 0
-            || r.horizon == 0
-            || r.refresh_every == 0
-            || r.log_every == 0
-        {
-            return invalid(
-                "regularise",
-                format!("{r:?}"),
-                "batch sizes, rollout_starts, horizon, refresh_every and log_every must be > 0",
-            );
+        if let Some(key) = first_zero(&[
+            ("regularise.batch_size", r.batch_size),
+            ("regularise.rollout_batch_size", r.rollout_batch_size),
+            ("regularise.rollout_starts", r.rollout_starts),
+            ("regularise.horizon", r.horizon),
+            ("regularise.refresh_every", r.refresh_every),
+            ("regularise.log_every", r.log_every),
+        ]) {
+            return invalid(key, "0".into(), "must be > 0");
         }
         if !r.alpha.is_finite() || r.alpha < 0.0 {
             return invalid("regularise.alpha", r.alpha.to_string(), "must be >= 0");
@@ -696,27 +701,39 @@ impl ModelConfig {
                 "needs 1 to 8 layers of 1 to 512 units (the .emo policy's limits)",
             );
         }
-        if s.batch_size == 0
-            || !(0.0..=1.0).contains(&s.gamma)
-            || !(0.0..=1.0).contains(&s.tau)
-            || s.initial_alpha <= 0.0
-            || s.log_std_min >= s.log_std_max
+        if s.batch_size == 0 {
+            return invalid("sac.batch_size", "0".into(), "must be > 0");
+        }
+        for (key, v) in [("sac.gamma", s.gamma), ("sac.tau", s.tau)] {
+            if !(0.0..=1.0).contains(&v) {
+                return invalid(key, v.to_string(), "must be in [0, 1]");
+            }
+        }
+        if !(s.initial_alpha.is_finite() && s.initial_alpha > 0.0) {
+            let v = s.initial_alpha.to_string();
+            return invalid("sac.initial_alpha", v, "must be finite and > 0");
+        }
+        if !(s.log_std_min.is_finite()
+            && s.log_std_max.is_finite()
+            && s.log_std_min < s.log_std_max)
         {
-            return invalid("sac", format!("{s:?}"), "batch_size > 0, gamma and tau in [0, 1], initial_alpha > 0, log_std_min < log_std_max");
+            let v = s.log_std_min.to_string();
+            return invalid("sac.log_std_min", v, "must be finite and below sac.log_std_max");
         }
         let p = &self.policy;
-        if p.epochs == 0
-            || p.steps_per_epoch == 0
-            || p.rollout_every == 0
-            || p.rollout_starts == 0
-            || p.horizon == 0
-            || p.retain_rounds == 0
-            || p.eval_every == 0
-            || p.eval_episodes == 0
-            || p.score_last == 0
-            || p.checkpoint_every == 0
-        {
-            return invalid("policy", format!("{p:?}"), "every count must be > 0");
+        if let Some(key) = first_zero(&[
+            ("policy.epochs", p.epochs),
+            ("policy.steps_per_epoch", p.steps_per_epoch),
+            ("policy.rollout_every", p.rollout_every),
+            ("policy.rollout_starts", p.rollout_starts),
+            ("policy.horizon", p.horizon),
+            ("policy.retain_rounds", p.retain_rounds),
+            ("policy.eval_every", p.eval_every),
+            ("policy.eval_episodes", p.eval_episodes),
+            ("policy.score_last", p.score_last),
+            ("policy.checkpoint_every", p.checkpoint_every),
+        ]) {
+            return invalid(key, "0".into(), "must be > 0");
         }
         if !(0.0..=1.0).contains(&p.real_ratio) {
             return invalid("policy.real_ratio", p.real_ratio.to_string(), "must be in [0, 1]");
@@ -1078,6 +1095,27 @@ mod tests {
         let choice = ConfigChoice { file: Some(f), ..ConfigChoice::default() };
         assert_eq!(choice.resolve_for(&data, Some("mopo")).unwrap().policy.real_ratio, 0.0);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn each_out_of_range_value_is_refused_by_its_own_key() {
+        let base = ModelConfig::default_preset();
+        let refused = |text: &str| base.clone().with_toml("c.toml", text).unwrap_err().to_string();
+        for (text, want) in [
+            ("[sac]\ngamma = 1.5\n", "sac.gamma = 1.5: must be in [0, 1]"),
+            ("[sac]\ntau = -0.1\n", "sac.tau = -0.1: must be in [0, 1]"),
+            ("[sac]\nbatch_size = 0\n", "sac.batch_size = 0: must be > 0"),
+            ("[sac]\ninitial_alpha = 0.0\n", "sac.initial_alpha = 0: must be finite and > 0"),
+            ("[sac]\nlog_std_min = 3.0\n", "sac.log_std_min = 3: must be finite and below"),
+            ("[policy]\nepochs = 0\n", "policy.epochs = 0: must be > 0"),
+            ("[policy]\ncheckpoint_every = 0\n", "policy.checkpoint_every = 0: must be > 0"),
+            ("[warm_up]\nmax_epochs = 0\n", "warm_up.max_epochs = 0: must be > 0"),
+            ("[warm_up]\nholdout_fraction = 1.0\n", "warm_up.holdout_fraction = 1: must be in"),
+            ("[regularise]\nrefresh_every = 0\n", "regularise.refresh_every = 0: must be > 0"),
+        ] {
+            let e = refused(text);
+            assert!(e.contains(want), "{text:?}: {e}");
+        }
     }
 
     #[test]
