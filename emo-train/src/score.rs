@@ -19,13 +19,16 @@ pub fn normalised_score(task: Task, episode_return: f64) -> f64 {
     100.0 * (episode_return - lo) / (hi - lo)
 }
 
+/// The task a file name names (`walker2d-medium-s1.hdf5`: walker2d), whatever its shapes.
+pub fn task_named(file_name: &str) -> Option<Task> {
+    let name = file_name.to_lowercase();
+    Task::ALL.into_iter().find(|t| name.contains(t.name()))
+}
+
 /// The task a dataset file is of: named in its file name, else implied by unambiguous shapes
 /// (hopper is the only task with obs 11, act 3).
 pub fn task_of(file_name: &str, obs_dim: usize, act_dim: usize) -> Option<Task> {
-    let name = file_name.to_lowercase();
-    Task::ALL
-        .into_iter()
-        .find(|t| name.contains(t.name()))
+    task_named(file_name)
         .filter(|t| (t.obs_dim(), t.act_dim()) == (obs_dim, act_dim))
         .or_else(|| (obs_dim, act_dim).eq(&(11, 3)).then_some(Task::Hopper))
 }

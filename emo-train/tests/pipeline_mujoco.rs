@@ -121,6 +121,17 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     );
     assert!(emo_train::evaluate_file(&out.join("agent.emo"), "HalfCheetah-v4", 1, 0, false).is_ok());
 
+    // `collect` will not write HalfCheetah rows under a walker2d name in the first place.
+    let misnamed = d.join("walker2d-random-100.hdf5");
+    let err = refused(
+        Command::new(env!("CARGO_BIN_EXE_emo-train"))
+            .args(["collect", "--quiet", "--env", "HalfCheetah-v4", "--kind", "random"])
+            .args(["--size", "100", "--out"])
+            .arg(&misnamed),
+    );
+    assert!(err.contains("file name is walker2d's") && err.contains("halfcheetah"), "{err}");
+    assert!(!misnamed.exists());
+
     // The same rows under a walker2d name take walker2d's preset: with --env HalfCheetah-v4 the
     // pipeline refuses before any training, naming the file and both tasks.
     let walker = d.join("walker2d-random-3k.hdf5");

@@ -291,6 +291,7 @@ pub fn collect(
 ) -> Result<Collected, CollectError> {
     spec.validate()?;
     let mut env = emo_env::make(&spec.env)?;
+    check_name(&spec.out, env.as_ref())?;
     let mut data_env = emo_env::make(&spec.env)?;
     let (low, high) = env.action_bounds();
     let (low, high): (Vec<f32>, Vec<f32>) =
@@ -316,6 +317,23 @@ pub fn collect(
     let mean_reward =
         rows.rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / rows.len().max(1) as f64;
     Ok(Collected { rows: rows.len(), episodes, mean_reward })
+}
+
+/// Refuses an output whose file name names another task than `env`'s: the presets are chosen
+/// by a dataset's file name, so HalfCheetah rows written as `walker2d-medium.hdf5` would later
+/// be trained as walker2d (a pipeline would refuse the pair, but the file would stay misnamed).
+fn check_name(out: &std::path::Path, env: &dyn Env) -> Result<(), CollectError> {
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let named = crate::score::task_named(&name);
+    crate::score::check_task(named, env.name(), env.obs_dim(), env.act_dim()).map_err(|e| {
+        CollectError::Invalid(format!(
+            "{}: the file name is {}'s (presets are chosen by a dataset's file name), but {} is {}",
+            out.display(),
+            e.made_for.name(),
+            e.env,
+            e.env_task.map_or("no D4RL task", emo_core::Task::name)
+        ))
+    })
 }
 
 /// A SAC-made collection: what it is, how SAC learns, the action box, the data's seed.
