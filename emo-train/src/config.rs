@@ -1082,6 +1082,7 @@ mod tests {
         assert_eq!((emo.policy.real_ratio, emo.sac.max_alpha), (0.05, Some(1.0)));
         assert_eq!((emo.policy.bc_weight, emo.mdp.lambda), (2.5, 1.0));
         assert_eq!(emo.policy.bc_best_episodes, 0.25, "D's best quarter of episodes (session 13)");
+        assert_eq!(emo.policy.horizon, 1, "one-step branches (session 17)");
         // walker2d-medium's EMO discount is 0.995 (session 16); MOPO keeps the Kit's 0.99.
         let walker = dir.join("walker2d-medium-s3-100k.hdf5");
         assert_eq!(ConfigChoice::default().resolve(&walker).unwrap().sac.gamma, 0.995);
