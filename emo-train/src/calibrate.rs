@@ -191,8 +191,7 @@ pub fn calibrate(
             ),
         });
     }
-    let made_for = crate::score::task_of_rules(&model.file().rules);
-    crate::score::check_task(made_for, env.name(), env.obs_dim(), env.act_dim())?;
+    crate::score::check_rules(&model.file().rules, env)?;
     let d = model.obs_dim();
     let (mut next, mut var) = (vec![0.0f32; d], vec![0.0f32; d + 1]);
     let mut rng = SplitMix64::new(seed);

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::files::{load_emo, read_emo, EmoFileError};
 use crate::path_check::{PathCheck, PathChecker};
-use crate::score::{check_task, mean_std, normalised_score, task_of, task_of_rules, WrongTask};
+use crate::score::{check_rules, mean_std, normalised_score, task_of, WrongTask};
 
 /// What evaluation can fail on.
 #[derive(Debug, thiserror::Error)]
@@ -192,7 +192,7 @@ pub fn evaluate_file(
             env_act: env.act_dim(),
         });
     }
-    check_task(task_of_rules(&model.file().rules), env.name(), env.obs_dim(), env.act_dim())
+    check_rules(&model.file().rules, env.as_ref())
         .map_err(|source| EvalError::WrongTask { path: agent.into(), source })?;
     if !model_check {
         return evaluate(&model, env.as_mut(), episodes, seed);

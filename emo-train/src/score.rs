@@ -37,7 +37,7 @@ pub fn task_of(file_name: &str, obs_dim: usize, act_dim: usize) -> Option<Task> 
 /// halfcheetah and walker2d share their shapes (obs 17, act 6), so shape checks let a walker2d
 /// agent run in HalfCheetah: it would learn or score nonsense without a word.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("made for {}, but {env} is {}", .made_for.name(), .env_task.map_or("no D4RL task", Task::name))]
+#[error("made for {}, but {env} is {}", .made_for.name(), self.env_is())]
 pub struct WrongTask {
     /// The task the file's rules (or the config's `mdp.task`) name.
     pub made_for: Task,
@@ -45,6 +45,13 @@ pub struct WrongTask {
     pub env: String,
     /// The environment's task, if it is one.
     pub env_task: Option<Task>,
+}
+
+impl WrongTask {
+    /// What the environment is: its task's name, or "no D4RL task".
+    pub fn env_is(&self) -> &'static str {
+        self.env_task.map_or("no D4RL task", Task::name)
+    }
 }
 
 /// The task `rules` were made for: their termination's, else their reward's; none for a
@@ -57,8 +64,19 @@ pub fn task_of_rules(rules: &Rules) -> Option<Task> {
 }
 
 /// Refuses `made_for` (a task, or none for a generic model) with an environment of another
-/// task: the one rule `eval`, `policy` and `pipeline` check before they start.
-pub fn check_task(
+/// task: the one rule `eval`, `policy`, `calibrate`, `pipeline` and `collect` check before they
+/// start.
+pub fn check_task(made_for: Option<Task>, env: &dyn emo_env::Env) -> Result<(), WrongTask> {
+    mismatch(made_for, env.name(), env.obs_dim(), env.act_dim())
+}
+
+/// [`check_task`] for a file's rules ([`task_of_rules`]).
+pub fn check_rules(rules: &Rules, env: &dyn emo_env::Env) -> Result<(), WrongTask> {
+    check_task(task_of_rules(rules), env)
+}
+
+/// [`check_task`] on an environment's name and shapes.
+fn mismatch(
     made_for: Option<Task>,
     env: &str,
     obs_dim: usize,
@@ -113,17 +131,13 @@ mod tests {
         );
         assert_eq!(task_of_rules(&reward_only), Some(Task::HalfCheetah));
 
-        assert_eq!(check_task(Some(Task::Walker2d), "Walker2d-v4", 17, 6), Ok(()));
-        let e = check_task(Some(Task::Walker2d), "HalfCheetah-v4", 17, 6).unwrap_err();
+        assert_eq!(mismatch(Some(Task::Walker2d), "Walker2d-v4", 17, 6), Ok(()));
+        let e = mismatch(Some(Task::Walker2d), "HalfCheetah-v4", 17, 6).unwrap_err();
         assert_eq!(e.env_task, Some(Task::HalfCheetah));
         assert_eq!(e.to_string(), "made for walker2d, but HalfCheetah-v4 is halfcheetah");
-        let e = check_task(Some(Task::Hopper), "Pendulum-v1", 3, 1).unwrap_err();
+        let e = mismatch(Some(Task::Hopper), "Pendulum-v1", 3, 1).unwrap_err();
         assert_eq!(e.to_string(), "made for hopper, but Pendulum-v1 is no D4RL task");
-        assert_eq!(
-            check_task(None, "HalfCheetah-v4", 17, 6),
-            Ok(()),
-            "a generic file runs anywhere"
-        );
+        assert_eq!(mismatch(None, "HalfCheetah-v4", 17, 6), Ok(()), "a generic file runs anywhere");
     }
 
     #[test]

@@ -53,18 +53,17 @@ pub struct SweepArgs {
 fn status(plan: &Plan) {
     let mut counts = [0usize; 3];
     for cell in &plan.cells {
-        let (i, state) = match sweep::cell_state(plan, cell) {
-            sweep::CellState::Finished => (0, "finished".to_string()),
-            sweep::CellState::Running(pid) => (1, format!("running (process {pid})")),
-            sweep::CellState::Unfinished => (2, "unfinished".to_string()),
+        let folder = plan.folder(cell);
+        let (i, state, result) = match sweep::cell_state(plan, cell) {
+            // A finished cell by its report (the score every table gives).
+            sweep::CellState::Finished => {
+                (0, "finished".to_string(), sweep::local::result_of(&folder.report_json()))
+            }
+            sweep::CellState::Running(pid) => (1, format!("running (process {pid})"), None),
+            sweep::CellState::Unfinished => (2, "unfinished".to_string(), None),
         };
         counts[i] += 1;
-        let folder = plan.folder(cell);
-        // A finished cell by its report (the score every table gives), else where it stopped.
-        let at = (i == 0)
-            .then(|| sweep::local::result_of(&folder.report_json()))
-            .flatten()
-            .unwrap_or_else(|| sweep::local::where_it_is(&folder.metrics()));
+        let at = result.unwrap_or_else(|| sweep::local::where_it_is(&folder.metrics()));
         println!("{:60} {state:24} {at}", cell.name);
     }
     println!("{} finished, {} running, {} unfinished", counts[0], counts[1], counts[2]);

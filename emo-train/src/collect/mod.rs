@@ -325,13 +325,13 @@ pub fn collect(
 fn check_name(out: &std::path::Path, env: &dyn Env) -> Result<(), CollectError> {
     let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let named = crate::score::task_named(&name);
-    crate::score::check_task(named, env.name(), env.obs_dim(), env.act_dim()).map_err(|e| {
+    crate::score::check_task(named, env).map_err(|e| {
         CollectError::Invalid(format!(
             "{}: the file name is {}'s (presets are chosen by a dataset's file name), but {} is {}",
             out.display(),
             e.made_for.name(),
             e.env,
-            e.env_task.map_or("no D4RL task", emo_core::Task::name)
+            e.env_is()
         ))
     })
 }

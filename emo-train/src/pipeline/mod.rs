@@ -139,7 +139,7 @@ impl PipelineRun {
                 env_act: probe.act_dim(),
             });
         }
-        crate::score::check_task(cfg.mdp.task, probe.name(), probe.obs_dim(), probe.act_dim())
+        crate::score::check_task(cfg.mdp.task, probe.as_ref())
             .map_err(|source| PipelineError::WrongTask { path: dataset.into(), source })?;
         // Only now the folder: a refused run leaves nothing behind.
         std::fs::create_dir_all(&folder.dir)

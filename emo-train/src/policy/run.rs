@@ -240,13 +240,7 @@ pub fn learn_policy(
     let cfg = run.config;
     let mut env = emo_env::make(run.env)?;
     check_shapes(run.dataset, run.mdp, env.as_ref())?;
-    crate::score::check_task(
-        crate::score::task_of_rules(&run.rules),
-        env.name(),
-        env.obs_dim(),
-        env.act_dim(),
-    )
-    .map_err(PolicyError::WrongTask)?;
+    crate::score::check_rules(&run.rules, env.as_ref()).map_err(PolicyError::WrongTask)?;
     let mut learner = new_learner(run.dataset, env.as_ref(), cfg)?;
     // Before the hours of SAC: whether this lambda, with this model's u, pays SAC to fall.
     let on_data = on_data(run.mdp, run.dataset, cfg.seed)?;
