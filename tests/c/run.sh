@@ -22,7 +22,7 @@ mkdir -p "$OUT"
 cargo build -q -p emo-ffi
 cargo build -q -p emo-ffi --example fixture
 cargo run -q -p emo-ffi --example fixture -- "$FIXTURE"
-LIB=target/debug/libemo_ffi.a
+LIB=${CARGO_TARGET_DIR:-target}/debug/libemo_ffi.a  # where cargo builds it, as scripts/kill-resume.sh
 # What a Rust static library needs from the system on Linux.
 SYSLIBS=(-lpthread -ldl -lm)
 WARN=(-Wall -Wextra -Werror -Iinclude -Itests/c -g)

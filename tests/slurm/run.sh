@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 
 cargo build -q -p emo-train
-exe="$PWD/target/debug/emo-train"
+exe="$(realpath "${CARGO_TARGET_DIR:-target}")/debug/emo-train"  # where cargo builds it
 work="$PWD/target/slurm-test"
 rm -rf "$work" && mkdir -p "$work"
 cd "$work"
