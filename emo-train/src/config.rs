@@ -907,13 +907,33 @@ impl ConfigChoice {
         dataset: &Path,
         method: Option<&str>,
     ) -> Result<ModelConfig, ConfigError> {
+        let text = match &self.file {
+            Some(path) => Some(std::fs::read_to_string(path).map_err(|source| {
+                ConfigError::Read { path: path.display().to_string(), source }
+            })?),
+            None => None,
+        };
+        let file = self.file.as_ref().map(|p| p.display().to_string());
+        self.resolve_with(dataset, method, file.as_deref().zip(text.as_deref()))
+    }
+
+    /// As [`ConfigChoice::resolve_for`] with the file's text given, `(its name in errors,
+    /// text)`, instead of read from `self.file` (a sweep checks each cell's config before it
+    /// writes any). The one place the layers' order is written: the preset, the method preset,
+    /// the file, the seed.
+    pub fn resolve_with(
+        &self,
+        dataset: &Path,
+        method: Option<&str>,
+        file: Option<(&str, &str)>,
+    ) -> Result<ModelConfig, ConfigError> {
         let preset = self.preset.clone().unwrap_or_else(|| preset_for(dataset).to_string());
         let mut cfg = ModelConfig::preset(&preset)?;
         if let Some(method) = method {
             cfg = cfg.with_method_preset(method)?;
         }
-        if let Some(path) = &self.file {
-            cfg = cfg.with_file(path)?;
+        if let Some((source, text)) = file {
+            cfg = cfg.with_toml(source, text)?;
         }
         if let Some(seed) = self.seed {
             cfg.seed = seed;

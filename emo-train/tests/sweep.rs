@@ -280,6 +280,28 @@ fn bad_grids_are_refused_naming_the_problem() {
     run(emo_train(&d).args(["sweep", "--grid", &one, "--out", "mixed", "--slurm"]));
     let e = fails(emo_train(&d).args(["sweep", "--grid", &other, "--out", "mixed", "--slurm"]));
     assert!(e.contains("another sweep") && e.contains("seed-1"), "{e}");
+    // The same cells with the grid's config file edited: refused before anything is written,
+    // so the planned cell keeps the config it was planned with; `--status` never writes.
+    let planned = |f: &str| std::fs::read_to_string(d.join("mixed").join(f)).unwrap();
+    let (config_before, plan_before) =
+        (planned("pendulum-random_emo_seed-1/grid.toml"), planned("sweep.json"));
+    std::fs::write(
+        d.join("tiny.toml"),
+        std::fs::read_to_string(d.join("tiny.toml")).unwrap().replace("epochs = 4", "epochs = 3"),
+    )
+    .unwrap();
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &one, "--out", "mixed", "--slurm"]));
+    assert!(e.contains("pendulum-random_emo_seed-1") && e.contains("another config"), "{e}");
+    assert!(e.contains("without --grid") || e.contains("(no --grid)"), "{e}");
+    for args in [&["--grid", &one][..], &["--grid", &other], &[]] {
+        let status = run(emo_train(&d).args(["sweep", "--out", "mixed", "--status"]).args(args));
+        assert!(status.contains("unfinished"), "{status}");
+    }
+    assert_eq!(planned("pendulum-random_emo_seed-1/grid.toml"), config_before);
+    assert_eq!(planned("sweep.json"), plan_before);
+    assert!(!d.join("mixed/pendulum-random_emo_seed-2").exists(), "--status planned a cell");
+    run(emo_train(&d).args(["sweep", "--grid", &one, "--out", "looked", "--status"]));
+    assert!(!d.join("looked").exists(), "--status made the folder");
     let e = fails(emo_train(&d).args(["sweep", "--out", "mixed", "--cell", "7"]));
     assert!(e.contains("cell 7") && e.contains("1 cells"), "{e}");
     let e = fails(emo_train(&d).args(["table", "nowhere"]));

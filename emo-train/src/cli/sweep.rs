@@ -36,7 +36,8 @@ pub struct SweepArgs {
     /// Run cell K of the plan in --out and exit (what each Slurm array task runs).
     #[arg(long, conflicts_with_all = ["grid", "slurm"])]
     cell: Option<usize>,
-    /// Print each cell's state (finished, running, unfinished, with where it is) and exit.
+    /// Print each cell's state (finished, running, unfinished, with where it is) and exit;
+    /// writes nothing (with --grid: that grid's cells in --out, the folder left as it is).
     #[arg(long, conflicts_with_all = ["slurm", "cell"])]
     status: bool,
     /// Only the cells whose names contain TEXT (repeatable: any of them), here or in
@@ -160,9 +161,12 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
     let exe = std::env::current_exe()?;
     let plan = match &args.grid {
         Some(g) => {
-            let plan = sweep::expand(&sweep::read_grid(g)?, g, &args.out)?;
-            sweep::save_plan(&plan)?;
-            plan
+            let expanded = sweep::expand(&sweep::read_grid(g)?, g, &args.out)?;
+            // --status only looks: the grid's cells as they stand, nothing planned or written.
+            if !args.status {
+                sweep::save_plan(&expanded)?;
+            }
+            expanded.plan
         }
         None => Plan::load(&args.out)?,
     };

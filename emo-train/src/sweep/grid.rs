@@ -27,7 +27,6 @@ use serde::{Deserialize, Serialize};
 use super::SweepError;
 use crate::config::ConfigChoice;
 use crate::files::RunFolder;
-use crate::output::write_atomic;
 use crate::pipeline::Method;
 
 /// The grid file.
@@ -212,10 +211,21 @@ fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<
     Ok(())
 }
 
-/// Expands `grid` into the plan of a sweep in `dir` (made absolute), writes every cell's
-/// `grid.toml`, and checks each cell's config resolves (an unknown key or a bad value is
-/// refused here, naming the cell, not hours later in one run).
-pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Plan, SweepError> {
+/// A grid expanded: the plan, and the text of each cell's `grid.toml` in cell order. Nothing is
+/// written until [`super::save_plan`] has checked the sweep's folder.
+#[derive(Debug, Clone)]
+pub struct Expanded {
+    /// The plan.
+    pub plan: Plan,
+    /// What `pipeline --config` gets for each cell: the grid's config with its overrides.
+    pub configs: Vec<String>,
+}
+
+/// Expands `grid` into the plan of a sweep in `dir` (made absolute) and checks each cell's
+/// config resolves (an unknown key or a bad value is refused here, naming the cell, not hours
+/// later in one run). Writes nothing: `sweep --status --grid` only looks, and a grid refused
+/// by the folder's plan leaves the folder as it was.
+pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, SweepError> {
     let bad = |reason: String| SweepError::Grid { path: grid_path.into(), reason };
     for (what, empty) in [
         ("datasets", grid.datasets.is_empty()),
@@ -300,23 +310,20 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Plan, SweepEr
         preset: grid.preset.clone(),
         cells: cells.iter().map(|(c, _)| c.clone()).collect(),
     };
+    let mut configs = Vec::with_capacity(cells.len());
     for (cell, combo) in &cells {
         let mut table = base.clone();
         for (k, v) in combo {
             set_dotted(&mut table, k, (*v).clone()).map_err(&bad)?;
         }
-        let file = plan.config_file(cell);
-        crate::output::create_parent(&file).map_err(|e| bad(e.to_string()))?;
         let text = toml::to_string(&table).map_err(|e| bad(e.to_string()))?;
-        write_atomic(&file, text.as_bytes()).map_err(|e| bad(e.to_string()))?;
-        let choice = ConfigChoice {
-            preset: grid.preset.clone(),
-            file: Some(file.clone()),
-            seed: Some(cell.seed),
-        };
+        let choice =
+            ConfigChoice { preset: grid.preset.clone(), file: None, seed: Some(cell.seed) };
+        let file = plan.config_file(cell).display().to_string();
         choice
-            .resolve_for(&cell.dataset, Some(cell.method.name()))
+            .resolve_with(&cell.dataset, Some(cell.method.name()), Some((&file, &text)))
             .map_err(|e| bad(format!("cell {}: {e}", cell.name)))?;
+        configs.push(text);
     }
-    Ok(plan)
+    Ok(Expanded { plan, configs })
 }

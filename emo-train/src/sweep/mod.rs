@@ -18,7 +18,7 @@ pub mod table;
 
 use std::path::{Path, PathBuf};
 
-pub use grid::{expand, read_grid, Cell, Grid, Plan};
+pub use grid::{expand, read_grid, Cell, Expanded, Grid, Plan};
 pub use local::{run_cell, run_local, SweepSummary};
 
 /// What a sweep can fail on.
@@ -36,6 +36,9 @@ pub enum SweepError {
     /// The sweep's folder holds a plan of another grid.
     #[error("{path} is the plan of another sweep: {what}; use a new --out folder, or remove sweep.json to adopt its runs")]
     OtherPlan { path: PathBuf, what: String },
+    /// A planned cell's config is no longer what the grid gives it.
+    #[error("cell {cell}: the grid now gives it another config than {file}, the one it was planned with (has the grid's config file changed?); resume the sweep as planned with `emo-train sweep --out {dir}` (no --grid), or plan the new grid in a new --out folder")]
+    ConfigChanged { cell: String, file: PathBuf, dir: PathBuf },
     /// `--cell` names no cell of the plan.
     #[error("cell {index}: the plan in {dir} has {cells} cells (0 to {last})", last = cells.saturating_sub(1))]
     NoCell { index: usize, dir: PathBuf, cells: usize },
@@ -130,35 +133,46 @@ pub fn check_inputs(plan: &Plan) -> Result<(), SweepError> {
     }
 }
 
-/// Writes `plan` as the sweep's `sweep.json`, refusing a folder that holds another grid's plan
-/// (a grid may grow: cells already planned must stay as they were).
-pub fn save_plan(plan: &Plan) -> Result<(), SweepError> {
+/// Writes an expanded grid into its sweep's folder: each cell's `grid.toml`, then the plan as
+/// `sweep.json`, refusing, before anything is written, a folder that holds another grid's plan
+/// (a grid may grow: cells already planned must stay as they were, their configs too). A
+/// cell's config that differs from the `grid.toml` it was planned with (the grid's config file
+/// edited since) is refused: rewritten, it would no longer say what the cell's finished stages
+/// ran with, and a stopped cell would be refused on resume by its own checkpoint.
+pub fn save_plan(expanded: &Expanded) -> Result<(), SweepError> {
+    let plan = &expanded.plan;
     let path = grid::plan_file(&plan.dir);
     if path.exists() {
         let old = Plan::load(&plan.dir)?;
+        let other = |what: String| SweepError::OtherPlan { path: path.clone(), what };
         for cell in &old.cells {
             match plan.cells.iter().find(|c| c.name == cell.name) {
                 Some(now) if now == cell => {}
-                Some(_) => {
-                    return Err(SweepError::OtherPlan {
-                        path,
-                        what: format!("cell {} is planned differently", cell.name),
-                    })
-                }
-                None => {
-                    return Err(SweepError::OtherPlan {
-                        path,
-                        what: format!("cell {} is not in this grid", cell.name),
-                    })
-                }
+                Some(_) => return Err(other(format!("cell {} is planned differently", cell.name))),
+                None => return Err(other(format!("cell {} is not in this grid", cell.name))),
             }
         }
         if old.preset != plan.preset {
-            return Err(SweepError::OtherPlan {
-                path,
-                what: format!("preset {:?}, now {:?}", old.preset, plan.preset),
-            });
+            return Err(other(format!("preset {:?}, now {:?}", old.preset, plan.preset)));
         }
+        for (cell, text) in plan.cells.iter().zip(&expanded.configs) {
+            let file = plan.config_file(cell);
+            match std::fs::read_to_string(&file) {
+                Ok(planned) if planned != *text => {
+                    return Err(SweepError::ConfigChanged {
+                        cell: cell.name.clone(),
+                        file,
+                        dir: plan.dir.clone(),
+                    })
+                }
+                _ => {}
+            }
+        }
+    }
+    for (cell, text) in plan.cells.iter().zip(&expanded.configs) {
+        let file = plan.config_file(cell);
+        crate::output::create_parent(&file)?;
+        crate::output::write_atomic(&file, text.as_bytes())?;
     }
     crate::output::write_json(&path, plan)?;
     Ok(())
