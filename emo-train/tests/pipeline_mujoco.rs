@@ -131,6 +131,19 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     );
     assert!(err.contains("file name is walker2d's") && err.contains("halfcheetah"), "{err}");
     assert!(!misnamed.exists());
+    // Refused before anything is written: no curve beside it, no folder for a misspelt env.
+    assert!(
+        !d.join("walker2d-random-100.metrics.jsonl").exists(),
+        "a refused collect began a curve"
+    );
+    let err = refused(
+        Command::new(env!("CARGO_BIN_EXE_emo-train"))
+            .args(["collect", "--quiet", "--env", "HalfCheeta-v4", "--kind", "random"])
+            .args(["--size", "100", "--out"])
+            .arg(d.join("typo/halfcheetah-random-100.hdf5")),
+    );
+    assert!(err.contains("\"HalfCheeta-v4\"") && err.contains("known"), "{err}");
+    assert!(!d.join("typo").exists(), "a refused collect made its folder");
 
     // The same rows under a walker2d name take walker2d's preset: with --env HalfCheetah-v4 the
     // pipeline refuses before any training, naming the file and both tasks.
@@ -172,19 +185,34 @@ fn a_model_of_another_task_is_refused_by_the_policy_stage() {
     std::fs::write(&model, &bytes).unwrap();
     let data = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/data/halfcheetah-random-4k-f64.hdf5");
-    let agent = d.join("agent.emo");
-    let err = refused(
-        Command::new(env!("CARGO_BIN_EXE_emo-train"))
-            .args(["policy", "--quiet", "--env", "HalfCheetah-v4", "--model"])
-            .arg(&model)
-            .arg("--dataset")
-            .arg(&data)
-            .arg("--out")
-            .arg(&agent),
-    );
-    assert!(
-        err.contains("the model's rules were made for walker2d, but HalfCheetah-v4 is halfcheetah"),
-        "{err}"
-    );
-    assert!(!agent.exists());
+    // Beside an earlier run's agent, whose curve and config a refused run must leave alone (a
+    // new run truncates the curve), and into a folder that does not exist yet.
+    let earlier = d.join("earlier");
+    std::fs::create_dir_all(&earlier).unwrap();
+    let kept = [("agent.metrics.jsonl", "{\"epoch\": 1}\n"), ("agent.config.toml", "seed = 7\n")];
+    for (name, text) in kept {
+        std::fs::write(earlier.join(name), text).unwrap();
+    }
+    for agent in [earlier.join("agent.emo"), d.join("fresh/agent.emo")] {
+        let err = refused(
+            Command::new(env!("CARGO_BIN_EXE_emo-train"))
+                .args(["policy", "--quiet", "--env", "HalfCheetah-v4", "--model"])
+                .arg(&model)
+                .arg("--dataset")
+                .arg(&data)
+                .arg("--out")
+                .arg(&agent),
+        );
+        assert!(
+            err.contains(
+                "the model's rules were made for walker2d, but HalfCheetah-v4 is halfcheetah"
+            ),
+            "{err}"
+        );
+        assert!(!agent.exists());
+    }
+    for (name, text) in kept {
+        assert_eq!(std::fs::read_to_string(earlier.join(name)).unwrap(), text, "{name} changed");
+    }
+    assert!(!d.join("fresh").exists(), "a refused policy run made its folder");
 }

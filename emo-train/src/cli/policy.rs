@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use emo_train::policy::{learn_policy, PolicyRun};
+use emo_train::policy::{check_run, learn_policy, PolicyRun};
 use emo_train::{write_atomic, AgentFiles, ConfigChoice, Dataset, EmoMdp, LoadOptions};
 
 use super::{console, shown, CliError, RunFlags};
@@ -40,13 +40,10 @@ pub fn run(args: &PolicyArgs) -> Result<(), CliError> {
     let cfg = args.config.resolve(&args.dataset)?;
     cfg.apply_threads();
     let files = AgentFiles::new(&args.out);
-    emo_train::output::create_parent(&files.agent)?;
     let bytes = emo_train::read_emo(&args.model)?;
     let model = emo_train::load_emo(&bytes, &args.model)?;
     let ds = Dataset::load(&args.dataset, &LoadOptions::default())?;
     let mdp = EmoMdp::with_lambda(model.file(), args.lambda, cfg.policy.stochastic_model)?;
-    let mut console = console(&files.metrics(), args.flags)?;
-    write_atomic(&files.config(), cfg.to_toml().as_bytes())?;
     let run = PolicyRun {
         mdp: &mdp,
         model: model.file(),
@@ -59,6 +56,11 @@ pub fn run(args: &PolicyArgs) -> Result<(), CliError> {
         files: &files,
         resume: args.flags.resume,
     };
+    // Every refusal before the first write: the curve beside --out is truncated by a new run.
+    check_run(&run)?;
+    emo_train::output::create_parent(&files.agent)?;
+    let mut console = console(&files.metrics(), args.flags)?;
+    write_atomic(&files.config(), cfg.to_toml().as_bytes())?;
     let outcome = learn_policy(&run, &mut console)?;
     drop(console);
     let r = &outcome.report;

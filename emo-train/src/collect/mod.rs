@@ -93,7 +93,12 @@ pub struct CollectSpec {
 
 impl CollectSpec {
     /// Checks the values that can be checked before anything runs.
+    /// Checks the spec before anything is written: the size and share, the environment, and
+    /// that the output's file name does not name another task ([`check_name`]). A refused
+    /// collection leaves no file and no folder behind (and an earlier run's curve beside the
+    /// same output is not truncated).
     pub fn validate(&self) -> Result<(), CollectError> {
+        check_name(&self.out, emo_env::make(&self.env)?.as_ref())?;
         if self.size == 0 {
             return Err(CollectError::Invalid("--size must be at least 1".into()));
         }
@@ -291,7 +296,6 @@ pub fn collect(
 ) -> Result<Collected, CollectError> {
     spec.validate()?;
     let mut env = emo_env::make(&spec.env)?;
-    check_name(&spec.out, env.as_ref())?;
     let mut data_env = emo_env::make(&spec.env)?;
     let (low, high) = env.action_bounds();
     let (low, high): (Vec<f32>, Vec<f32>) =

@@ -20,4 +20,4 @@ pub mod mdp;
 pub mod on_data;
 pub mod run;
 
-pub use run::{learn_policy, PolicyError, PolicyOutcome, PolicyReport, PolicyRun};
+pub use run::{check_run, learn_policy, PolicyError, PolicyOutcome, PolicyReport, PolicyRun};

@@ -231,6 +231,17 @@ pub fn checkpoint_identity(
     )
 }
 
+/// The run's environment, after the checks a run is refused by before it writes anything: the
+/// environment exists, the dataset, the MDP and it agree on shapes, and the MDP's rules are its
+/// task's. (`emo-train policy` calls it before it opens the curve beside `--out`, which a run
+/// truncates: a refused run must not erase an earlier run's.)
+pub fn check_run(run: &PolicyRun<'_>) -> Result<Box<dyn emo_env::Env>, PolicyError> {
+    let env = emo_env::make(run.env)?;
+    check_shapes(run.dataset, run.mdp, env.as_ref())?;
+    crate::score::check_rules(&run.rules, env.as_ref()).map_err(PolicyError::WrongTask)?;
+    Ok(env)
+}
+
 /// Learns a policy in `run.mdp` and writes the agent to `run.files` with its curve and report.
 pub fn learn_policy(
     run: &PolicyRun<'_>,
@@ -238,9 +249,7 @@ pub fn learn_policy(
 ) -> Result<PolicyOutcome, PolicyError> {
     let started = Instant::now();
     let cfg = run.config;
-    let mut env = emo_env::make(run.env)?;
-    check_shapes(run.dataset, run.mdp, env.as_ref())?;
-    crate::score::check_rules(&run.rules, env.as_ref()).map_err(PolicyError::WrongTask)?;
+    let mut env = check_run(run)?;
     let mut learner = new_learner(run.dataset, env.as_ref(), cfg)?;
     // Before the hours of SAC: whether this lambda, with this model's u, pays SAC to fall.
     let on_data = on_data(run.mdp, run.dataset, cfg.seed)?;
