@@ -439,3 +439,35 @@ fn a_learned_upper_bound_moves_and_a_fixed_one_does_not() {
         assert_eq!(moved, learn, "learn_log_var_max = {learn}: {max:?}");
     }
 }
+
+/// `emo-train model` with a preset of another task's shapes (hopper's on halfcheetah rows):
+/// refused by the data check, naming both, before its first write, so the curve and config an
+/// earlier run left beside `--out` stay as they were and a new folder is not made.
+#[test]
+fn a_model_run_refused_by_its_data_writes_nothing() {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("model-refused");
+    let _ = std::fs::remove_dir_all(&d);
+    let earlier = d.join("earlier");
+    std::fs::create_dir_all(&earlier).unwrap();
+    let kept = [("model.metrics.jsonl", "{\"epoch\": 1}\n"), ("model.config.toml", "seed = 7\n")];
+    for (name, text) in kept {
+        std::fs::write(earlier.join(name), text).unwrap();
+    }
+    for out in [earlier.join("model.emo"), d.join("fresh/model.emo")] {
+        let result = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
+            .args(["model", "--quiet", "--preset", "hopper-medium", "--dataset"])
+            .arg(fixture("halfcheetah-random-4k-f64.hdf5"))
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert!(!result.status.success(), "{err}");
+        assert!(err.contains("obs 17 act 6 do not match task hopper (obs 11 act 3)"), "{err}");
+        assert!(!out.exists());
+    }
+    for (name, text) in kept {
+        assert_eq!(std::fs::read_to_string(earlier.join(name)).unwrap(), text, "{name} changed");
+    }
+    assert!(!d.join("fresh").exists(), "a refused model run made its folder");
+}

@@ -36,11 +36,13 @@ pub fn run(args: &ModelArgs) -> Result<(), CliError> {
     let cfg = args.config.resolve(&args.dataset)?;
     cfg.apply_threads();
     let files = ModelFiles::new(&args.out);
-    emo_train::output::create_parent(&files.model)?;
     let ds = Dataset::load(
         &args.dataset,
         &LoadOptions { drop_nonfinite: args.drop_nonfinite, ..LoadOptions::default() },
     )?;
+    // Refused before the first write (a new run truncates the curve beside --out).
+    emo_train::model::train::checked_training_data(&ds, &cfg)?;
+    emo_train::output::create_parent(&files.model)?;
     let mut console = console(&files.metrics(), args.flags)?;
     console.message(&format!("dataset: {}", ds.summary()));
     for w in &ds.warnings {

@@ -106,8 +106,9 @@ pub fn training_data(ds: &Dataset, cfg: &ModelConfig) -> TrainingData {
     )
 }
 
-/// [`training_data`], refused where there is nothing to train on or the config's log-variance
-/// bounds would let the penalty of a model of this width overflow.
+/// [`training_data`], refused where there is nothing to train on, the config's log-variance
+/// bounds would let the penalty of a model of this width overflow, or the config's task has
+/// other shapes than the data (`emo-train model` checks it before its first write).
 pub fn checked_training_data(ds: &Dataset, cfg: &ModelConfig) -> Result<TrainingData, TrainError> {
     let data = training_data(ds, cfg);
     let refuse = |reason: String| TrainError::Data { path: ds.path.display().to_string(), reason };
@@ -115,6 +116,18 @@ pub fn checked_training_data(ds: &Dataset, cfg: &ModelConfig) -> Result<Training
         return Err(refuse("no rows to train on".into()));
     }
     cfg.check_log_var_bounds(data.out_dim()).map_err(|e| refuse(e.to_string()))?;
+    if let Some(task) = cfg.task() {
+        if (task.obs_dim(), task.act_dim()) != (data.obs_dim, data.act_dim) {
+            return Err(refuse(format!(
+                "obs {} act {} do not match task {} (obs {} act {}): choose a preset or mdp.task for this dataset",
+                data.obs_dim,
+                data.act_dim,
+                task.name(),
+                task.obs_dim(),
+                task.act_dim()
+            )));
+        }
+    }
     Ok(data)
 }
 
@@ -138,21 +151,6 @@ pub fn train_with_checkpoints(
 ) -> Result<TrainOutput, TrainError> {
     let dev = Device::Cpu;
     let data = checked_training_data(ds, cfg)?;
-    if let Some(task) = cfg.task() {
-        if (task.obs_dim(), task.act_dim()) != (data.obs_dim, data.act_dim) {
-            return Err(TrainError::Data {
-                path: ds.path.display().to_string(),
-                reason: format!(
-                    "obs {} act {} do not match task {} (obs {} act {}): choose a preset or mdp.task for this dataset",
-                    data.obs_dim,
-                    data.act_dim,
-                    task.name(),
-                    task.obs_dim(),
-                    task.act_dim()
-                ),
-            });
-        }
-    }
     let net = GaussianNet::new(&cfg.network, &data, &mut stream(cfg.seed, purpose::INIT), &dev)?;
     let parameter_count = net.parameter_count();
     observer.message(&format!(
