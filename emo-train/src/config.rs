@@ -544,9 +544,7 @@ impl ModelConfig {
 
     /// `base` with the keys of a TOML file layered over it.
     pub fn with_file(self, path: &Path) -> Result<ModelConfig, ConfigError> {
-        let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: shown.clone(), source })?;
+        let (shown, text) = read_config_file(path)?;
         self.with_toml(&shown, &text)
     }
 
@@ -907,14 +905,8 @@ impl ConfigChoice {
         dataset: &Path,
         method: Option<&str>,
     ) -> Result<ModelConfig, ConfigError> {
-        let text = match &self.file {
-            Some(path) => Some(std::fs::read_to_string(path).map_err(|source| {
-                ConfigError::Read { path: path.display().to_string(), source }
-            })?),
-            None => None,
-        };
-        let file = self.file.as_ref().map(|p| p.display().to_string());
-        self.resolve_with(dataset, method, file.as_deref().zip(text.as_deref()))
+        let file = self.file.as_deref().map(read_config_file).transpose()?;
+        self.resolve_with(dataset, method, file.as_ref().map(|(n, t)| (n.as_str(), t.as_str())))
     }
 
     /// As [`ConfigChoice::resolve_for`] with the file's text given, `(its name in errors,
@@ -939,6 +931,15 @@ impl ConfigChoice {
             cfg.seed = seed;
         }
         Ok(cfg)
+    }
+}
+
+/// A config file's name as errors show it, and its text.
+fn read_config_file(path: &Path) -> Result<(String, String), ConfigError> {
+    let shown = path.display().to_string();
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok((shown, text)),
+        Err(source) => Err(ConfigError::Read { path: shown, source }),
     }
 }
 

@@ -92,7 +92,6 @@ pub struct CollectSpec {
 }
 
 impl CollectSpec {
-    /// Checks the values that can be checked before anything runs.
     /// Checks the spec before anything is written: the size and share, the environment, and
     /// that the output's file name does not name another task ([`check_name`]). A refused
     /// collection leaves no file and no folder behind (and an earlier run's curve beside the
