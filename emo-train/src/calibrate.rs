@@ -51,6 +51,9 @@ pub enum CalibrateError {
     /// The plot cannot be drawn.
     #[error("cannot draw {path}: {reason}")]
     Plot { path: PathBuf, reason: String },
+    /// A setting that would measure nothing.
+    #[error("calibrate: {what} is 0, and needs to be at least 1 (nothing would be measured)")]
+    Nothing { what: &'static str },
 }
 
 /// One measured pair.
@@ -173,6 +176,11 @@ pub fn calibrate(
     settings: &CalibrationSettings,
 ) -> Result<(CalibrationReport, Vec<Pair>), CalibrateError> {
     let CalibrationSettings { samples, horizon, seed } = *settings;
+    for (what, n) in [("--samples", samples), ("--horizon", horizon)] {
+        if n == 0 {
+            return Err(CalibrateError::Nothing { what });
+        }
+    }
     let (Some((nq, qpos)), Some((nv, qvel))) = (&ds.qpos, &ds.qvel) else {
         return Err(CalibrateError::NoStates { path: ds.path.clone() });
     };

@@ -794,6 +794,63 @@ impl ModelConfig {
         if self.threads == 0 {
             return invalid("threads", "0".into(), "must be >= 1");
         }
+        self.validate_rates()
+    }
+
+    /// The learning rates, the stopping rule and the other real numbers `validate` does not
+    /// range itself: TOML takes `nan` and `inf`, and a rate of 0 or below, a patience of 0 or a
+    /// required improvement of 100 % would each run to the end and hand back an untrained or
+    /// silently unchanged network (or fail later, naming no setting).
+    fn validate_rates(&self) -> Result<(), ConfigError> {
+        let invalid = |key, value: String, reason| Err(ConfigError::Invalid { key, value, reason });
+        let (w, r, s) = (&self.warm_up, &self.regularise, &self.sac);
+        for (key, v) in [
+            ("warm_up.lr", w.lr),
+            ("regularise.lr", r.lr),
+            ("sac.actor_lr", s.actor_lr),
+            ("sac.critic_lr", s.critic_lr),
+            ("sac.alpha_lr", s.alpha_lr),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return invalid(key, v.to_string(), "must be finite and > 0");
+            }
+        }
+        if w.patience == 0 {
+            return invalid(
+                "warm_up.patience",
+                "0".into(),
+                "must be > 0 (with 0 the warm-up would stop before its first epoch and export the \
+                 untrained network; to train exactly max_epochs, set a patience of max_epochs)",
+            );
+        }
+        if !(w.min_improvement.is_finite() && w.min_improvement < 1.0) {
+            return invalid(
+                "warm_up.min_improvement",
+                w.min_improvement.to_string(),
+                "must be finite and < 1 (a relative share: 0.01 is 1 %; no epoch can improve the \
+                 holdout MSE by 100 % or more)",
+            );
+        }
+        if !s.target_entropy_scale.is_finite() {
+            let v = s.target_entropy_scale.to_string();
+            return invalid("sac.target_entropy_scale", v, "must be finite");
+        }
+        let n = &self.network;
+        if !(n.bound_loss_weight.is_finite() && n.bound_loss_weight >= 0.0) {
+            let v = n.bound_loss_weight.to_string();
+            return invalid("network.bound_loss_weight", v, "must be finite and >= 0");
+        }
+        if n.weight_decay.iter().any(|d| !(d.is_finite() && *d >= 0.0)) {
+            let v = format!("{:?}", n.weight_decay);
+            return invalid("network.weight_decay", v, "every value must be finite and >= 0");
+        }
+        let m = self.mdp.generic_max_abs;
+        if !(m.is_finite() && m > 0.0) {
+            return invalid("mdp.generic_max_abs", m.to_string(), "must be finite and > 0");
+        }
+        if self.diagnostics.samples == 0 {
+            return invalid("diagnostics.samples", "0".into(), "must be > 0");
+        }
         Ok(())
     }
 
@@ -1134,6 +1191,23 @@ mod tests {
             ("[warm_up]\nmax_epochs = 0\n", "warm_up.max_epochs = 0: must be > 0"),
             ("[warm_up]\nholdout_fraction = 1.0\n", "warm_up.holdout_fraction = 1: must be in"),
             ("[regularise]\nrefresh_every = 0\n", "regularise.refresh_every = 0: must be > 0"),
+            ("[warm_up]\nlr = nan\n", "warm_up.lr = NaN: must be finite and > 0"),
+            ("[warm_up]\nlr = -0.001\n", "warm_up.lr = -0.001: must be finite and > 0"),
+            ("[regularise]\nlr = 0.0\n", "regularise.lr = 0: must be finite and > 0"),
+            ("[sac]\nactor_lr = inf\n", "sac.actor_lr = inf: must be finite and > 0"),
+            ("[sac]\ncritic_lr = 0.0\n", "sac.critic_lr = 0: must be finite and > 0"),
+            ("[sac]\nalpha_lr = -1.0\n", "sac.alpha_lr = -1: must be finite and > 0"),
+            ("[sac]\ntarget_entropy_scale = nan\n", "sac.target_entropy_scale = NaN: must be"),
+            ("[warm_up]\npatience = 0\n", "warm_up.patience = 0: must be > 0"),
+            ("[warm_up]\nmin_improvement = 1.0\n", "warm_up.min_improvement = 1: must be finite"),
+            ("[warm_up]\nmin_improvement = nan\n", "warm_up.min_improvement = NaN: must be"),
+            ("[network]\nbound_loss_weight = -1.0\n", "network.bound_loss_weight = -1: must be"),
+            (
+                "[network]\nweight_decay = [0.0, 0.0, 0.0, 0.0, nan]\n",
+                "network.weight_decay = [0.0, 0.0, 0.0, 0.0, NaN]: every value must be finite",
+            ),
+            ("[mdp]\ngeneric_max_abs = 0.0\n", "mdp.generic_max_abs = 0: must be finite and > 0"),
+            ("[diagnostics]\nsamples = 0\n", "diagnostics.samples = 0: must be > 0"),
         ] {
             let e = refused(text);
             assert!(e.contains(want), "{text:?}: {e}");

@@ -139,5 +139,16 @@ fn the_command_writes_json_and_png_and_refuses_data_without_states() {
     let e = calibrate(&Model::load(&walker).unwrap(), env.as_mut(), &ds, &settings).unwrap_err();
     assert!(matches!(e, CalibrateError::WrongTask(_)), "{e}");
     assert!(e.to_string().contains("made for walker2d, but HalfCheetah-v4 is halfcheetah"), "{e}");
+    // Settings that would measure nothing are refused by name (0 samples would give an empty
+    // report and a plot over no points).
+    let ds = Dataset::load(&fixture("hopper-random-5k.hdf5"), &LoadOptions::default()).unwrap();
+    for (zero, what) in [
+        (CalibrationSettings { samples: 0, ..settings }, "--samples is 0"),
+        (CalibrationSettings { horizon: 0, ..settings }, "--horizon is 0"),
+    ] {
+        let env = &mut emo_env::make("Hopper-v4").unwrap();
+        let e = calibrate(&loaded, env.as_mut(), &ds, &zero).unwrap_err();
+        assert!(matches!(e, CalibrateError::Nothing { .. }) && e.to_string().contains(what), "{e}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

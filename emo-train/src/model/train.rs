@@ -106,12 +106,23 @@ pub fn training_data(ds: &Dataset, cfg: &ModelConfig) -> TrainingData {
     )
 }
 
-/// [`training_data`], refused where there is nothing to train on, the config's log-variance
-/// bounds would let the penalty of a model of this width overflow, or the config's task has
-/// other shapes than the data (`emo-train model` checks it before its first write).
+/// [`training_data`], refused where the data is wider than a `.emo` file holds, there is
+/// nothing to train on, the config's log-variance bounds would let the penalty of a model of
+/// this width overflow, or the config's task has other shapes than the data (`emo-train model`
+/// checks it before its first write).
 pub fn checked_training_data(ds: &Dataset, cfg: &ModelConfig) -> Result<TrainingData, TrainError> {
-    let data = training_data(ds, cfg);
     let refuse = |reason: String| TrainError::Data { path: ds.path.display().to_string(), reason };
+    // Checked before any work: emo-core's fixed buffers set these limits, and a wider model
+    // would train to the end and then fail to export.
+    use emo_core::limits::{MAX_ACT, MAX_OBS};
+    if ds.obs_dim > MAX_OBS || ds.act_dim > MAX_ACT {
+        return Err(refuse(format!(
+            "obs {} act {}: a .emo model holds at most {MAX_OBS} observation and {MAX_ACT} \
+             action dimensions (emo-core's fixed buffers, docs/format.md)",
+            ds.obs_dim, ds.act_dim
+        )));
+    }
+    let data = training_data(ds, cfg);
     if data.train.is_empty() {
         return Err(refuse("no rows to train on".into()));
     }
@@ -228,4 +239,43 @@ pub fn train_with_checkpoints(
             diagnostics,
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dataset(obs_dim: usize, act_dim: usize, rows: usize) -> Dataset {
+        Dataset {
+            path: "wide.hdf5".into(),
+            sha256: String::new(),
+            format: crate::dataset::Format::D4rlHdf5,
+            obs_dim,
+            act_dim,
+            observations: vec![0.5; rows * obs_dim],
+            actions: vec![0.1; rows * act_dim],
+            rewards: vec![1.0; rows],
+            next_observations: vec![0.6; rows * obs_dim],
+            terminals: vec![false; rows],
+            timeouts: vec![false; rows],
+            qpos: None,
+            qvel: None,
+            warnings: vec![],
+        }
+    }
+
+    #[test]
+    fn data_wider_than_a_model_file_holds_is_refused_before_training() {
+        let cfg = ModelConfig::default_preset();
+        for (obs, act) in [(129, 3), (17, 65)] {
+            let e = checked_training_data(&dataset(obs, act, 20), &cfg).unwrap_err().to_string();
+            assert!(e.contains("wide.hdf5"), "{e}");
+            assert!(
+                e.contains(&format!("obs {obs} act {act}: a .emo model holds at most 128")),
+                "{e}"
+            );
+        }
+        // The widest data a file holds is accepted.
+        assert!(checked_training_data(&dataset(128, 64, 20), &cfg).is_ok());
+    }
 }

@@ -242,6 +242,27 @@ pub fn check_run(run: &PolicyRun<'_>) -> Result<Box<dyn emo_env::Env>, PolicyErr
     Ok(env)
 }
 
+/// A warning when the model was trained on other data than the rollouts start from (by the
+/// file's SHA-256, which the model records). Not a refusal: a model may be used on purpose with
+/// other data of its task (more start states, a held-out collection), and shapes alone cannot
+/// tell a mistake (halfcheetah and walker2d both have 17 observations and 6 actions), so the
+/// user is told which data each side is.
+pub fn other_data(model: &EmoFile<'_>, dataset: &Dataset) -> Option<String> {
+    let p = &model.provenance;
+    if p.dataset_sha256.is_empty() || p.dataset_sha256 == dataset.sha256 {
+        return None;
+    }
+    let short = |sha: &str| sha.get(..12).unwrap_or(sha).to_string();
+    Some(format!(
+        "warning: the model was trained on {} (sha256 {}), and the rollouts start from the rows of \
+         {} (sha256 {}): other data than the model's own",
+        p.dataset,
+        short(p.dataset_sha256),
+        dataset.path.display(),
+        short(&dataset.sha256)
+    ))
+}
+
 /// Learns a policy in `run.mdp` and writes the agent to `run.files` with its curve and report.
 pub fn learn_policy(
     run: &PolicyRun<'_>,
@@ -250,6 +271,9 @@ pub fn learn_policy(
     let started = Instant::now();
     let cfg = run.config;
     let mut env = check_run(run)?;
+    if let Some(warning) = other_data(run.model, run.dataset) {
+        observer.message(&warning);
+    }
     let mut learner = new_learner(run.dataset, env.as_ref(), cfg)?;
     // Before the hours of SAC: whether this lambda, with this model's u, pays SAC to fall.
     let on_data = on_data(run.mdp, run.dataset, cfg.seed)?;
@@ -325,4 +349,47 @@ pub fn finish(
     write_json(&run.files.report(), &report)?;
     ckpt.remove();
     Ok(PolicyOutcome { agent, report })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use emo_core::random::RandomSpec;
+
+    fn dataset(sha256: &str) -> Dataset {
+        Dataset {
+            path: "runs/data/walker2d-medium.hdf5".into(),
+            sha256: sha256.into(),
+            format: crate::dataset::Format::D4rlHdf5,
+            obs_dim: 17,
+            act_dim: 6,
+            observations: vec![0.0; 17],
+            actions: vec![0.0; 6],
+            rewards: vec![0.0],
+            next_observations: vec![0.0; 17],
+            terminals: vec![false],
+            timeouts: vec![false],
+            qpos: None,
+            qvel: None,
+            warnings: vec![],
+        }
+    }
+
+    #[test]
+    fn a_model_used_with_other_data_than_its_own_is_warned_about() {
+        let spec = RandomSpec::halfcheetah();
+        let mut scratch = vec![0u8; spec.scratch_len()];
+        let mut file = spec.build(1, &mut scratch).unwrap();
+        let own = "fe1d5b587f6f0000000000000000000000000000000000000000000000000000";
+        file.provenance.dataset = "halfcheetah-medium.hdf5";
+        file.provenance.dataset_sha256 = own;
+        assert_eq!(other_data(&file, &dataset(own)), None);
+        let other = "0ab341d7ed6f1111111111111111111111111111111111111111111111111111";
+        let w = other_data(&file, &dataset(other)).unwrap();
+        assert!(w.contains("trained on halfcheetah-medium.hdf5 (sha256 fe1d5b587f6f)"), "{w}");
+        assert!(w.contains("rows of runs/data/walker2d-medium.hdf5 (sha256 0ab341d7ed6f)"), "{w}");
+        // A file that records no dataset (a random model) is not warned about.
+        file.provenance.dataset_sha256 = "";
+        assert_eq!(other_data(&file, &dataset(other)), None);
+    }
 }
