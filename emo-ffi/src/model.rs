@@ -286,24 +286,4 @@ mod tests {
         );
         assert_eq!(h, sentinel);
     }
-
-    #[test]
-    fn a_buffer_longer_than_any_model_is_refused_by_its_length() {
-        // A valid file with one byte past the limit after it: refused from `len` alone.
-        let mut bytes = halfcheetah_bytes(3);
-        bytes.resize(EMO_MAX_FILE_LEN + 1, 0);
-        let sentinel = NonNull::<emo_model>::dangling().as_ptr();
-        let mut h = sentinel;
-        // SAFETY: valid buffer of that length and out-pointer.
-        assert_eq!(
-            unsafe { emo_model_load(bytes.as_ptr(), bytes.len(), &mut h) },
-            emo_status::TooLarge
-        );
-        assert_eq!(h, sentinel);
-        // SAFETY: emo_last_error returns a NUL-terminated string valid until the next failure.
-        let detail = unsafe { core::ffi::CStr::from_ptr(crate::detail::emo_last_error()) };
-        let detail = detail.to_string_lossy();
-        let want = "length in bytes is 16098820, larger than the supported 16098819";
-        assert!(detail.contains(want), "{detail}");
-    }
 }

@@ -1,5 +1,5 @@
-//! What the C ABI refuses beyond wrong arguments: files longer than any valid one (refused
-//! without being read into memory) and answers that overflow f32 (`EMO_STATUS_NON_FINITE_OUTPUT`
+//! What the C ABI refuses beyond wrong arguments: files and buffers longer than any valid one
+//! (refused without being read or copied into memory) and answers that overflow f32 (`EMO_STATUS_NON_FINITE_OUTPUT`
 //! from `emo_model_predict`, `emo_model_predict_batch` and `emo_model_act`, with nothing written).
 
 mod common;
@@ -81,6 +81,30 @@ fn a_file_longer_than_the_largest_valid_one_is_refused_unread() {
         "{detail}"
     );
     assert!(largest < 1 << 20, "{largest} bytes allocated: the file was read");
+}
+
+#[test]
+fn a_buffer_longer_than_the_largest_valid_file_is_refused_uncopied() {
+    let max = emo_ffi::EMO_MAX_FILE_LEN;
+    // From the system allocator directly, so that the buffer itself is not recorded.
+    let layout = Layout::from_size_align(max + 1, 1).expect("a valid layout");
+    // SAFETY: a non-zero size.
+    let buf = unsafe { System.alloc_zeroed(layout) };
+    assert!(!buf.is_null(), "cannot allocate the test's buffer");
+    LARGEST.store(0, Ordering::SeqCst);
+    let sentinel = std::ptr::NonNull::<emo_model>::dangling().as_ptr();
+    let mut h = sentinel;
+    // SAFETY: `max + 1` readable bytes and a writable out-pointer.
+    let s = unsafe { emo_model_load(buf, max + 1, &mut h) };
+    let largest = LARGEST.load(Ordering::SeqCst);
+    // SAFETY: allocated above with this layout.
+    unsafe { System.dealloc(buf, layout) };
+    let detail = last_error();
+    assert_eq!(s, emo_status::TooLarge, "{detail}");
+    assert_eq!(h, sentinel, "a handle was written");
+    let want = format!("length in bytes is {}, larger than the supported {max}", max + 1);
+    assert!(detail.contains(&want), "{detail}");
+    assert!(largest < 1 << 20, "{largest} bytes allocated: the buffer was copied");
 }
 
 #[cfg(unix)]
