@@ -45,6 +45,10 @@ fi
 
 sanitizer="${EMO_FUZZ_SANITIZER:-address}"
 export RUSTC_BOOTSTRAP=1
+# The fuzz crate's own target folder, whatever the caller's CARGO_TARGET_DIR says: cargo fuzz
+# honours that variable, so with it set the instrumented binaries landed in the caller's folder
+# and every target below was reported "not built".
+export CARGO_TARGET_DIR="$PWD/fuzz/target"
 echo "== building the fuzz targets (release, debug assertions and overflow checks, sanitizer: $sanitizer)"
 build_start=$(date +%s)
 mkdir -p fuzz/target/logs
