@@ -37,9 +37,21 @@ use crate::kernels::{
 /// (halfcheetah-medium of collection seed 2 did this at warm-up epoch 23 on output 16 with
 /// `log_var_max = 0`). Held one nat below the cap, that output's log-variance stays within
 /// `(max - 1, max + 0.31)`: saturated, as the fixed bound says it must be. Where the bounds
-/// never come this close the rule does nothing (the same bits). Two learned bounds that cross
-/// are still an error: nothing fixed says where they belong.
+/// never come this close the rule does nothing (the same bits). Two learned bounds are held
+/// [`LEARNED_BOUND_GAP`] apart instead.
 pub(crate) const BOUND_GAP: f32 = 1.0;
+
+/// How near two learned bounds (MOPO's members) may come: held at least this far apart, about
+/// their midpoint, after each Adam step.
+///
+/// Why: on an output whose change the data hardly varies, the fit pulls the lower bound down to
+/// the data's log-variance while the bound term walks the upper one down at Adam's rate (a
+/// constant sign, so about one learning rate a step, whatever the term's weight): on
+/// hopper-medium of collection seed 2 they met at -13.9 on output 2 in warm-up epoch 42. The
+/// Kit's members let them cross, which pins that log-variance within `(min, min + ln 2)`; a
+/// crossed pair leaves no valid file here, and a pair held 0.1 apart gives `(min, min + 0.74)`,
+/// the same place. Where the bounds never come this close the rule does nothing (the same bits).
+pub(crate) const LEARNED_BOUND_GAP: f32 = 0.1;
 
 /// Where a log-variance bound lives: trained (a param) or fixed.
 #[derive(Debug, Clone)]
@@ -284,9 +296,22 @@ impl FusedNet {
         self.keep_bounds_apart();
     }
 
-    /// Holds a learned bound [`BOUND_GAP`] away from a fixed one (after each Adam step).
+    /// Holds a learned bound [`BOUND_GAP`] away from a fixed one, two learned ones
+    /// [`LEARNED_BOUND_GAP`] apart (after each Adam step).
     fn keep_bounds_apart(&mut self) {
         match (&self.layout.min, &self.layout.max) {
+            (Bound::Learned(i), Bound::Learned(j)) => {
+                let (i, j) = (*i, *j);
+                // Two distinct params (the layout gives each bound its own), read then written.
+                let (min, max) = (self.params[i].value.clone(), self.params[j].value.clone());
+                for (k, (lo, hi)) in min.iter().zip(&max).enumerate() {
+                    if hi - lo < LEARNED_BOUND_GAP {
+                        let mid = 0.5 * (lo + hi);
+                        self.params[i].value[k] = mid - 0.5 * LEARNED_BOUND_GAP;
+                        self.params[j].value[k] = mid + 0.5 * LEARNED_BOUND_GAP;
+                    }
+                }
+            }
             (Bound::Learned(i), Bound::Fixed(max)) => {
                 for (v, m) in self.params[*i].value.iter_mut().zip(max) {
                     *v = v.min(m - BOUND_GAP);
@@ -664,6 +689,31 @@ pub(crate) mod tests {
         assert!(l3 > 0.1, "the targets are far from the network: L3 {l3}");
         assert!((ours.anchor - l3).abs() <= 1e-5 * l3.max(1.0), "L3 {} vs {l3}", ours.anchor);
         assert_same("L2 + L3", (ours.l2, l2), &fused, &theirs);
+    }
+
+    #[test]
+    fn two_learned_bounds_are_held_apart_about_their_midpoint_and_others_left_as_they_are() {
+        let (cfg, data) = (config(), data(16));
+        let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
+        let adam = Adam::new(net.vars(), 1e-3).unwrap();
+        let mut fused = FusedNet::load(&net, &adam, &cfg.network.weight_decay).unwrap();
+        let (Bound::Learned(i), Bound::Learned(j)) = (&fused.layout.min, &fused.layout.max) else {
+            panic!("the test config learns both bounds");
+        };
+        let (i, j) = (*i, *j);
+        // Output 0 crossed, output 1 nearly met, output 2 apart (left alone), as hopper's met.
+        fused.params[i].value[..3].copy_from_slice(&[-13.88, -5.0, -10.0]);
+        fused.params[j].value[..3].copy_from_slice(&[-13.92, -4.95, 0.5]);
+        fused.keep_bounds_apart();
+        let (min, max) = (&fused.params[i].value, &fused.params[j].value);
+        for (k, mid) in [(0, -13.9f32), (1, -4.975)] {
+            assert!((max[k] - min[k] - LEARNED_BOUND_GAP).abs() < 1e-5, "output {k}");
+            assert!((0.5 * (min[k] + max[k]) - mid).abs() < 1e-5, "output {k}");
+        }
+        assert_eq!((min[2], max[2]), (-10.0, 0.5));
+        // What the file needs of them.
+        let penalty = cfg.mdp.penalty;
+        assert!(emo_core::validate::log_var_bounds_ok(penalty, &min[..3], &max[..3]));
     }
 
     #[test]
