@@ -187,7 +187,7 @@ impl GaussianNet {
     }
 
     /// The bounds' current values, `(log_var_max, log_var_min)`, one per output.
-    fn bound_values(&self) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
+    pub(crate) fn bound_values(&self) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
         let values = |v: &Var| v.as_tensor().flatten_all()?.to_vec1::<f32>();
         Ok((values(&self.log_var_max)?, values(&self.log_var_min)?))
     }

@@ -293,26 +293,22 @@ mod tests {
     }
 
     #[test]
-    fn learned_bounds_that_cross_stop_the_warm_up_with_an_error() {
+    fn learned_bounds_driven_together_are_held_apart_and_the_warm_up_ends() {
+        // Both bounds learned, 0.05 apart, and a bound term 100 times the usual: until session
+        // 19 they crossed here and the warm-up stopped with an error; now they are held
+        // LEARNED_BOUND_GAP apart (the MOPO members' hopper-medium case) and the file is valid.
         let data = noise(0.3, 0);
         let cfg = bounds_config((-0.05, 0.0), (true, true));
         let net = GaussianNet::new(&cfg.network, &data, &mut stream(1, 1), &Device::Cpu).unwrap();
-        let err = warm_up(
-            &net,
-            &data,
-            &cfg,
-            &mut stream(2, 2),
-            &mut crate::model::train::Quiet,
-            None,
-            None,
-        )
-        .unwrap_err();
-        let text = err.to_string();
-        assert!(
-            matches!(err, TrainError::Diverged(_)) && text.contains("bounds crossed"),
-            "{text}"
-        );
-        assert!(text.contains("warm-up epoch") && text.contains("bound_loss_weight"), "{text}");
+        let quiet = &mut crate::model::train::Quiet;
+        warm_up(&net, &data, &cfg, &mut stream(2, 2), quiet, None, None).unwrap();
+        assert_eq!(net.crossed_bounds().unwrap(), None);
+        let (max, min) = net.bound_values().unwrap();
+        let gap = crate::model::fused::LEARNED_BOUND_GAP;
+        for (k, (hi, lo)) in max.iter().zip(&min).enumerate() {
+            assert!(hi - lo >= gap * (1.0 - 1e-4), "output {k}: min {lo}, max {hi}");
+        }
+        assert!(emo_core::validate::log_var_bounds_ok(cfg.mdp.penalty, &min, &max));
     }
 
     #[test]
