@@ -31,6 +31,21 @@ use crate::error::{Error, Part};
 use crate::limits::{MAX_FILE_LEN, MAX_LAYERS};
 use crate::task::Task;
 
+/// Refuses a length no valid file has (more than [`MAX_FILE_LEN`] bytes): what
+/// [`EmoFile::decode`] checks before the checksum, for callers that can check a length before
+/// they hold (or copy) the bytes.
+pub fn check_file_len(len: usize) -> Result<(), Error> {
+    if len > MAX_FILE_LEN {
+        return Err(Error::TooLarge {
+            part: Part::File,
+            what: "length in bytes",
+            max: MAX_FILE_LEN,
+            found: len,
+        });
+    }
+    Ok(())
+}
+
 /// The first eight bytes of every `.emo` file (PNG-style: non-ASCII first byte, CR-LF, EOF).
 pub const MAGIC: [u8; 8] = *b"\x89EMO\r\n\x1a\n";
 /// The format version of a file whose values are all `f32` (the only kind before version 2).
@@ -579,14 +594,7 @@ impl<'a> EmoFile<'a> {
             });
         }
         // No valid file is longer: refuse before the checksum walks over gigabytes.
-        if bytes.len() > MAX_FILE_LEN {
-            return Err(Error::TooLarge {
-                part: Part::File,
-                what: "length in bytes",
-                max: MAX_FILE_LEN,
-                found: bytes.len(),
-            });
-        }
+        check_file_len(bytes.len())?;
         let (covered, stored) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
         let stored = u32::from_le_bytes([stored[0], stored[1], stored[2], stored[3]]);
         let computed = crc32(covered);

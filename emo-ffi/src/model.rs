@@ -114,15 +114,7 @@ pub unsafe extern "C" fn emo_model_load(
         non_null(out, "out")?;
         // Before the copy: a wrong length (a whole mapped disk image) must cost no memory, and
         // an allocation that fails aborts the process, which no guard can catch.
-        if len > EMO_MAX_FILE_LEN {
-            return Err(emo_core::Error::TooLarge {
-                part: emo_core::Part::File,
-                what: "length in bytes",
-                max: EMO_MAX_FILE_LEN,
-                found: len,
-            }
-            .into());
-        }
+        emo_core::format::check_file_len(len)?;
         // SAFETY: non-NULL, and the caller promises `len` readable bytes.
         let src = unsafe { core::slice::from_raw_parts(bytes, len) };
         publish(emo_model::new(src.into())?, out);

@@ -114,6 +114,36 @@ pub struct Dataset {
 }
 
 impl Dataset {
+    /// A dataset held in memory for unit tests: the given rows, no episode ends, no simulator
+    /// states, no SHA-256; each test sets what else it needs.
+    #[cfg(test)]
+    pub(crate) fn in_memory(
+        path: &str,
+        (obs_dim, act_dim): (usize, usize),
+        observations: Vec<f32>,
+        actions: Vec<f32>,
+        rewards: Vec<f32>,
+        next_observations: Vec<f32>,
+    ) -> Dataset {
+        let n = rewards.len();
+        Dataset {
+            path: path.into(),
+            sha256: String::new(),
+            format: Format::D4rlHdf5,
+            obs_dim,
+            act_dim,
+            observations,
+            actions,
+            rewards,
+            next_observations,
+            terminals: vec![false; n],
+            timeouts: vec![false; n],
+            qpos: None,
+            qvel: None,
+            warnings: vec![],
+        }
+    }
+
     /// Reads `path`; the format comes from the file's content (see the module `detect`).
     pub fn load(path: &Path, options: &LoadOptions) -> Result<Dataset, DatasetError> {
         let bytes =

@@ -301,14 +301,16 @@ impl FusedNet {
     fn keep_bounds_apart(&mut self) {
         match (&self.layout.min, &self.layout.max) {
             (Bound::Learned(i), Bound::Learned(j)) => {
-                let (i, j) = (*i, *j);
-                // Two distinct params (the layout gives each bound its own), read then written.
-                let (min, max) = (self.params[i].value.clone(), self.params[j].value.clone());
-                for (k, (lo, hi)) in min.iter().zip(&max).enumerate() {
-                    if hi - lo < LEARNED_BOUND_GAP {
-                        let mid = 0.5 * (lo + hi);
-                        self.params[i].value[k] = mid - 0.5 * LEARNED_BOUND_GAP;
-                        self.params[j].value[k] = mid + 0.5 * LEARNED_BOUND_GAP;
+                // Two distinct params (the layout gives each bound its own), borrowed together
+                // without a copy: this runs after every Adam step.
+                let (lo, hi) = (i.min(j), i.max(j));
+                let (below, above) = self.params.split_at_mut(*hi);
+                let (a, b) = (&mut below[*lo].value, &mut above[0].value);
+                let (min, max) = if i < j { (a, b) } else { (b, a) };
+                for (lo, hi) in min.iter_mut().zip(max.iter_mut()) {
+                    if *hi - *lo < LEARNED_BOUND_GAP {
+                        let mid = 0.5 * (*lo + *hi);
+                        (*lo, *hi) = (mid - 0.5 * LEARNED_BOUND_GAP, mid + 0.5 * LEARNED_BOUND_GAP);
                     }
                 }
             }

@@ -246,22 +246,9 @@ mod tests {
     use super::*;
 
     fn dataset(obs_dim: usize, act_dim: usize, rows: usize) -> Dataset {
-        Dataset {
-            path: "wide.hdf5".into(),
-            sha256: String::new(),
-            format: crate::dataset::Format::D4rlHdf5,
-            obs_dim,
-            act_dim,
-            observations: vec![0.5; rows * obs_dim],
-            actions: vec![0.1; rows * act_dim],
-            rewards: vec![1.0; rows],
-            next_observations: vec![0.6; rows * obs_dim],
-            terminals: vec![false; rows],
-            timeouts: vec![false; rows],
-            qpos: None,
-            qvel: None,
-            warnings: vec![],
-        }
+        let (obs, act) = (vec![0.5; rows * obs_dim], vec![0.1; rows * act_dim]);
+        let next = vec![0.6; rows * obs_dim];
+        Dataset::in_memory("wide.hdf5", (obs_dim, act_dim), obs, act, vec![1.0; rows], next)
     }
 
     #[test]

@@ -90,26 +90,11 @@ mod tests {
     /// end flag: the data ran out).
     fn dataset() -> Dataset {
         let rewards = vec![1.0, 2.0, 5.0, 2.5, 2.5, 1.0, 2.0, 2.0, 2.0];
-        let n = rewards.len();
-        let mut terminals = vec![false; n];
-        let mut timeouts = vec![false; n];
-        (terminals[1], timeouts[4], terminals[5]) = (true, true, true);
-        Dataset {
-            path: "cloning".into(),
-            sha256: String::new(),
-            format: crate::dataset::Format::D4rlHdf5,
-            obs_dim: 1,
-            act_dim: 1,
-            observations: vec![0.0; n],
-            actions: vec![0.0; n],
-            rewards,
-            next_observations: vec![0.0; n],
-            terminals,
-            timeouts,
-            qpos: None,
-            qvel: None,
-            warnings: vec![],
-        }
+        let zeros = vec![0.0; rewards.len()];
+        let mut ds =
+            Dataset::in_memory("cloning", (1, 1), zeros.clone(), zeros.clone(), rewards, zeros);
+        (ds.terminals[1], ds.timeouts[4], ds.terminals[5]) = (true, true, true);
+        ds
     }
 
     fn rows(flags: &[bool]) -> Vec<usize> {

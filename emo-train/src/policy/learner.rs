@@ -506,22 +506,9 @@ mod tests {
 
     fn dataset() -> Dataset {
         let n = 8;
-        Dataset {
-            path: "blow-up".into(),
-            sha256: String::new(),
-            format: crate::dataset::Format::D4rlHdf5,
-            obs_dim: 2,
-            act_dim: 1,
-            observations: (0..2 * n).map(|i| i as f32 * 0.1).collect(),
-            actions: vec![0.0; n],
-            rewards: vec![0.0; n],
-            next_observations: (0..2 * n).map(|i| i as f32 * 0.1 + 0.05).collect(),
-            terminals: vec![false; n],
-            timeouts: vec![false; n],
-            qpos: None,
-            qvel: None,
-            warnings: vec![],
-        }
+        let obs = (0..2 * n).map(|i| i as f32 * 0.1).collect();
+        let next = (0..2 * n).map(|i| i as f32 * 0.1 + 0.05).collect();
+        Dataset::in_memory("blow-up", (2, 1), obs, vec![0.0; n], vec![0.0; n], next)
     }
 
     #[test]

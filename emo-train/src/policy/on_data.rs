@@ -148,22 +148,7 @@ mod tests {
 
     fn dataset(obs: Vec<f32>) -> Dataset {
         let n = obs.len();
-        Dataset {
-            path: "on-data".into(),
-            sha256: String::new(),
-            format: crate::dataset::Format::D4rlHdf5,
-            obs_dim: 1,
-            act_dim: 1,
-            next_observations: obs.clone(),
-            observations: obs,
-            actions: vec![0.0; n],
-            rewards: vec![0.0; n],
-            terminals: vec![false; n],
-            timeouts: vec![false; n],
-            qpos: None,
-            qvel: None,
-            warnings: vec![],
-        }
+        Dataset::in_memory("on-data", (1, 1), obs.clone(), vec![0.0; n], vec![0.0; n], obs)
     }
 
     fn rules(task: Task) -> Rules {

@@ -357,22 +357,10 @@ mod tests {
     use emo_core::random::RandomSpec;
 
     fn dataset(sha256: &str) -> Dataset {
-        Dataset {
-            path: "runs/data/walker2d-medium.hdf5".into(),
-            sha256: sha256.into(),
-            format: crate::dataset::Format::D4rlHdf5,
-            obs_dim: 17,
-            act_dim: 6,
-            observations: vec![0.0; 17],
-            actions: vec![0.0; 6],
-            rewards: vec![0.0],
-            next_observations: vec![0.0; 17],
-            terminals: vec![false],
-            timeouts: vec![false],
-            qpos: None,
-            qvel: None,
-            warnings: vec![],
-        }
+        let (obs, act) = (vec![0.0; 17], vec![0.0; 6]);
+        let path = "runs/data/walker2d-medium.hdf5";
+        let ds = Dataset::in_memory(path, (17, 6), obs.clone(), act, vec![0.0], obs);
+        Dataset { sha256: sha256.into(), ..ds }
     }
 
     #[test]
