@@ -147,10 +147,18 @@ pub fn plot_curves(
     };
     let all = || curves.iter().flat_map(|(_, p)| p.iter());
     let x_max = all().map(|p| p.step).max().unwrap_or(1).max(1) as f64;
+    // The y range of the finite values (an infinite one would make the range, and plotters'
+    // search for its tick marks, endless): 0 to 1 with none, one unit either side of a flat
+    // curve (wherever its level, so a flat run of negative returns is on the chart).
     let (lo, hi) = all()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.value()), b.max(p.value())));
-    let (lo, hi) =
-        if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.clamp(-1.0, 0.0), lo.max(0.0) + 1.0) };
+        .map(EvalPoint::value)
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) = match (lo.is_finite(), hi > lo) {
+        (false, _) => (0.0, 1.0),
+        (true, false) => (lo - 1.0, lo + 1.0),
+        (true, true) => (lo, hi),
+    };
     let pad = 0.05 * (hi - lo);
     crate::curve::write_png(path, (900, 600), &err, |root, labelled| {
         let mut builder = ChartBuilder::on(root);
@@ -220,8 +228,12 @@ pub fn plot_runs(reports: &[std::path::PathBuf], out: &Path) -> Result<(), Curve
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_else(|| path.display().to_string())
         };
+        let empty = || bad("it holds no evaluation to draw".into());
         let points = match serde_json::from_slice::<crate::pipeline::PipelineReport>(&text) {
             Ok(report) => {
+                if report.policy.curve.is_empty() {
+                    return Err(empty());
+                }
                 curves.push((name(path.parent()), report.policy.curve));
                 continue;
             }
@@ -229,6 +241,9 @@ pub fn plot_runs(reports: &[std::path::PathBuf], out: &Path) -> Result<(), Curve
                 bad(format!("neither a pipeline report.json ({e}) nor an OfflineRL-Kit summary"))
             })?,
         };
+        if points.per_epoch_normalized_score_x100.is_empty() {
+            return Err(empty());
+        }
         let curve = points
             .per_epoch_normalized_score_x100
             .iter()
@@ -281,6 +296,34 @@ mod tests {
         let e = write_png(&failed, (40, 30), &err, |_, _| Err("no data".to_string()));
         assert_eq!(e, Err("no data".to_string()));
         assert!(!failed.exists() && !failed.with_extension("tmp.png").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn curves_with_no_finite_spread_are_drawn_and_runs_with_no_points_refused() {
+        let dir = std::env::temp_dir().join(format!("emo-curves-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let point = |step, v| EvalPoint { step, return_mean: v, return_std: 0.0, score: None };
+        // Each of these once made a y range with an infinite end, and drawing it never ended.
+        for (k, points) in [
+            vec![],
+            vec![point(1, -250.0), point(2, -250.0)],
+            vec![point(1, 3.0), point(2, f64::INFINITY)],
+            vec![point(1, f64::NAN)],
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let path = dir.join(format!("c{k}.png"));
+            plot_curves(&[("run".into(), points)], "return", &path).unwrap();
+            assert!(std::fs::read(&path).unwrap().starts_with(b"\x89PNG"));
+        }
+        let kit = dir.join("kit.json");
+        std::fs::write(&kit, r#"{"per_epoch_normalized_score_x100": [], "step_per_epoch": 1000}"#)
+            .unwrap();
+        let e = plot_runs(std::slice::from_ref(&kit), &dir.join("k.png")).unwrap_err().to_string();
+        assert!(e.contains("kit.json") && e.contains("no evaluation"), "{e}");
+        assert!(!dir.join("k.png").exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -58,6 +58,19 @@ fn a_bf16_agent_runs_and_converts_back_exactly() {
     let (ok, text) = convert(&junk, "bf16", &dir.join("never.emo"));
     assert!(!ok && text.contains("junk.emo") && text.contains("not an .emo file"), "{text}");
     assert!(!dir.join("never.emo").exists());
+    // No queries to measure the change on: refused, not reported as a change of 0.
+    let (ok, text) = emo_train(&[
+        &os("convert"),
+        f32_file.as_os_str(),
+        &os("--weights"),
+        &os("bf16"),
+        &os("--samples"),
+        &os("0"),
+        &os("--out"),
+        dir.join("unmeasured.emo").as_os_str(),
+    ]);
+    assert!(!ok && text.contains("--samples 0"), "{text}");
+    assert!(!dir.join("unmeasured.emo").exists());
     // Narrowing a file onto itself would lose its f32 weights: refused, the file unchanged.
     let before = std::fs::read(&f32_file).unwrap();
     let (ok, text) = convert(&f32_file, "bf16", &f32_file);

@@ -422,6 +422,31 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
         (a.observations, a.actions, a.rewards, a.timeouts, a.qpos),
         (b.observations, b.actions, b.rewards, b.timeouts, b.qpos)
     );
+    // A write that fails (here: the output's name is taken by a folder) leaves the SAC run's
+    // checkpoint, so the same command resumes it instead of training the SAC again.
+    let blocked = d.join("blocked.hdf5");
+    std::fs::create_dir_all(blocked.join("in-the-way")).unwrap();
+    let short = |resume: bool| {
+        let mut c = emo_train();
+        c.args(["collect", "--quiet", "--env", "Pendulum-v1", "--kind", "medium-replay"])
+            .args(["--size", "1000", "--medium-return", "0", "--train-steps", "2200", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&blocked);
+        if resume {
+            c.arg("--resume");
+        }
+        c
+    };
+    let out = short(false).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("blocked.hdf5"), "{err}");
+    assert!(d.join("blocked.checkpoint.json").exists(), "the SAC run's checkpoint was removed");
+    std::fs::remove_dir_all(&blocked).unwrap();
+    let text = run(&mut short(true));
+    assert!(text.contains("resumed at step 2000 (episode 10)"), "{text}");
+    assert_eq!(Dataset::load(&blocked, &LoadOptions::default()).unwrap().len(), 1000);
+    assert!(!d.join("blocked.checkpoint.json").exists(), "kept after the file was written");
 }
 
 #[test]
@@ -465,6 +490,32 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
         (m1, m2.clone()),
         "member 2 is trained again to the same bytes"
     );
+    // The penalty's kind is not part of a member's recipe (training does not depend on it):
+    // the members are kept, and the policy learns with, and the agent carries, the config's
+    // rules, not those written in the kept members' files.
+    let rules = |f: &Path| {
+        let text = run(emo_train().arg("inspect").arg(f));
+        text.lines().find(|l| l.starts_with("rules:")).unwrap().to_string()
+    };
+    assert!(rules(&out.join("agent.emo")).contains("Trace"), "{}", rules(&out.join("agent.emo")));
+    let det = d.join("member-det.toml");
+    std::fs::write(&det, std::fs::read_to_string(&cfg).unwrap() + "[mdp]\npenalty = \"det\"\n")
+        .unwrap();
+    for f in ["agent.emo", "agent.policy.json"] {
+        std::fs::remove_file(out.join(f)).unwrap();
+    }
+    let mut c = emo_train();
+    c.args(["pipeline", "--env", "Pendulum-v1", "--method", "mopo", "--resume", "--config"])
+        .arg(&det)
+        .arg("--dataset")
+        .arg(data)
+        .arg("--out")
+        .arg(&out);
+    let text = run(&mut c);
+    assert!(text.contains("member 2: kept"), "{text}");
+    let (agent, member_file) =
+        (rules(&out.join("agent.emo")), rules(&out.join("ensemble/member-0.emo")));
+    assert!(agent.contains("Det") && member_file.contains("Trace"), "{agent} / {member_file}");
     // Another seed is another recipe: nothing is kept.
     std::fs::remove_file(out.join("agent.emo")).unwrap();
     let text = run(&mut pipeline(&["--resume", "--seed", "5"]));

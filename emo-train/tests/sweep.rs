@@ -194,6 +194,14 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     // Started again when everything is finished: nothing runs.
     let text = run(emo_train(&d).args(["sweep", "--out", "killed"]));
     assert!(text.contains("0 finished now, 2 kept"), "{text}");
+    // A sweep moved to another folder is read where it now is (its plan names the old one).
+    std::fs::rename(d.join("whole"), d.join("moved")).unwrap();
+    assert_eq!(table(&d, "moved"), whole, "the moved sweep's table");
+    let text = run(emo_train(&d).args(["sweep", "--out", "moved", "--status"]));
+    assert!(text.contains("2 finished, 0 running, 0 unfinished"), "{text}");
+    let text = run(emo_train(&d).args(["sweep", "--out", "moved"]));
+    assert!(text.contains("0 finished now, 2 kept"), "{text}");
+    assert!(!d.join("whole").exists(), "the old folder was made again");
 
     // The Slurm job of a finished sweep has nothing to run; of an unfinished one, its cells.
     let text = run(emo_train(&d).args(["sweep", "--out", "killed", "--slurm"]));
@@ -223,6 +231,12 @@ fn bad_grids_are_refused_naming_the_problem() {
     );
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
     assert!(e.contains("unknown field `lamda`") && e.contains("seed-1"), "{e}");
+    let g = grid(
+        "seed.toml",
+        &format!("methods = [\"emo\"]\nseeds = [1]\n[overrides]\n\"seed\" = [1, 2]\n{ds}"),
+    );
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("seed.toml") && e.contains("`seeds`"), "{e}");
     let g = grid("empty.toml", &format!("methods = [\"emo\"]\nseeds = []\n{ds}"));
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
     assert!(e.contains("`seeds` is empty"), "{e}");

@@ -43,6 +43,13 @@ pub struct ConvertArgs {
 )]
 struct NarrowedInPlace(PathBuf);
 
+/// `--samples 0`: the change the conversion makes would be reported as 0, measured on nothing.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "--samples 0: the answers of the two files are compared on --samples queries; give at least 1"
+)]
+struct NoSamples;
+
 /// Whether `a` and `b` name one file (the same path, or two paths to one existing file).
 fn same_file(a: &Path, b: &Path) -> bool {
     a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
@@ -54,6 +61,9 @@ pub fn run(args: &ConvertArgs) -> Result<(), CliError> {
         Weights::Bf16 => WeightType::Bf16,
         Weights::F32 => WeightType::F32,
     };
+    if args.samples == 0 {
+        return Err(NoSamples.into());
+    }
     // Widening to f32 is exact, so only narrowing in place loses anything.
     if to == WeightType::Bf16 && same_file(&args.file, &args.out) {
         return Err(NarrowedInPlace(args.out.clone()).into());

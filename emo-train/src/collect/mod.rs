@@ -107,6 +107,17 @@ impl CollectSpec {
                 self.medium_fraction
             )));
         }
+        // Below one evaluation the behaviour SAC is never evaluated (the medium kinds choose
+        // their policy by its evaluations) and has hardly begun to update: every kind but
+        // random would be written from an untrained policy.
+        let online = OnlineConfig::for_env(&self.env, self.train_steps);
+        if self.kind != Kind::Random && self.train_steps < online.eval_every {
+            return Err(CollectError::Invalid(format!(
+                "--train-steps {} is under one evaluation of the behaviour SAC ({} steps on {}): \
+                 its rows would come from an untrained policy",
+                self.train_steps, online.eval_every, self.env
+            )));
+        }
         Ok(())
     }
 }
@@ -302,20 +313,28 @@ pub fn collect(
     let data_seed = spec.seed.wrapping_add(1 << 40);
     let mut rng = SplitMix64::new(spec.seed ^ 0x00c0_11ec7);
 
-    let rows = if spec.kind == Kind::Random {
-        generate(
+    // The behaviour SAC's checkpoint stays until the file is written: a failed write (a full
+    // disk, a refused size) is resumed without training the SAC again.
+    let (rows, mut checkpoint) = if spec.kind == Kind::Random {
+        let rows = generate(
             data_env.as_mut(),
             spec.size,
             data_seed,
             &mut random_policy(low, high),
             &mut rng,
             observer,
-        )?
+        )?;
+        (rows, None)
     } else {
         let behaviour = Behaviour { spec, cfg, resume, low, high, data_seed };
-        collect_with_sac(&behaviour, env.as_mut(), data_env.as_mut(), observer)?
+        let (rows, checkpoint) =
+            collect_with_sac(&behaviour, env.as_mut(), data_env.as_mut(), observer)?;
+        (rows, Some(checkpoint))
     };
     write_d4rl(&rows, &spec.out)?;
+    if let Some(c) = checkpoint.as_mut() {
+        c.remove();
+    }
     let episodes = rows.terminals.iter().zip(&rows.timeouts).filter(|(t, o)| **t || **o).count();
     let mean_reward =
         rows.rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / rows.len().max(1) as f64;
@@ -349,12 +368,14 @@ struct Behaviour<'a> {
     data_seed: u64,
 }
 
+/// The rows of a SAC-made collection, and the SAC run's checkpoint, for the caller to remove
+/// once the rows are written.
 fn collect_with_sac(
     b: &Behaviour<'_>,
     env: &mut dyn Env,
     data_env: &mut dyn Env,
     console: &mut dyn Observer,
-) -> Result<D4rlRows, CollectError> {
+) -> Result<(D4rlRows, Checkpointer), CollectError> {
     let Behaviour { spec: args, cfg, resume, ref low, ref high, data_seed } = *b;
     let dev = Device::Cpu;
     let task = task_of(env.name(), env.obs_dim(), env.act_dim());
@@ -570,6 +591,39 @@ fn collect_with_sac(
             rows
         }
     };
-    checkpoint.remove();
-    Ok(rows)
+    Ok((rows, checkpoint))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(kind: Kind, size: usize, train_steps: usize) -> CollectSpec {
+        CollectSpec {
+            env: "Pendulum-v1".into(),
+            kind,
+            size,
+            out: std::env::temp_dir().join("pendulum-collect-spec.hdf5"),
+            seed: 0,
+            train_steps,
+            medium_fraction: 1.0 / 3.0,
+            medium_return: None,
+        }
+    }
+
+    #[test]
+    fn a_behaviour_sac_too_short_to_be_evaluated_is_refused_before_anything_runs() {
+        // Pendulum's SAC is evaluated every 1,000 steps.
+        for kind in [Kind::Medium, Kind::MediumReplay, Kind::Expert, Kind::MediumExpert] {
+            for steps in [0, 999] {
+                let e = spec(kind, 100, steps).validate().unwrap_err().to_string();
+                assert!(e.contains(&format!("--train-steps {steps}")) && e.contains("1000"), "{e}");
+            }
+            spec(kind, 100, 1000).validate().unwrap();
+        }
+        // Random rows train nothing: the flag is not read.
+        spec(Kind::Random, 100, 0).validate().unwrap();
+        let e = spec(Kind::Random, 0, 0).validate().unwrap_err().to_string();
+        assert!(e.contains("--size"), "{e}");
+    }
 }

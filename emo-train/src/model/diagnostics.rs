@@ -11,7 +11,7 @@
 use emo_core::pessimistic_mdp::log_sqrt_det;
 use emo_core::rng::uniform_open0;
 use emo_core::{Model, SplitMix64};
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 
 use super::data::{sample_rows, TrainingData};
 use super::TrainError;
@@ -21,12 +21,16 @@ use crate::config::ModelConfig;
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Diagnostics {
     /// Mean `u` over samples of D (table 4's column).
+    #[serde(deserialize_with = "null_as_nan")]
     pub mean_u_data: f64,
     /// Mean `u` over random-policy rollouts of horizon 2 (table 5).
+    #[serde(deserialize_with = "null_as_nan")]
     pub mean_u_rollouts_h2: f64,
     /// Mean `u` over random-policy rollouts of horizon 5 (table 5).
+    #[serde(deserialize_with = "null_as_nan")]
     pub mean_u_rollouts_h5: f64,
     /// `mean_u_rollouts_h5 / mean_u_data`: how much more uncertain the model is away from D.
+    #[serde(deserialize_with = "null_as_nan")]
     pub ood_ratio_h5: f64,
     /// Samples of D and rollout starts used.
     pub samples: usize,
@@ -42,13 +46,25 @@ pub struct Diagnostics {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct SqrtDet {
     /// Mean over samples of D.
+    #[serde(deserialize_with = "null_as_nan")]
     pub data: f64,
     /// Mean over random-policy rollouts of horizon 2.
+    #[serde(deserialize_with = "null_as_nan")]
     pub rollouts_h2: f64,
     /// Mean over random-policy rollouts of horizon 5.
+    #[serde(deserialize_with = "null_as_nan")]
     pub rollouts_h5: f64,
     /// `rollouts_h5 / data`.
+    #[serde(deserialize_with = "null_as_nan")]
     pub ood_ratio_h5: f64,
+}
+
+/// A mean or ratio that is not a finite number is written by serde_json as `null` (a ratio
+/// over a `u` of 0 on D: under the det penalty emo-core's f32 product of 18 small variances can
+/// underflow to 0). Read back as NaN, so a report holding one is still read, by a resumed run
+/// and by `table`, and says NaN where it was written, rather than failing as not a number.
+fn null_as_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl Diagnostics {
@@ -150,4 +166,32 @@ pub fn diagnostics(
             ood_ratio_h5: det_h5 / det_data,
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ratio_over_a_u_of_zero_is_written_and_read_back_as_nan() {
+        let d = Diagnostics {
+            mean_u_data: 0.0,
+            mean_u_rollouts_h2: 0.5,
+            mean_u_rollouts_h5: 1.0,
+            ood_ratio_h5: 1.0 / 0.0,
+            samples: 3,
+            sqrt_det: SqrtDet {
+                data: 0.0,
+                rollouts_h2: 0.0,
+                rollouts_h5: 0.0,
+                ood_ratio_h5: f64::NAN,
+            },
+        };
+        let text = serde_json::to_string(&d).unwrap();
+        assert!(text.contains("\"ood_ratio_h5\":null"), "{text}");
+        let back: Diagnostics = serde_json::from_str(&text).unwrap();
+        assert!(back.ood_ratio_h5.is_nan() && back.sqrt_det.ood_ratio_h5.is_nan());
+        assert_eq!((back.mean_u_data, back.mean_u_rollouts_h5, back.samples), (0.0, 1.0, 3));
+        assert!(back.summary().contains("ratio NaN"), "{}", back.summary());
+    }
 }

@@ -294,7 +294,10 @@ pub fn policy_stage(
         }
         (Method::Mopo, ModelStage::Ensemble(e)) => {
             let best = load_emo(&e.elite_files[0], &run.folder.ensemble())?;
-            let mut rules = best.file().rules;
+            // The rules of this run's config, not those written in the members' files: a
+            // resume keeps members by their recipe (what training them depended on), which
+            // the penalty's kind and the generic termination bound are not part of.
+            let mut rules = crate::model::export::rules(cfg);
             rules.penalty.lambda = cfg.ensemble.lambda;
             let (obs, act, params) = (ds.obs_dim, ds.act_dim, e.parameter_count);
             let mut mdp = match cfg.ensemble.penalty_members {

@@ -158,12 +158,21 @@ impl Plan {
         Ok(Plan { cells, ..self.clone() })
     }
 
-    /// Reads `sweep.json` of the sweep in `dir`.
+    /// Reads `sweep.json` of the sweep in `dir`. The plan's folder is `dir` (made absolute),
+    /// whatever folder the file was written in: a sweep moved or copied (`mv`, an rsync back
+    /// from a cluster) is read, resumed and tabled where it now is, not at its old path, which
+    /// may be gone or hold another copy's results.
     pub fn load(dir: &Path) -> Result<Plan, SweepError> {
         let path = plan_file(dir);
-        let text = std::fs::read(&path)
-            .map_err(|e| SweepError::Read { path: path.clone(), reason: e.to_string() })?;
-        serde_json::from_slice(&text).map_err(|e| SweepError::Read { path, reason: e.to_string() })
+        let read = |reason: String| SweepError::Read { path: path.clone(), reason };
+        let text = std::fs::read(&path).map_err(|e| read(e.to_string()))?;
+        let mut plan: Plan = serde_json::from_slice(&text).map_err(|e| read(e.to_string()))?;
+        plan.dir = if dir.is_absolute() {
+            dir.to_path_buf()
+        } else {
+            std::env::current_dir().map_err(|e| read(e.to_string()))?.join(dir)
+        };
+        Ok(plan)
     }
 }
 
@@ -238,6 +247,13 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
     }
     if let Some((k, _)) = grid.overrides.iter().find(|(_, v)| v.is_empty()) {
         return Err(bad(format!("override {k:?} has no values")));
+    }
+    // Each cell's seed is one of `seeds`, passed to its run as --seed, which wins over any
+    // `seed` in its config: an override of it would name cells that run the same config.
+    if grid.overrides.contains_key("seed") {
+        return Err(bad(
+            "override \"seed\": a cell's seed comes from `seeds` (list the seeds there)".into(),
+        ));
     }
     let cwd = std::env::current_dir().map_err(|e| bad(e.to_string()))?;
     let absolute = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { cwd.join(p) };
