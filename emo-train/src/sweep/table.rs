@@ -306,7 +306,7 @@ impl Table {
         s
     }
 
-    /// One CSV line per entry.
+    /// One CSV line per entry (a name holding a comma or a quote is quoted, RFC 4180).
     pub fn csv(&self) -> String {
         let mut s = String::from(
             "dataset,variant,unit,planned,seeds,final_mean,final_se,last_mean,last_se,last_n,behaviour,wall_seconds\n",
@@ -321,8 +321,8 @@ impl Table {
             let _ = writeln!(
                 s,
                 "{},{},{unit},{},{},{},{},{},{},{},{},{}",
-                e.dataset,
-                e.variant.replace(',', ";"),
+                csv_field(&e.dataset),
+                csv_field(&e.variant),
                 e.planned,
                 e.final_policy.map_or(0, |f| f.n),
                 opt(e.final_policy.map(|f| f.mean)),
@@ -438,5 +438,46 @@ impl Table {
             Ok(())
         })?;
         Ok(())
+    }
+}
+
+/// `text` as one CSV field: quoted, its quotes doubled, where it holds a comma, a quote or a
+/// line break (a dataset's file name may hold any of them), as it is otherwise.
+fn csv_field(text: &str) -> std::borrow::Cow<'_, str> {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\"")).into()
+    } else {
+        text.into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_with_commas_or_quotes_stay_one_csv_field() {
+        let entry = Entry {
+            dataset: "hopper,medium \"v2\"".into(),
+            variant: "emo mdp.lambda=1,2".into(),
+            planned: 3,
+            final_policy: None,
+            last: None,
+            last_n: 0,
+            wall_seconds: None,
+        };
+        let table = Table {
+            datasets: vec![entry.dataset.clone()],
+            variants: vec![entry.variant.clone()],
+            scored: BTreeMap::new(),
+            behaviour: BTreeMap::new(),
+            entries: vec![entry],
+        };
+        let line = table.csv().lines().nth(1).unwrap().to_string();
+        assert!(
+            line.starts_with("\"hopper,medium \"\"v2\"\"\",\"emo mdp.lambda=1,2\",return,3,0,"),
+            "{line}"
+        );
+        assert_eq!(csv_field("plain"), "plain");
     }
 }
