@@ -62,6 +62,9 @@ enum emo_status
   EMO_STATUS_TOO_LARGE = 13,
   // A bug in emo: a panic was caught at the C boundary. Please report it.
   EMO_STATUS_INTERNAL = 14,
+  // A pointer argument is not aligned for its type (a `float *` taken at an odd byte of a
+  // buffer, say): reading through it is undefined behaviour, so it is refused.
+  EMO_STATUS_MISALIGNED_ARGUMENT = 15,
 };
 #ifndef __cplusplus
 #if __STDC_VERSION__ >= 202311L

@@ -18,7 +18,7 @@
 //! # Ok(()) }
 //! ```
 
-use crate::error::Error;
+use crate::error::{Error, Part};
 use crate::format::{
     Activation, Dynamics, EmoFile, F32s, Layer, Normalisation, Penalty, PenaltyKind, Policy,
     Provenance, RewardRule, Rules, TerminationRule,
@@ -69,7 +69,45 @@ impl RandomSpec<'static> {
     }
 }
 
+/// The widest layer a [`RandomSpec`] builds: far past what a file may hold (`MAX_WIDTH`), and
+/// small enough that its sizes cannot overflow.
+pub const SPEC_MAX_WIDTH: usize = 1 << 16;
+
 impl<'a> RandomSpec<'a> {
+    /// The layer counts within what a file may hold, and widths within [`SPEC_MAX_WIDTH`], so
+    /// that no size computed from them overflows (a larger spec is refused here, before any
+    /// is), naming the trunk and layer. Widths past `MAX_WIDTH` build: a file a loader must
+    /// refuse as too large is one thing a random spec is for.
+    fn check_limits(&self) -> Result<(), Error> {
+        let trunks = [(self.hidden, Part::Trunk as fn(u8) -> Part)]
+            .into_iter()
+            .chain(self.policy_hidden.map(|p| (p, Part::PolicyTrunk as fn(u8) -> Part)));
+        for (widths, part) in trunks {
+            if widths.len() > MAX_LAYERS {
+                let found = widths.len();
+                return Err(Error::TooLarge {
+                    part: part(0),
+                    what: "layer count",
+                    max: MAX_LAYERS,
+                    found,
+                });
+            }
+            for (k, &w) in widths.iter().enumerate() {
+                if w as usize > SPEC_MAX_WIDTH {
+                    // k < MAX_LAYERS (checked above), so it fits a u8.
+                    let part = part(k as u8);
+                    return Err(Error::TooLarge {
+                        part,
+                        what: "width",
+                        max: SPEC_MAX_WIDTH,
+                        found: w as usize,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn dynamics_layers(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
         let n_in = usize::from(self.obs_dim) + usize::from(self.act_dim);
         chain(n_in, self.hidden)
@@ -79,8 +117,13 @@ impl<'a> RandomSpec<'a> {
         chain(usize::from(self.obs_dim), self.policy_hidden.unwrap_or(&[]))
     }
 
-    /// Bytes of scratch [`RandomSpec::build`] needs.
+    /// Bytes of scratch [`RandomSpec::build`] needs (`usize::MAX` for a spec too large to
+    /// build, which [`RandomSpec::build`] refuses as such).
     pub fn scratch_len(&self) -> usize {
+        if self.check_limits().is_err() {
+            return usize::MAX;
+        }
+        // Within the limits no sum below reaches 2^40 floats (widths <= 2^16, <= 8 layers).
         let (obs, act) = (usize::from(self.obs_dim), usize::from(self.act_dim));
         let layer = |(i, o): (usize, usize)| i * o + o;
         let hidden_out = self.hidden.last().map_or(obs + act, |&w| w as usize);
@@ -99,19 +142,10 @@ impl<'a> RandomSpec<'a> {
     /// A random file with weights drawn from `seed`, borrowing `scratch` (at least
     /// [`RandomSpec::scratch_len`] bytes; fewer is [`Error::BufferTooSmall`]).
     pub fn build<'s>(&self, seed: u64, scratch: &'s mut [u8]) -> Result<EmoFile<'s>, Error> {
+        self.check_limits()?;
         let needed = self.scratch_len();
         if scratch.len() < needed {
             return Err(Error::BufferTooSmall { needed, found: scratch.len() });
-        }
-        if self.hidden.len() > MAX_LAYERS
-            || self.policy_hidden.is_some_and(|p| p.len() > MAX_LAYERS)
-        {
-            return Err(Error::TooLarge {
-                part: crate::Part::Trunk(0),
-                what: "layer count",
-                max: MAX_LAYERS,
-                found: self.hidden.len(),
-            });
         }
         let mut arena = Arena { rest: scratch, rng: SplitMix64::new(seed) };
         let (obs, act) = (usize::from(self.obs_dim), usize::from(self.act_dim));

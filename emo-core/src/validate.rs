@@ -82,6 +82,15 @@ fn penalty_fits(kind: PenaltyKind, bounds: impl Iterator<Item = (f32, f32)>) -> 
         if min >= max {
             return refuse("log_var_min must be below log_var_max");
         }
+        // Below -LOG_VAR_LIMIT a variance is 0 in f32 anyway, and the clamp
+        // `min + softplus(lv - min)` would lose the log-variance's digits to the size of `min`
+        // (at -1e8 every answer rounds to a multiple of 8): refused, not answered wrongly.
+        if f64::from(min) < -LOG_VAR_LIMIT {
+            return refuse(
+                "log_var_min below -(ln(f32::MAX) - 1): the clamp would round every \
+                 log-variance to the scale of the bound",
+            );
+        }
         let ceiling = log_var_ceiling(min, max);
         if ceiling > LOG_VAR_LIMIT {
             return refuse(
@@ -203,6 +212,14 @@ fn policy(p: &Policy<'_>, d: &Dynamics<'_>) -> Result<(), Error> {
         return Err(Error::InvalidValue {
             part: Part::ActionBounds,
             reason: "action_low must be below action_high",
+        });
+    }
+    // The action is `low + (tanh + 1) / 2 * (high - low)`: a span past f32's range would make
+    // every action infinite or NaN.
+    if p.action_low.iter().zip(p.action_high.iter()).any(|(lo, hi)| !(hi - lo).is_finite()) {
+        return Err(Error::InvalidValue {
+            part: Part::ActionBounds,
+            reason: "action_high - action_low overflows f32",
         });
     }
     Ok(())

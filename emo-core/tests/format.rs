@@ -249,8 +249,61 @@ fn inconsistent_shapes_and_values_are_refused_with_the_part_named() {
     })
     .unwrap_err();
     assert!(matches!(err, Error::InvalidValue { part: Part::LogVarBounds, .. }), "{err}");
+    let err = load_edited(|f| {
+        let n = f.dynamics.log_var_min.iter().len();
+        f.dynamics.log_var_min = common::leak(&vec![-1e8; n]);
+    })
+    .unwrap_err();
+    assert!(matches!(err, Error::InvalidValue { part: Part::LogVarBounds, .. }), "{err}");
+    assert!(err.to_string().contains("log_var_min below"), "{err}");
+    // An action span past f32's range: every action would be infinite or NaN.
+    let err = load_edited(|f| {
+        let p = f.policy.as_mut().unwrap();
+        let n = p.action_low.iter().len();
+        p.action_low = common::leak(&vec![-2e38; n]);
+        p.action_high = common::leak(&vec![2e38; n]);
+    })
+    .unwrap_err();
+    assert_eq!(
+        err,
+        Error::InvalidValue {
+            part: Part::ActionBounds,
+            reason: "action_high - action_low overflows f32"
+        }
+    );
     // And the untouched file loads: the edits above are what was refused.
     load_edited(|_| {}).unwrap();
+}
+
+#[test]
+fn random_specs_past_the_limits_are_refused_naming_the_trunk() {
+    let mut scratch = vec![0u8; 1 << 16];
+    // Nine policy layers: the policy trunk named, with its own count.
+    let spec = RandomSpec { policy_hidden: Some(&[2; 9]), ..small() };
+    assert_eq!(spec.scratch_len(), usize::MAX);
+    assert_eq!(
+        spec.build(1, &mut scratch).unwrap_err(),
+        Error::TooLarge { part: Part::PolicyTrunk(0), what: "layer count", max: 8, found: 9 }
+    );
+    // Widths whose sizes would overflow: refused before any size is computed from them.
+    let spec = RandomSpec { hidden: &[4, u32::MAX, u32::MAX], ..small() };
+    assert_eq!(spec.scratch_len(), usize::MAX);
+    assert_eq!(
+        spec.build(1, &mut scratch).unwrap_err(),
+        Error::TooLarge {
+            part: Part::Trunk(1),
+            what: "width",
+            max: emo_core::random::SPEC_MAX_WIDTH,
+            found: u32::MAX as usize
+        }
+    );
+    // A width past what a file may hold still builds: the file a loader refuses as too large.
+    let spec = RandomSpec { hidden: &[600], policy_hidden: None, ..small() };
+    let mut scratch = vec![0u8; spec.scratch_len()];
+    let file = spec.build(1, &mut scratch).unwrap();
+    let mut bytes = vec![0u8; file.encoded_len().unwrap()];
+    file.encode(&mut bytes).unwrap();
+    assert!(matches!(Model::load(&bytes), Err(Error::TooLarge { .. })));
 }
 
 #[test]
@@ -337,7 +390,12 @@ fn the_trainer_can_check_log_variance_bounds_before_training() {
     assert!(log_var_bounds_ok(Det, &[-10.0; 129], &[1.35; 129]));
     assert!(!log_var_bounds_ok(Det, &[-10.0; 129], &[1.37; 129]));
     // ... and negative ones make room for others.
-    assert!(log_var_bounds_ok(Det, &[-90.0, -10.0], &[-80.0, 80.0]));
+    assert!(log_var_bounds_ok(Det, &[-87.0, -10.0], &[-80.0, 80.0]));
+    // A lower bound past -87.72 (a variance of 0 in f32) is refused: the clamp
+    // `min + softplus(lv - min)` would round the log-variance to the bound's scale.
+    assert!(!log_var_bounds_ok(Trace, &[-1e8], &[0.5]));
+    assert!(!log_var_bounds_ok(Trace, &[-88.0], &[0.5]));
+    assert!(log_var_bounds_ok(Trace, &[-87.7], &[0.5]));
     // What a loader refuses anyway.
     assert!(!log_var_bounds_ok(Trace, &[1.0], &[0.0]), "min above max");
     assert!(!log_var_bounds_ok(Trace, &[0.0], &[f32::NAN]));

@@ -12,6 +12,7 @@
 //
 // Built against the headers of the MuJoCo the project uses and linked with the emo-ffi static
 // library, so the .so depends on nothing but libmujoco.
+#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -50,14 +51,20 @@ std::vector<int> range(int from, int to) {
   return r;
 }
 
+// Whitespace-separated indices in [0, limit); any token that is not one whole index (a
+// sign alone, trailing characters, a number past long) refuses the list. (`in >> v` on the
+// last token failed with eof set as well, and such a token was dropped without a word.)
 bool parse_indices(const std::string &text, long limit, std::vector<int> *out) {
   std::istringstream in(text);
-  long v;
-  while (in >> v) {
-    if (v < 0 || v >= limit) return false;
+  std::string token;
+  while (in >> token) {
+    char *end = nullptr;
+    errno = 0;
+    const long v = std::strtol(token.c_str(), &end, 10);
+    if (errno != 0 || end == token.c_str() || *end != '\0' || v < 0 || v >= limit) return false;
     out->push_back(static_cast<int>(v));
   }
-  return in.eof();
+  return true;
 }
 
 // Reads the layout; on a bad one, warns naming the plugin and returns false.

@@ -22,10 +22,14 @@ pub(crate) fn guard(body: impl FnOnce() -> Result<(), Failure>) -> emo_status {
     failure.status()
 }
 
-/// `Err(Failure::Null(name))` when `ptr` is NULL.
-pub(crate) fn non_null<T>(ptr: *const T, name: &'static str) -> Result<(), Failure> {
+/// `Err(Failure::Null(name))` when `ptr` is NULL, `Err(Failure::Misaligned)` when it is not
+/// aligned for `T`: a slice or a write through either is undefined behaviour (and a debug
+/// build's precondition check aborts the process there, past any `catch_unwind`).
+pub(crate) fn usable<T>(ptr: *const T, name: &'static str) -> Result<(), Failure> {
     if ptr.is_null() {
         Err(Failure::Null(name))
+    } else if !ptr.is_aligned() {
+        Err(Failure::Misaligned { name, align: align_of::<T>() })
     } else {
         Ok(())
     }

@@ -10,7 +10,7 @@ use core::ptr::NonNull;
 
 use emo_core::Model;
 
-use crate::guard::{guard, non_null};
+use crate::guard::{guard, usable};
 use crate::status::{emo_status, Failure};
 
 /// A loaded, validated model: opaque, made by `emo_model_load` or `emo_model_load_file`, freed
@@ -110,8 +110,8 @@ pub unsafe extern "C" fn emo_model_load(
     out: *mut *mut emo_model,
 ) -> emo_status {
     guard(|| {
-        non_null(bytes, "bytes")?;
-        non_null(out, "out")?;
+        usable(bytes, "bytes")?;
+        usable(out, "out")?;
         // Before the copy: a wrong length (a whole mapped disk image) must cost no memory, and
         // an allocation that fails aborts the process, which no guard can catch.
         emo_core::format::check_file_len(len)?;
@@ -147,8 +147,8 @@ pub unsafe extern "C" fn emo_model_load_file(
     out: *mut *mut emo_model,
 ) -> emo_status {
     guard(|| {
-        non_null(path, "path")?;
-        non_null(out, "out")?;
+        usable(path, "path")?;
+        usable(out, "out")?;
         // SAFETY: non-NULL, and the caller promises a NUL-terminated string.
         let path = unsafe { core::ffi::CStr::from_ptr(path) };
         let bytes = read_bounded(os_path(path)?)?;
@@ -216,7 +216,7 @@ pub unsafe extern "C" fn emo_model_get_info(
     guard(|| {
         // SAFETY: the caller promises a live handle or NULL.
         let model = unsafe { handle(model) }?;
-        non_null(out, "out")?;
+        usable(out, "out")?;
         let info = emo_model_info {
             obs_dim: model.obs_dim(),
             act_dim: model.act_dim(),
@@ -235,7 +235,7 @@ pub unsafe extern "C" fn emo_model_get_info(
 ///
 /// `model` must be NULL or a live handle, not freed while the returned borrow lives.
 pub(crate) unsafe fn handle<'a>(model: *const emo_model) -> Result<&'a Model<'a>, Failure> {
-    non_null(model, "model")?;
+    usable(model, "model")?;
     // SAFETY: non-NULL, and the caller promises a live handle.
     Ok(unsafe { &*model }.model())
 }

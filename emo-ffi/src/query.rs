@@ -1,17 +1,18 @@
 //! The queries: `predict` (one row), `predict_batch` (n rows) and `act`, into caller arrays.
 //!
-//! Each checks the handle and every pointer for NULL and every length against the model before
-//! it makes a slice (so a wrong length is an error, never an out-of-bounds slice), computes into
-//! stack buffers and copies to the caller only on success. Inputs are read before outputs are
-//! written, so `next_obs` may be the very array `obs` is (in place); any other overlap is not
-//! allowed. Nothing here allocates.
+//! Each checks the handle and every pointer for NULL and for its type's alignment, and every
+//! length against the model, before it makes a slice (so a wrong length is an error, never an
+//! out-of-bounds slice, and a `float *` at an odd address an error, never undefined behaviour),
+//! computes into stack buffers and copies to the caller only on success. Inputs are read before
+//! outputs are written, so `next_obs` may be the very array `obs` is (in place); any other
+//! overlap is not allowed. Nothing here allocates.
 
 use core::ptr;
 
 use emo_core::limits::{MAX_ACT, MAX_OBS, MAX_OUT};
 use emo_core::{Arg, Error, Model, Step};
 
-use crate::guard::{guard, non_null};
+use crate::guard::{guard, usable};
 use crate::model::{emo_model, handle};
 use crate::status::{emo_status, Failure};
 
@@ -105,6 +106,11 @@ pub unsafe extern "C" fn emo_model_predict(
     variance_len: usize,
     step: *mut emo_step,
 ) -> emo_status {
+    // `step` is checked here, under its own name; the batch would call it `steps`.
+    let checked = guard(|| usable(step.cast_const(), "step"));
+    if checked != emo_status::Ok {
+        return checked;
+    }
     // SAFETY: forwarded to the caller; the batch of one row has the same contract.
     unsafe {
         emo_model_predict_batch(
@@ -153,11 +159,11 @@ pub unsafe extern "C" fn emo_model_predict_batch(
     guard(|| {
         // SAFETY: the caller promises a live handle or NULL.
         let model = unsafe { handle(model) }?;
-        non_null(obs, "obs")?;
-        non_null(act, "act")?;
-        non_null(next_obs, "next_obs")?;
-        non_null(variance, "variance")?;
-        non_null(steps, "steps")?;
+        usable(obs, "obs")?;
+        usable(act, "act")?;
+        usable(next_obs, "next_obs")?;
+        usable(variance, "variance")?;
+        usable(steps, "steps")?;
         let (d, a, out) = (model.obs_dim(), model.act_dim(), model.out_dim());
         length(Arg::Obs, obs_len, rows(n, d)?)?;
         length(Arg::Act, act_len, rows(n, a)?)?;
@@ -221,8 +227,8 @@ pub unsafe extern "C" fn emo_model_act(
     guard(|| {
         // SAFETY: the caller promises a live handle or NULL.
         let model = unsafe { handle(model) }?;
-        non_null(obs, "obs")?;
-        non_null(action, "action")?;
+        usable(obs, "obs")?;
+        usable(action, "action")?;
         if !model.has_policy() {
             return Err(Error::NoPolicy.into());
         }

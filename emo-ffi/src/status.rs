@@ -50,11 +50,14 @@ pub enum emo_status {
     TooLarge = 13,
     /// A bug in emo: a panic was caught at the C boundary. Please report it.
     Internal = 14,
+    /// A pointer argument is not aligned for its type (a `float *` taken at an odd byte of a
+    /// buffer, say): reading through it is undefined behaviour, so it is refused.
+    MisalignedArgument = 15,
 }
 
 /// Every code, in order: the table `emo_status_message` looks a C caller's code up in. Private,
 /// so that cbindgen leaves it out of the header.
-const ALL: [emo_status; 15] = [
+const ALL: [emo_status; 16] = [
     emo_status::Ok,
     emo_status::NullArgument,
     emo_status::ArgLength,
@@ -70,6 +73,7 @@ const ALL: [emo_status; 15] = [
     emo_status::InvalidModel,
     emo_status::TooLarge,
     emo_status::Internal,
+    emo_status::MisalignedArgument,
 ];
 
 impl emo_status {
@@ -95,6 +99,7 @@ impl emo_status {
             }
             emo_status::TooLarge => "the model is larger than this library supports\0",
             emo_status::Internal => "internal error in emo (a caught panic): please report it\0",
+            emo_status::MisalignedArgument => "a pointer argument is not aligned for its type\0",
         }
     }
 }
@@ -126,6 +131,8 @@ impl From<&Error> for emo_status {
 pub(crate) enum Failure {
     /// A NULL pointer argument, by name.
     Null(&'static str),
+    /// A pointer argument not aligned for its type, by name, with the alignment it needs.
+    Misaligned { name: &'static str, align: usize },
     /// `emo-core` refused.
     Core(Error),
     /// Row `row` of a batch failed (after the whole batch's inputs were checked).
@@ -148,6 +155,7 @@ impl Failure {
     pub(crate) fn status(&self) -> emo_status {
         match self {
             Failure::Null(_) => emo_status::NullArgument,
+            Failure::Misaligned { .. } => emo_status::MisalignedArgument,
             Failure::Core(e) | Failure::Row { error: e, .. } => e.into(),
             Failure::Rows { .. } => emo_status::ArgLength,
             Failure::Path | Failure::Io { .. } => emo_status::Io,
@@ -167,6 +175,9 @@ impl fmt::Display for Failure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Failure::Null(arg) => write!(f, "argument `{arg}` is NULL"),
+            Failure::Misaligned { name, align } => {
+                write!(f, "argument `{name}` is not aligned to {align} bytes")
+            }
             Failure::Core(e) => write!(f, "{e}"),
             Failure::Row { row, error } => write!(f, "row {row}: {error}"),
             Failure::Rows { n, dim } => {

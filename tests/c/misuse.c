@@ -98,7 +98,7 @@ static void null_arguments(const emo_model *m, const char *path, const unsigned 
   EXPECT(emo_model_predict(m, obs, 17, act, 6, next_obs, 17, NULL, 18, &step), EMO_STATUS_NULL_ARGUMENT);
   EXPECT_DETAIL("variance");
   EXPECT(emo_model_predict(m, obs, 17, act, 6, next_obs, 17, variance, 18, NULL), EMO_STATUS_NULL_ARGUMENT);
-  EXPECT_DETAIL("steps");
+  EXPECT_DETAIL("`step`");
   EXPECT(emo_model_predict_batch(NULL, 1, obs, 17, act, 6, next_obs, 17, variance, 18, &step), EMO_STATUS_NULL_ARGUMENT);
   EXPECT(emo_model_predict_batch(m, 1, NULL, 17, act, 6, next_obs, 17, variance, 18, &step), EMO_STATUS_NULL_ARGUMENT);
   EXPECT(emo_model_predict_batch(m, 1, obs, 17, NULL, 6, next_obs, 17, variance, 18, &step), EMO_STATUS_NULL_ARGUMENT);
@@ -113,6 +113,22 @@ static void null_arguments(const emo_model *m, const char *path, const unsigned 
   CHECK(all_are(next_obs, 17, SENTINEL) && all_are(variance, 18, SENTINEL) && all_are(action, 6, SENTINEL) &&
             step.reward == SENTINEL,
         "an out-parameter was written by a failing call");
+  /* A float * taken at an odd byte of a buffer: refused by name, nothing written (reading
+     through it would be undefined behaviour, and abort a debug build). */
+  static _Alignas(16) unsigned char raw[4 * 40 + 1];
+  memset(raw, 0, sizeof raw);
+  float *odd = (float *)(void *)(raw + 1);
+  EXPECT(emo_model_predict(m, odd, 17, act, 6, next_obs, 17, variance, 18, &step), EMO_STATUS_MISALIGNED_ARGUMENT);
+  EXPECT_DETAIL("`obs`");
+  EXPECT(emo_model_predict(m, obs, 17, act, 6, odd, 17, variance, 18, &step), EMO_STATUS_MISALIGNED_ARGUMENT);
+  EXPECT_DETAIL("`next_obs`");
+  EXPECT(emo_model_predict(m, obs, 17, act, 6, next_obs, 17, variance, 18, (emo_step *)(void *)(raw + 1)),
+         EMO_STATUS_MISALIGNED_ARGUMENT);
+  EXPECT_DETAIL("`step`");
+  EXPECT(emo_model_act(m, odd, 17, action, 6), EMO_STATUS_MISALIGNED_ARGUMENT);
+  EXPECT_DETAIL("aligned to 4 bytes");
+  CHECK(all_are(next_obs, 17, SENTINEL) && all_are(action, 6, SENTINEL) && step.reward == SENTINEL,
+        "an out-parameter was written by a call with a misaligned pointer");
 }
 
 static void wrong_lengths(const emo_model *m) {
@@ -288,14 +304,14 @@ static void bad_files(const char *dir, const unsigned char *good, size_t len) {
 }
 
 static void status_messages(void) {
-  const char *seen[15];
-  for (int code = 0; code < 15; code++) {
+  const char *seen[16];
+  for (int code = 0; code < 16; code++) {
     seen[code] = emo_status_message(code);
     CHECK(seen[code] && strlen(seen[code]) > 0 && strstr(seen[code], "unknown") == NULL, "message of %d", code);
     for (int other = 0; other < code; other++)
       CHECK(strcmp(seen[code], seen[other]) != 0, "codes %d and %d share a message", code, other);
   }
-  const int unknown[] = {-1, 15, 1000, INT32_MIN};
+  const int unknown[] = {-1, 16, 1000, INT32_MIN};
   for (size_t i = 0; i < 4; i++)
     CHECK(strstr(emo_status_message(unknown[i]), "unknown") != NULL, "message of unknown code %d", unknown[i]);
 }

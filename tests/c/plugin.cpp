@@ -138,11 +138,29 @@ int main(int argc, char **argv) {
   expect_refused(patched(xml, model_path, "hopper"), dir, "layout 'hopper' needs nq = 6", "wrong layout");
   expect_refused(patched(xml, model_path, "quadruped"), dir, "none of halfcheetah", "unknown layout");
   expect_refused(patched(xml, model_path, "halfcheetah", false), dir, "no `model` attribute", "no model attribute");
+  // The generic layout's index lists: halfcheetah's own (qpos 1..8, qvel 0..8) compile; a list
+  // with a token that is not an index is refused, even where the rest would have the model's
+  // 17 values (a parser that stopped at it once dropped it silently).
+  auto generic = [&](const std::string &qpos) {
+    return patched(xml, model_path,
+                   "generic\"/><config key=\"qpos\" value=\"" + qpos +
+                       "\"/><config key=\"qvel\" value=\"0 1 2 3 4 5 6 7 8");
+  };
+  {
+    char error[1024] = "";
+    mjModel *ok = compile(generic("1 2 3 4 5 6 7 8"), dir, error, sizeof error);
+    CHECK(ok != nullptr, "the generic layout of halfcheetah's indices: %s", error);
+    if (ok) mj_deleteModel(ok);
+  }
+  const char *generic_needle = "the generic layout needs `qpos` and `qvel` index lists";
+  expect_refused(generic("1 2 3 4 5 6 7 8 -"), dir, generic_needle, "a trailing non-index");
+  expect_refused(generic("1 2 3 4 5 6 7 8 99999999999999999999"), dir, generic_needle, "an index past long");
+  expect_refused(generic("1 2 3 4 5 6 7 8x"), dir, generic_needle, "an index with a tail");
   if (emo_test_failures) {
     std::fprintf(stderr, "plugin.cpp: %d checks failed\n", emo_test_failures);
     return 1;
   }
-  std::printf("plugin.cpp: a missing model, a non-model file, a wrong or unknown layout and no model attribute are "
-              "refused with their reason\n");
+  std::printf("plugin.cpp: a missing model, a non-model file, a wrong or unknown layout, no model attribute and bad "
+              "generic index lists are refused with their reason\n");
   return 0;
 }
