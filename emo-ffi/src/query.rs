@@ -106,14 +106,9 @@ pub unsafe extern "C" fn emo_model_predict(
     variance_len: usize,
     step: *mut emo_step,
 ) -> emo_status {
-    // `step` is checked here, under its own name; the batch would call it `steps`.
-    let checked = guard(|| usable(step.cast_const(), "step"));
-    if checked != emo_status::Ok {
-        return checked;
-    }
     // SAFETY: forwarded to the caller; the batch of one row has the same contract.
     unsafe {
-        emo_model_predict_batch(
+        predict_rows(
             model,
             1,
             obs,
@@ -124,7 +119,7 @@ pub unsafe extern "C" fn emo_model_predict(
             next_obs_len,
             variance,
             variance_len,
-            step,
+            (step, "step"),
         )
     }
 }
@@ -156,6 +151,44 @@ pub unsafe extern "C" fn emo_model_predict_batch(
     variance_len: usize,
     steps: *mut emo_step,
 ) -> emo_status {
+    // SAFETY: forwarded to the caller.
+    unsafe {
+        predict_rows(
+            model,
+            n,
+            obs,
+            obs_len,
+            act,
+            act_len,
+            next_obs,
+            next_obs_len,
+            variance,
+            variance_len,
+            (steps, "steps"),
+        )
+    }
+}
+
+/// The body of both predict calls: `n` rows, the steps' pointer with the name its caller's C
+/// signature gives it (`step` for one row, `steps` for a batch), for the detail of a refusal.
+///
+/// # Safety
+///
+/// As `emo_model_predict_batch`.
+#[allow(clippy::too_many_arguments)] // the C calls' arguments, as they are
+unsafe fn predict_rows(
+    model: *const emo_model,
+    n: usize,
+    obs: *const f32,
+    obs_len: usize,
+    act: *const f32,
+    act_len: usize,
+    next_obs: *mut f32,
+    next_obs_len: usize,
+    variance: *mut f32,
+    variance_len: usize,
+    (steps, steps_name): (*mut emo_step, &'static str),
+) -> emo_status {
     guard(|| {
         // SAFETY: the caller promises a live handle or NULL.
         let model = unsafe { handle(model) }?;
@@ -163,7 +196,7 @@ pub unsafe extern "C" fn emo_model_predict_batch(
         usable(act, "act")?;
         usable(next_obs, "next_obs")?;
         usable(variance, "variance")?;
-        usable(steps, "steps")?;
+        usable(steps, steps_name)?;
         let (d, a, out) = (model.obs_dim(), model.act_dim(), model.out_dim());
         length(Arg::Obs, obs_len, rows(n, d)?)?;
         length(Arg::Act, act_len, rows(n, a)?)?;
