@@ -696,3 +696,142 @@ fn an_hdf5_dataset_past_the_memory_budget_is_refused_by_its_declared_size() {
     assert!(matches!(e, DatasetError::TooLarge { .. }), "{e}");
     assert!(Dataset::load(&shared, &LoadOptions::default()).is_ok());
 }
+
+// ---------------------------------------------------------------------------------------------
+// Values a key cannot mean
+
+#[test]
+fn flags_other_than_0_or_1_are_refused_with_their_row() {
+    let t = table(10);
+    // float flags of 0.0 / 1.0 (some D4RL v0 files) load as flags.
+    let mut m = t.members();
+    let as_f32 = |v: &[bool]| v.iter().map(|&b| f32::from(u8::from(b))).collect::<Vec<_>>();
+    m.insert("terminals".into(), f32s(&[10], &as_f32(&t.term)));
+    let d = load(&write_npz("float-flags.npz", &m, false)).unwrap();
+    assert_eq!(d.episodes(), vec![0..10]);
+
+    // 0.5 was read as true, ending an episode at row 3.
+    let mut term = as_f32(&t.term);
+    term[3] = 0.5;
+    m.insert("terminals".into(), f32s(&[10], &term));
+    let path = write_npz("half-flag.npz", &m, false);
+    let err = load(&path).unwrap_err();
+    let DatasetError::Value { key, row, value, .. } = &err else { panic!("{err:?}") };
+    assert_eq!((key.as_str(), *row, value.as_str()), ("terminals", 3, "0.5"));
+    let msg = message(&err, &path);
+    assert!(msg.contains("'terminals' holds 0.5 at row 3 (element 3), expected a flag, 0 or 1"));
+
+    // An integer 2, and NaN, likewise.
+    let mut m = t.members();
+    let ints: Vec<u8> =
+        (0..10i64).map(|i| i64::from(i == 5) * 2).flat_map(i64::to_le_bytes).collect();
+    m.insert("timeouts".into(), npy("<i8", &[10], &ints));
+    let err = load(&write_npz("int-flag.npz", &m, false)).unwrap_err();
+    assert!(
+        matches!(&err, DatasetError::Value { key, row: 5, .. } if key == "timeouts"),
+        "{err:?}"
+    );
+    let mut m = t.members();
+    let mut nan = as_f32(&t.timeout);
+    nan[0] = f32::NAN;
+    m.insert("timeouts".into(), f32s(&[10], &nan));
+    let err = load(&write_npz("nan-flag.npz", &m, false)).unwrap_err();
+    assert!(matches!(&err, DatasetError::Value { row: 0, value, .. } if value == "NaN"), "{err:?}");
+}
+
+#[test]
+fn a_float64_past_float32s_range_is_refused_not_read_as_infinity() {
+    let t = table(10);
+    let mut obs: Vec<f64> = t.obs.iter().map(|&x| f64::from(x)).collect();
+    obs[2 * 3 + 1] = 1e39;
+    let mut m = t.members();
+    let bytes: Vec<u8> = obs.iter().flat_map(|x| x.to_le_bytes()).collect();
+    m.insert("observations".into(), npy("<f8", &[10, 3], &bytes));
+    let path = write_npz("f64-overflow.npz", &m, false);
+    // Refused even where non-finite rows may be dropped: the file holds no infinity.
+    let err = dropping(&path).unwrap_err();
+    let DatasetError::Value { key, row, index, .. } = &err else { panic!("{err:?}") };
+    assert_eq!((key.as_str(), *row, *index), ("observations", 2, 7));
+    assert!(message(&err, &path).contains("within float32's range"));
+}
+
+#[test]
+fn non_finite_simulator_state_is_refused_or_dropped_with_its_row() {
+    let t = table(10);
+    let mut qpos: Vec<f64> = (0..40).map(|i| i as f64 * 0.5).collect();
+    qpos[4 * 4 + 2] = f64::NAN;
+    let path = write_h5("qpos-nan.hdf5", with(d4rl_h5(&t), h5_f64("infos/qpos", &[10, 4], &qpos)));
+    let err = load(&path).unwrap_err();
+    match &err {
+        DatasetError::NonFinite { count: 1, key, key_row: 4, .. } => assert_eq!(key, "infos/qpos"),
+        other => panic!("{other:?}"),
+    }
+    message(&err, &path);
+    let d = dropping(&path).unwrap();
+    assert_eq!(d.len(), 9);
+    assert!(d.qpos.unwrap().1.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn without_next_observations_an_episode_past_the_time_limit_is_cut_where_the_file_missed_it() {
+    // 2,500 rows, timeouts given but none marked (D4RL's hopper-medium-v1 has none in 1M rows):
+    // the resets at rows 1000 and 2000 are unmarked.
+    let mut t = table(2500);
+    t.timeout = vec![false; 2500];
+    let mut m = t.members();
+    m.remove("next_observations");
+    let d = load(&write_npz("unmarked-resets.npz", &m, false)).unwrap();
+    // Rows 999 and 1999 end their episodes (their s' unknown, so dropped), and the last row.
+    assert_eq!(d.len(), 2497);
+    assert_eq!(d.episodes(), vec![0..999, 999..1998, 1998..2497]);
+    for i in 0..d.len() {
+        assert_ne!(d.next_obs(i), &t.obs[1000 * 3..1001 * 3], "row {i}'s s' is a reset state");
+    }
+    let w = d.warnings.join("\n");
+    assert!(w.contains("2 episodes run past 1000 steps with no terminal or timeout"), "{w}");
+
+    // Episodes within the limit are left as the file marks them, with no such warning.
+    let mut t = table(1500);
+    t.timeout[700] = true;
+    let mut m = t.members();
+    m.remove("next_observations");
+    let d = load(&write_npz("marked-resets.npz", &m, false)).unwrap();
+    assert_eq!(d.episodes(), vec![0..700, 700..1498]);
+    assert!(!d.warnings.join("\n").contains("run past"), "{:?}", d.warnings);
+}
+
+#[test]
+fn a_minari_file_of_empty_episodes_says_so() {
+    let empty = |g: &str| {
+        H5::from([
+            h5_f64(&format!("{g}/observations"), &[1, 3], &[0.0; 3]),
+            h5_f32(&format!("{g}/actions"), &[0, 2], &[]),
+            h5_f64(&format!("{g}/rewards"), &[0], &[]),
+            h5_bool(&format!("{g}/terminations"), &[]),
+            h5_bool(&format!("{g}/truncations"), &[]),
+        ])
+    };
+    let mut datasets = empty("episode_0");
+    datasets.extend(empty("episode_1"));
+    let path = write_h5("minari-empty-episodes.hdf5", datasets);
+    let err = load(&path).unwrap_err();
+    assert!(matches!(err, DatasetError::Empty { .. }), "{err:?}");
+    assert!(message(&err, &path).contains("2 episodes with no steps skipped"));
+}
+
+#[test]
+fn float16_and_a_cut_npy_header_are_named_for_what_they_are() {
+    let mut m = table(10).members();
+    m.insert("observations".into(), npy("<f2", &[10, 3], &[0; 60]));
+    let path = write_npz("f16.npz", &m, false);
+    let err = load(&path).unwrap_err();
+    assert!(matches!(&err, DatasetError::Dtype { key, .. } if key == "observations"), "{err:?}");
+    assert!(message(&err, &path).contains("float16 is not read"));
+
+    let mut m = table(10).members();
+    m.insert("rewards".into(), b"\x93NUMPY\x02\x00\x10\x00".to_vec());
+    let path = write_npz("npy-v2-cut.npz", &m, false);
+    let err = load(&path).unwrap_err();
+    assert!(matches!(&err, DatasetError::Npy { key, .. } if key == "rewards"), "{err:?}");
+    assert!(message(&err, &path).contains("truncated"), "{err}");
+}

@@ -157,6 +157,7 @@ pub fn load_and_check(file_name: &str, bytes: Vec<u8>, options: &emo_train::data
     for (name, state) in [("qpos", &ds.qpos), ("qvel", &ds.qvel)] {
         if let Some((dim, values)) = state {
             assert_eq!(values.len(), n * dim, "{name} length");
+            assert!(values.iter().all(|v| v.is_finite()), "non-finite {name} in a loaded dataset");
         }
     }
     for (name, values) in [

@@ -16,12 +16,12 @@ pub(super) struct RawArray {
 }
 
 /// Elements in the widest Rust type of their class. Integers are widened to 64 bits: only flags
-/// (`terminals`, `timeouts`) are ever integers in these files, and they are tested `!= 0`.
+/// (`terminals`, `timeouts`) are ever integers in these files, and they must be 0 or 1.
 #[derive(Debug)]
 pub(super) enum Elements {
     F32(Vec<f32>),
     F64(Vec<f64>),
-    /// numpy `bool` (one byte, tested `!= 0`).
+    /// numpy `bool` (one byte, tested `!= 0`, as numpy reads it).
     Bool(Vec<bool>),
     /// Signed integers, and HDF5 enums on them (h5py writes `bool` as an enum on int8).
     Int(Vec<i64>),
@@ -120,11 +120,21 @@ impl RawArray {
     }
 
     /// The elements as `f32` (observations, actions, rewards). float64 files are narrowed: the
-    /// trainer works in `f32`, and D4RL's own loader casts the same way.
+    /// trainer works in `f32`, and D4RL's own loader casts the same way. A finite float64 past
+    /// float32's range is refused: narrowed it would be infinite, and reported (or dropped) as a
+    /// non-finite value the file does not hold.
     pub fn into_f32(self, file: &Path) -> Result<Vec<f32>, DatasetError> {
         match self.elements {
             Elements::F32(v) => Ok(v),
-            Elements::F64(v) => Ok(v.into_iter().map(|x| x as f32).collect()),
+            Elements::F64(v) => {
+                let past = |x: &f64| x.is_finite() && x.abs() > f64::from(f32::MAX);
+                if let Some(i) = v.iter().position(past) {
+                    let value = v[i].to_string();
+                    let expected = "a value within float32's range (|x| <= 3.4e38)";
+                    return Err(value_error(file, &self.key, &self.shape, (i, value), expected));
+                }
+                Ok(v.into_iter().map(|x| x as f32).collect())
+            }
             other => Err(dtype_error(file, self.key, "float32 or float64", other.describe())),
         }
     }
@@ -138,17 +148,46 @@ impl RawArray {
         }
     }
 
-    /// The elements as flags: anything non-zero is true. Accepts bools, integers (h5py's bool
-    /// enum, older files' uint8) and floats (some D4RL v0 files store 0.0 / 1.0).
-    pub fn into_bool(self) -> Vec<bool> {
-        match self.elements {
-            Elements::Bool(v) => v,
-            Elements::Int(v) => v.into_iter().map(|x| x != 0).collect(),
-            Elements::UInt(v) => v.into_iter().map(|x| x != 0).collect(),
-            Elements::F32(v) => v.into_iter().map(|x| x != 0.0).collect(),
-            Elements::F64(v) => v.into_iter().map(|x| x != 0.0).collect(),
-        }
+    /// The elements as flags. Accepts bools, integers (h5py's bool enum, older files' uint8)
+    /// and floats (some D4RL v0 files store 0.0 / 1.0), each 0 or 1: any other value (0.5, 2,
+    /// NaN) is refused, naming its row, rather than read as true (it would end an episode).
+    pub fn into_bool(self, file: &Path) -> Result<Vec<bool>, DatasetError> {
+        let flags: Result<Vec<bool>, (usize, String)> = match &self.elements {
+            Elements::Bool(v) => Ok(v.clone()),
+            Elements::Int(v) => flags(v, |&x| (x == 0 || x == 1).then_some(x == 1)),
+            Elements::UInt(v) => flags(v, |&x| (x <= 1).then_some(x == 1)),
+            Elements::F32(v) => flags(v, |&x| (x == 0.0 || x == 1.0).then_some(x == 1.0)),
+            Elements::F64(v) => flags(v, |&x| (x == 0.0 || x == 1.0).then_some(x == 1.0)),
+        };
+        flags.map_err(|bad| value_error(file, &self.key, &self.shape, bad, "a flag, 0 or 1"))
     }
+}
+
+/// [`DatasetError::Value`] for the element `(index, value)` of `key`, its row from `shape`.
+fn value_error(
+    file: &Path,
+    key: &str,
+    shape: &[usize],
+    (index, value): (usize, String),
+    expected: &'static str,
+) -> DatasetError {
+    let per_row: usize = shape.iter().skip(1).product();
+    DatasetError::Value {
+        file: file.into(),
+        key: key.into(),
+        row: index / per_row.max(1),
+        index,
+        value,
+        expected,
+    }
+}
+
+/// Each element as a flag by `flag`, or the first that is none, with its index and value.
+fn flags<T: ToString>(
+    v: &[T],
+    flag: impl Fn(&T) -> Option<bool>,
+) -> Result<Vec<bool>, (usize, String)> {
+    v.iter().enumerate().map(|(i, x)| flag(x).ok_or_else(|| (i, x.to_string()))).collect()
 }
 
 pub(super) fn dtype_error(

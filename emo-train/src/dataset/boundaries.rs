@@ -2,7 +2,9 @@
 //! be rebuilt from the following row. Pure functions over flags and observations.
 //!
 //! The rules, from what each kind of file lets one know:
-//! - `timeouts` present: trusted as they are.
+//! - `timeouts` present: trusted as they are, except that without `next_observations` an
+//!   episode longer than `max_episode_steps` (1000) gets a timeout every 1000 steps: nothing
+//!   else could show a reset the file left unmarked, and no gym-mujoco episode runs longer.
 //! - no `timeouts`, `next_observations` present: the data says exactly where an episode was cut.
 //!   Within an episode, s' of row i *is* s of row i + 1 (the same simulator state written
 //!   twice), so a non-terminal row whose s' differs from the next row's s ends its episode.

@@ -37,12 +37,12 @@ pub(super) fn assemble(
 
     let term = required(file, source, "terminals")?;
     term.column(file, rows)?;
-    let terminals = term.into_bool();
+    let terminals = term.into_bool(file)?;
 
     let timeouts = match source.read("timeouts")? {
         Some(t) => {
             t.column(file, rows)?;
-            Some(t.into_bool())
+            Some(t.into_bool(file)?)
         }
         None => None,
     };
@@ -80,7 +80,24 @@ pub(super) fn assemble(
             }
             timeouts
         }
-        (Some(timeouts), Next::FromNextRow) => timeouts,
+        (Some(mut timeouts), Next::FromNextRow) => {
+            // Without s' nothing shows a reset the file's timeouts miss (D4RL's hopper-medium-v1
+            // has none marked over 1M rows), and a missed one makes a row's s' the next
+            // episode's start. An episode past the time limit cannot be one: end it there.
+            let limit = options.max_episode_steps.unwrap_or(D4RL_MAX_EPISODE_STEPS);
+            let ends: Vec<bool> = terminals.iter().zip(&timeouts).map(|(a, b)| *a || *b).collect();
+            let missed = boundaries::timeouts_from_step_limit(&ends, limit);
+            if count(&missed) > 0 {
+                warnings.push(format!(
+                    "{} episodes run past {limit} steps with no terminal or timeout and no \
+                     'next_observations' to show where they were reset: a timeout inferred every \
+                     {limit} steps in them (LoadOptions::max_episode_steps sets the limit)",
+                    count(&missed)
+                ));
+                timeouts.iter_mut().zip(&missed).for_each(|(t, m)| *t |= m);
+            }
+            timeouts
+        }
         (None, Next::Given(next)) => {
             let t = boundaries::timeouts_from_next(&observations, next, obs_dim, &terminals);
             warnings.push(format!(

@@ -81,6 +81,24 @@ pub enum DatasetError {
     #[error("{}: '{key}' holds {found}, expected {expected}", file.display())]
     Dtype { file: PathBuf, key: String, expected: &'static str, found: String },
 
+    /// An element holds a value its key cannot mean: a flag other than 0 or 1, or a float64
+    /// past float32's range (the trainer's type; narrowing would make it infinite).
+    #[error(
+        "{}: '{key}' holds {value} at row {row} (element {index}), expected {expected}",
+        file.display()
+    )]
+    Value {
+        file: PathBuf,
+        key: String,
+        /// The row (first index) of the element.
+        row: usize,
+        /// The element's index in the array, row-major.
+        index: usize,
+        /// The value as the file stores it.
+        value: String,
+        expected: &'static str,
+    },
+
     /// Some transitions hold NaN or infinity and `drop_nonfinite` was not set.
     #[error(
         "{}: {count} rows hold non-finite values (first rows {first_rows:?}; the first is in \
@@ -121,6 +139,7 @@ impl DatasetError {
             | DatasetError::Shape { file, .. }
             | DatasetError::Length { file, .. }
             | DatasetError::Dtype { file, .. }
+            | DatasetError::Value { file, .. }
             | DatasetError::NonFinite { file, .. }
             | DatasetError::Empty { file, .. }
             | DatasetError::Unsupported { file, .. } => file,

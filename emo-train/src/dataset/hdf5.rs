@@ -127,8 +127,12 @@ fn read_array(
     budget: &mut Budget,
 ) -> Result<RawArray, DatasetError> {
     let dtype = ds.dtype();
-    let (numeric, endian, width) = numeric_of(dtype)
-        .ok_or_else(|| dtype_error(file, key.into(), "numbers or bools", describe(dtype)))?;
+    // float16 is numeric but not read (no D4RL or Minari file stores it): the error says so.
+    let refused = || {
+        let expected = "float32 or float64 (float16 is not read), integers or bools";
+        dtype_error(file, key.into(), expected, describe(dtype))
+    };
+    let (numeric, endian, width) = numeric_of(dtype).ok_or_else(refused)?;
     let shape =
         ds.shape().iter().map(|&d| usize::try_from(d)).collect::<Result<Vec<_>, _>>().map_err(
             |_| DatasetError::Unsupported {
@@ -149,8 +153,7 @@ fn read_array(
             reason: format!("{} bytes decoded for {count} elements of {width} bytes", raw.len()),
         });
     }
-    let elements = decode(&raw, numeric, endian)
-        .ok_or_else(|| dtype_error(file, key.into(), "numbers or bools", describe(dtype)))?;
+    let elements = decode(&raw, numeric, endian).ok_or_else(refused)?;
     Ok(RawArray { key: key.into(), shape, elements })
 }
 

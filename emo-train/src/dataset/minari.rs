@@ -87,8 +87,8 @@ pub(super) fn assemble(source: &mut Hdf5Source) -> Result<Transitions, DatasetEr
         next.extend_from_slice(&obs[obs_dim..]);
         actions.extend(act.into_f32(&file)?);
         rewards.extend(rew.into_f32(&file)?);
-        let mut term = term.into_bool();
-        let mut trunc = trunc.into_bool();
+        let mut term = term.into_bool(&file)?;
+        let mut trunc = trunc.into_bool(&file)?;
         early_ends +=
             term[..steps - 1].iter().zip(&trunc[..steps - 1]).filter(|(a, b)| **a || **b).count();
         // An episode group always ends its episode; when the file marks neither flag on the

@@ -69,8 +69,10 @@ impl fmt::Display for Format {
 pub struct LoadOptions {
     /// Skip transitions holding NaN or infinity (with a warning) instead of refusing the file.
     pub drop_nonfinite: bool,
-    /// The episode limit used to place timeouts in a D4RL file that has neither `timeouts` nor
-    /// `next_observations`; `None` is [`D4RL_MAX_EPISODE_STEPS`] (1000). Ignored otherwise.
+    /// The episode limit used to place timeouts in a D4RL file without `next_observations`:
+    /// every limit-th step since an episode end when the file has no `timeouts`, and in an
+    /// episode that runs past it when it has; `None` is [`D4RL_MAX_EPISODE_STEPS`] (1000).
+    /// Ignored when the file has `next_observations`.
     pub max_episode_steps: Option<usize>,
     /// The most memory reading the file's arrays may take (about four times what they hold);
     /// `None`: what this process may use (the memory the system has available, within its
@@ -102,7 +104,8 @@ pub struct Dataset {
     /// A D4RL file without them gets inferred ones, reported in `warnings`: where
     /// `next_observations` differs from the next row's `observations` when the file has
     /// `next_observations`, else every [`LoadOptions::max_episode_steps`]-th step (1000) since
-    /// the last episode end. Also set on a kept row whose successor was dropped, so that an
+    /// the last episode end; a file with `timeouts` but no `next_observations` gets one in any
+    /// episode that runs past that limit. Also set on a kept row whose successor was dropped, so that an
     /// episode never runs across missing rows.
     pub timeouts: Vec<bool>,
     /// `(nq, len() * nq)` from `infos/qpos` when present (D4RL layouts).

@@ -63,6 +63,10 @@ pub(super) fn needed(file: &Path, key: &str, prefix: &[u8]) -> Result<Need, Data
     Ok(Need::Total(data))
 }
 
+/// What an NPY member may hold, as an error says it (float16 is numeric but not read: no D4RL
+/// or Minari file stores it, so the error says so rather than call it non-numeric).
+const NPY_DTYPES: &str = "float32 or float64 (float16 is not read), integers or bool";
+
 /// Parses one NPY file held in `bytes`, naming it `key` in errors.
 pub(super) fn parse(file: &Path, key: &str, bytes: &[u8]) -> Result<RawArray, DatasetError> {
     let bad = |reason: String| DatasetError::Npy { file: file.into(), key: key.into(), reason };
@@ -76,6 +80,7 @@ pub(super) fn parse(file: &Path, key: &str, bytes: &[u8]) -> Result<RawArray, Da
             let n = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
             (usize::try_from(n).map_err(|_| bad("header too long".into()))?, 12)
         }
+        2 | 3 => return Err(bad("truncated: the 4-byte header length runs past the end".into())),
         v => return Err(bad(format!("unsupported NPY version {v}"))),
     };
     let data_start = header_start + header_len;
@@ -85,9 +90,8 @@ pub(super) fn parse(file: &Path, key: &str, bytes: &[u8]) -> Result<RawArray, Da
     let header = std::str::from_utf8(header).map_err(|_| bad("header is not text".into()))?;
     let Header { descr, fortran_order, shape } = Header::parse(header).map_err(bad)?;
 
-    let (numeric, endian) = parse_descr(&descr).ok_or_else(|| {
-        dtype_error(file, key.into(), "a numeric or bool dtype", format!("numpy dtype {descr}"))
-    })?;
+    let (numeric, endian) = parse_descr(&descr)
+        .ok_or_else(|| dtype_error(file, key.into(), NPY_DTYPES, format!("numpy dtype {descr}")))?;
     let width = match numeric {
         Numeric::Float(w) | Numeric::Int(w) | Numeric::UInt(w) => w,
         Numeric::Bool => 1,
@@ -105,9 +109,8 @@ pub(super) fn parse(file: &Path, key: &str, bytes: &[u8]) -> Result<RawArray, Da
             data.len()
         )));
     }
-    let elements = decode(data, numeric, endian).ok_or_else(|| {
-        dtype_error(file, key.into(), "a numeric or bool dtype", format!("numpy dtype {descr}"))
-    })?;
+    let elements = decode(data, numeric, endian)
+        .ok_or_else(|| dtype_error(file, key.into(), NPY_DTYPES, format!("numpy dtype {descr}")))?;
     let elements = match (fortran_order, shape.as_slice()) {
         (false, _) | (true, [] | [_]) => elements,
         (true, &[rows, cols]) => transpose(elements, rows, cols),

@@ -32,6 +32,8 @@ pub(super) enum Field {
     Act,
     Reward,
     NextObs,
+    Qpos,
+    Qvel,
 }
 
 /// A file's transitions before cleaning. Every per-row vector has `rows` rows.
@@ -95,6 +97,8 @@ impl Transitions {
                 (Next::Given(_), Origin::Flat) => "next_observations",
                 _ => "observations",
             },
+            Field::Qpos => "infos/qpos",
+            Field::Qvel => "infos/qvel",
         };
         // s' read from observations sits one row further on.
         let shift = usize::from(field == Field::NextObs && name == "observations");
@@ -157,8 +161,11 @@ impl Transitions {
         if kept == 0 {
             return Err(DatasetError::Empty {
                 file: self.file,
-                reason: if self.rows == 0 {
+                reason: if self.rows == 0 && self.warnings.is_empty() {
                     "the file has no rows".into()
+                } else if self.rows == 0 {
+                    // A Minari file of empty episodes: what was skipped is the reason.
+                    format!("the file has no rows ({})", self.warnings.join("; "))
                 } else {
                     format!(
                         "none of its {} rows is usable ({})",

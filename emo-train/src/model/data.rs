@@ -116,24 +116,32 @@ pub fn sample_rows(rows: &[usize], n: usize, rng: &mut SplitMix64) -> Vec<usize>
     (0..n).map(|_| rows[(rng.next_u64() % rows.len() as u64) as usize]).collect()
 }
 
-/// Per-column mean and std (population) over `rows`, in f64.
+/// Per-column mean and std (population) over `rows`, in f64, the variance from the deviations
+/// (two passes: `E[x^2] - E[x]^2` cancels to a spurious ~1e-9 on a constant column of 0.1).
+/// A column whose spread is within float32's rounding of its mean is constant and gets std 1:
+/// dividing by a std of rounding noise would turn any other value of it into ~1e5 as an input.
 fn column_stats(x: &[f32], width: usize, rows: &[usize]) -> (Vec<f32>, Vec<f32>) {
+    let n = rows.len().max(1) as f64;
     let mut sum = vec![0f64; width];
-    let mut sq = vec![0f64; width];
     for &r in rows {
-        for (k, &v) in x[r * width..(r + 1) * width].iter().enumerate() {
-            sum[k] += f64::from(v);
-            sq[k] += f64::from(v) * f64::from(v);
+        for (s, &v) in sum.iter_mut().zip(&x[r * width..(r + 1) * width]) {
+            *s += f64::from(v);
         }
     }
-    let n = rows.len().max(1) as f64;
     let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
+    let mut sq = vec![0f64; width];
+    for &r in rows {
+        for ((s, &v), m) in sq.iter_mut().zip(&x[r * width..(r + 1) * width]).zip(&mean) {
+            *s += (f64::from(v) - m).powi(2);
+        }
+    }
     let std = sq
         .iter()
         .zip(&mean)
         .map(|(s, m)| {
-            let sd = (s / n - m * m).max(0.0).sqrt();
-            if sd < 1e-12 {
+            let sd = (s / n).sqrt();
+            // f32's epsilon is 1.2e-7: a spread of a few of its units is rounding, not data.
+            if sd <= CONSTANT_SPREAD * m.abs().max(1.0) {
                 1.0
             } else {
                 sd as f32
@@ -141,4 +149,28 @@ fn column_stats(x: &[f32], width: usize, rows: &[usize]) -> (Vec<f32>, Vec<f32>)
         })
         .collect();
     (mean.iter().map(|&m| m as f32).collect(), std)
+}
+
+/// The relative spread (of `max(|mean|, 1)`) at or below which a column counts as constant.
+const CONSTANT_SPREAD: f64 = 1e-6;
+
+#[cfg(test)]
+mod tests {
+    use super::column_stats;
+
+    #[test]
+    fn a_constant_column_gets_std_1_and_others_their_population_std() {
+        // One-pass E[x^2] - E[x]^2 gave a std of 6e-9 for 1,000 rows of 0.1.
+        let rows: Vec<usize> = (0..1000).collect();
+        let x: Vec<f32> = (0..1000).flat_map(|i| [0.1, 3.3, i as f32]).collect();
+        let (mean, std) = column_stats(&x, 3, &rows);
+        assert_eq!((std[0], std[1]), (1.0, 1.0));
+        assert!((mean[0] - 0.1).abs() < 1e-7 && (mean[1] - 3.3).abs() < 1e-6);
+        // 0..999: mean 499.5, population variance (n^2 - 1) / 12.
+        let expected = ((1000.0f64 * 1000.0 - 1.0) / 12.0).sqrt() as f32;
+        assert_eq!((mean[2], std[2]), (499.5, expected));
+        // Only the rows asked for: a column that varies elsewhere is constant on them.
+        let (_, std) = column_stats(&x, 3, &[5, 5, 5]);
+        assert_eq!(std[2], 1.0);
+    }
 }
