@@ -42,6 +42,10 @@ pub enum CalibrateError {
     /// The model's rules are another task's than the environment's.
     #[error("the model's rules were {0}")]
     WrongTask(#[from] crate::score::WrongTask),
+    /// The dataset's file name names another task than the environment's (halfcheetah and
+    /// walker2d share their state sizes, so the shapes alone let one's states into the other).
+    #[error("{path}: the dataset's file name says it was {source}")]
+    DatasetTask { path: PathBuf, source: crate::score::WrongTask },
     /// The environment failed.
     #[error(transparent)]
     Env(#[from] EnvError),
@@ -200,6 +204,9 @@ pub fn calibrate(
         });
     }
     crate::score::check_rules(&model.file().rules, env)?;
+    let file_name = ds.path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+    crate::score::check_task(crate::score::task_named(&file_name), env)
+        .map_err(|source| CalibrateError::DatasetTask { path: ds.path.clone(), source })?;
     let d = model.obs_dim();
     let (mut next, mut var) = (vec![0.0f32; d], vec![0.0f32; d + 1]);
     let mut rng = SplitMix64::new(seed);

@@ -139,6 +139,14 @@ fn the_command_writes_json_and_png_and_refuses_data_without_states() {
     let e = calibrate(&Model::load(&walker).unwrap(), env.as_mut(), &ds, &settings).unwrap_err();
     assert!(matches!(e, CalibrateError::WrongTask(_)), "{e}");
     assert!(e.to_string().contains("made for walker2d, but HalfCheetah-v4 is halfcheetah"), "{e}");
+    // The same walker2d model in its own simulator, given halfcheetah's data (the state sizes
+    // are the same, nq = nv = 9): refused by the dataset's task, not replayed into the walker.
+    let env = &mut emo_env::make("Walker2d-v4").unwrap();
+    let e = calibrate(&Model::load(&walker).unwrap(), env.as_mut(), &ds, &settings).unwrap_err();
+    assert!(matches!(e, CalibrateError::DatasetTask { .. }), "{e}");
+    let text = e.to_string();
+    assert!(text.contains("halfcheetah-random-4k-f64.hdf5"), "{text}");
+    assert!(text.contains("made for halfcheetah, but Walker2d-v4 is walker2d"), "{text}");
     // Settings that would measure nothing are refused by name (0 samples would give an empty
     // report and a plot over no points).
     let ds = Dataset::load(&fixture("hopper-random-5k.hdf5"), &LoadOptions::default()).unwrap();

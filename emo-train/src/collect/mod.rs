@@ -97,7 +97,8 @@ impl CollectSpec {
     /// collection leaves no file and no folder behind (and an earlier run's curve beside the
     /// same output is not truncated).
     pub fn validate(&self) -> Result<(), CollectError> {
-        check_name(&self.out, emo_env::make(&self.env)?.as_ref())?;
+        let env = emo_env::make(&self.env)?;
+        check_name(&self.out, env.as_ref())?;
         if self.size == 0 {
             return Err(CollectError::Invalid("--size must be at least 1".into()));
         }
@@ -107,15 +108,36 @@ impl CollectSpec {
                 self.medium_fraction
             )));
         }
+        match self.medium_return {
+            Some(r) if !r.is_finite() => {
+                // NaN is never reached and inf never either: the whole budget would run and
+                // its last policy be written as the medium one.
+                return Err(CollectError::Invalid(format!(
+                    "--medium-return {r} must be a finite return"
+                )));
+            }
+            Some(_) if !self.kind.needs_medium() => {
+                return Err(CollectError::Invalid(format!(
+                    "--medium-return is for the kinds with a medium policy (medium, \
+                     medium-replay, medium-expert), not {}",
+                    clap::ValueEnum::to_possible_value(&self.kind)
+                        .map_or_else(|| format!("{:?}", self.kind), |v| v.get_name().to_string())
+                )));
+            }
+            _ => {}
+        }
         // Below one evaluation the behaviour SAC is never evaluated (the medium kinds choose
         // their policy by its evaluations) and has hardly begun to update: every kind but
-        // random would be written from an untrained policy.
-        let online = OnlineConfig::for_env(&self.env, self.train_steps);
+        // random would be written from an untrained policy. The schedule is the environment's
+        // (by its own name: `--env pendulum` is Pendulum-v1's), as the run will use it.
+        let online = OnlineConfig::for_env(env.name(), self.train_steps);
         if self.kind != Kind::Random && self.train_steps < online.eval_every {
             return Err(CollectError::Invalid(format!(
                 "--train-steps {} is under one evaluation of the behaviour SAC ({} steps on {}): \
                  its rows would come from an untrained policy",
-                self.train_steps, online.eval_every, self.env
+                self.train_steps,
+                online.eval_every,
+                env.name()
             )));
         }
         Ok(())
@@ -180,7 +202,7 @@ pub fn generate(
     let mut episode = 0u64;
     observer.phase("generating rows", size as u64);
     while rows.len() < size {
-        let mut obs = to_f32(&env.reset(Some(seed + episode))?);
+        let mut obs = to_f32(&env.reset(Some(seed.wrapping_add(episode)))?);
         episode += 1;
         loop {
             let action = policy(&obs, rng)?;
@@ -625,5 +647,46 @@ mod tests {
         spec(Kind::Random, 100, 0).validate().unwrap();
         let e = spec(Kind::Random, 0, 0).validate().unwrap_err().to_string();
         assert!(e.contains("--size"), "{e}");
+    }
+
+    #[test]
+    fn the_schedule_checked_is_the_environments_by_its_own_name() {
+        // `make` takes "pendulum" for Pendulum-v1, whose SAC is evaluated every 1,000 steps
+        // (MuJoCo's every 10,000): the check used the flag's text and refused it.
+        let spec = CollectSpec { env: "pendulum".into(), ..spec(Kind::Medium, 100, 1000) };
+        spec.validate().unwrap();
+    }
+
+    #[test]
+    fn a_medium_return_that_cannot_be_reached_or_is_not_read_is_refused() {
+        for r in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let spec = CollectSpec { medium_return: Some(r), ..spec(Kind::Medium, 100, 1000) };
+            let e = spec.validate().unwrap_err().to_string();
+            assert!(e.contains("--medium-return") && e.contains("finite"), "{e}");
+        }
+        for kind in [Kind::Random, Kind::Expert] {
+            let spec = CollectSpec { medium_return: Some(-300.0), ..spec(kind, 100, 1000) };
+            let e = spec.validate().unwrap_err().to_string();
+            assert!(e.contains("not random") || e.contains("not expert"), "{e}");
+        }
+        let spec =
+            CollectSpec { medium_return: Some(-300.0), ..spec(Kind::MediumReplay, 100, 1000) };
+        spec.validate().unwrap();
+    }
+
+    #[test]
+    fn seeds_at_the_end_of_u64_wrap_instead_of_overflowing() {
+        // Episode k of a collection resets with seed + k; at u64::MAX that overflowed (a panic
+        // in a debug build) on the second episode. Pendulum's episodes are 200 steps.
+        let rows = generate(
+            emo_env::make("Pendulum-v1").unwrap().as_mut(),
+            201,
+            u64::MAX,
+            &mut |_, _| Ok(vec![0.0]),
+            &mut SplitMix64::new(0),
+            &mut crate::model::train::Quiet,
+        )
+        .unwrap();
+        assert_eq!(rows.len(), 201);
     }
 }

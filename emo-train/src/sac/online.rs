@@ -134,7 +134,7 @@ pub fn train_online(
     let OnlineRun { env, eval_env, sac, buffer, cfg, seed, state, mut record } = run;
     let mut rng = SplitMix64::new(state.rng);
     let (low, high) = (sac.actor.low.clone(), sac.actor.high.clone());
-    let mut obs = to_f32(&env.reset(Some(seed + state.episode as u64))?);
+    let mut obs = to_f32(&env.reset(Some(seed.wrapping_add(state.episode as u64)))?);
     state.episode += 1;
     let mut ret = 0.0;
     observer.phase("online SAC (env steps)", cfg.steps as u64);
@@ -200,7 +200,7 @@ pub fn train_online(
                 return Ok(());
             }
             if state.step < cfg.steps {
-                obs = to_f32(&env.reset(Some(seed + state.episode as u64))?);
+                obs = to_f32(&env.reset(Some(seed.wrapping_add(state.episode as u64)))?);
                 state.episode += 1;
             }
         } else {
