@@ -6,8 +6,8 @@
 //! `emo_core::Model::predict` in `tests/policy.rs`).
 //!
 //! Two models: [`EmoMdp`], the paper's single Gaussian network, and [`EnsembleMdp`], the MOPO
-//! baseline (a random elite's mean as the next state, `u = max_k u_k` over the elites or, as
-//! OfflineRL-Kit's, over every member).
+//! baseline (a random elite's mean as the next state, or as OfflineRL-Kit's a draw from its
+//! Gaussian; `u = max_k u_k` over the elites or, as the Kit's, over every member).
 
 use candle_core::Device;
 use emo_core::format::Rules;
