@@ -34,6 +34,9 @@ cargo test --workspace --doc
 echo "== emo-env on MuJoCo: Gymnasium v4 parity, the tasks' tests"
 cargo test -p emo-env --features mujoco
 
+echo "== emo-env without MuJoCo: its Pendulum, and a MuJoCo task refused by name"
+cargo test -p emo-env --test pendulum
+
 echo "== emo-train without MuJoCo (--no-default-features) still builds"
 cargo check -p emo-train --no-default-features --all-targets
 

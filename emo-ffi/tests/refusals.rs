@@ -177,7 +177,8 @@ fn an_overflowing_reward_is_non_finite_output_and_a_batch_stops_at_its_row() {
     };
     assert_eq!(s, emo_status::NonFiniteOutput);
     assert!(last_error().starts_with("row 1:"), "{}", last_error());
-    assert!(next[..17].iter().all(|v| *v != 7.0) && steps[0].reward.is_finite());
+    assert!(next[..17].iter().all(|v| *v != 7.0));
+    assert!(steps[0].reward.is_finite() && steps[0].reward != 7.0, "row 0's step was written");
     assert!(next[17..] == [7.0; 17] && var[18..] == [7.0; 18] && steps[1].reward == 7.0);
     // SAFETY: loaded above, freed once.
     unsafe { emo_model_free(h) };

@@ -57,7 +57,19 @@ fn dataset_rows_replay_exactly_and_every_group_is_measured() {
     );
     assert_eq!(pairs.len(), report.groups.iter().map(|g| g.n).sum::<usize>());
     assert!(pairs.iter().all(|p| p.u > 0.0 && p.error.is_finite()));
-    assert!(report.spearman.abs() <= 1.0);
+    // The correlations are those of the pairs returned: over all of them, and per group (the
+    // rank and linear correlations themselves are checked on known data below).
+    let (u, e): (Vec<f64>, Vec<f64>) = pairs.iter().map(|p| (p.u, p.error)).unzip();
+    assert_eq!(report.spearman, emo_train::calibrate::spearman(&u, &e));
+    for g in &report.groups {
+        let mine: Vec<_> = pairs.iter().filter(|p| p.group == g.group).collect();
+        let (u, e): (Vec<f64>, Vec<f64>) = mine.iter().map(|p| (p.u, p.error)).unzip();
+        let (r, t): (Vec<f64>, Vec<f64>) = mine.iter().map(|p| (p.reward, p.true_reward)).unzip();
+        let same = |a: f64, b: f64| a == b || (a.is_nan() && b.is_nan());
+        assert!(same(g.spearman, emo_train::calibrate::spearman(&u, &e)), "group {}", g.group);
+        let pearson = emo_train::calibrate::pearson(&r, &t);
+        assert!(same(g.reward_correlation, pearson), "group {}", g.group);
+    }
     // The simulator's reward of a replayed row is the row's own reward.
     let mut rewards: Vec<f32> = ds.rewards.clone();
     rewards.sort_by(f32::total_cmp);
@@ -76,7 +88,6 @@ fn dataset_rows_replay_exactly_and_every_group_is_measured() {
         let err = mine.iter().map(|p| (p.reward - p.true_reward).abs()).sum::<f64>() / n;
         assert!((g.mean_reward_error - err).abs() < 1e-9, "group {}", g.group);
         assert!((g.mean_reward - mine.iter().map(|p| p.reward).sum::<f64>() / n).abs() < 1e-9);
-        assert!(g.reward_correlation.is_nan() || g.reward_correlation.abs() <= 1.0 + 1e-12);
     }
 }
 

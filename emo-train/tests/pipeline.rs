@@ -195,10 +195,22 @@ fn the_pipeline_runs_every_method_and_writes_its_report() {
         let agent = emo_core::Model::load(&bytes).unwrap();
         assert!(agent.has_policy());
         assert!((f64::from(agent.file().rules.penalty.lambda) - want).abs() < 1e-6);
-        // The final evaluation is emo-core's deterministic policy in the environment: its
-        // return is a Pendulum return (between -16.3 * 200 and 0).
-        let ret = report["final_eval"]["return_mean"].as_f64().unwrap();
-        assert!((-3300.0..=0.0).contains(&ret), "{method}: {ret}");
+        // The final evaluation is emo-core's deterministic policy in the environment: the
+        // written agent, run again by `eval` from the report's seed, gives the report's returns.
+        let fe = &report["final_eval"];
+        let (episodes, seed) = (fe["episodes"].as_u64().unwrap(), fe["seed"].as_u64().unwrap());
+        let again = emo_train::eval::evaluate_file(
+            &out.join("agent.emo"),
+            "Pendulum-v1",
+            episodes as usize,
+            seed,
+            false,
+        )
+        .unwrap();
+        let reported: Vec<f64> =
+            fe["returns"].as_array().unwrap().iter().map(|r| r.as_f64().unwrap()).collect();
+        assert_eq!(again.returns, reported, "{method}");
+        assert_eq!(fe["return_mean"].as_f64().unwrap(), again.return_mean, "{method}");
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert!(
             md.contains("score (mean of the last 2 evaluations)") && md.contains("## Config"),

@@ -86,7 +86,15 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     assert!(report["config"].as_str().unwrap().contains("task = \"halfcheetah\""));
     // A 1000-step HalfCheetah episode in MuJoCo, scored on D4RL's scale.
     assert_eq!(report["final_eval"]["lengths"][0], 1000);
-    assert!(report["final_eval"]["score_mean"].as_f64().is_some());
+    // The score is D4RL's of the returns: 100 (R - random) / (expert - random), halfcheetah's
+    // references -280.178953 and 12135.0 (D4RL's infos.py).
+    let fe = &report["final_eval"];
+    let returns: Vec<f64> =
+        fe["returns"].as_array().unwrap().iter().map(|r| r.as_f64().unwrap()).collect();
+    let mean = returns.iter().sum::<f64>() / returns.len() as f64;
+    let score = 100.0 * (mean + 280.178953) / (12135.0 + 280.178953);
+    let reported = fe["score_mean"].as_f64().unwrap();
+    assert!((reported - score).abs() < 1e-9, "score {reported}, from the returns {score}");
     let bytes = std::fs::read(out.join("agent.emo")).unwrap();
     let agent = emo_core::Model::load(&bytes).unwrap();
     assert_eq!(

@@ -219,7 +219,8 @@ static void non_finite(const emo_model *m, const emo_model *no_policy, const emo
   EXPECT(emo_model_predict_batch(m, 2, obs, 34, act, 12, next_obs, 34, variance, 36, steps),
          EMO_STATUS_NON_FINITE_OUTPUT);
   EXPECT_DETAIL("row 1");
-  CHECK(!all_are(next_obs, 17, SENTINEL) && isfinite(steps[0].reward), "row 0 of the batch was not written");
+  CHECK(!all_are(next_obs, 17, SENTINEL) && isfinite(steps[0].reward) && steps[0].reward != SENTINEL,
+        "row 0 of the batch was not written");
   CHECK(all_are(next_obs + 17, 17, SENTINEL) && all_are(variance + 18, 18, SENTINEL) && steps[1].reward == SENTINEL,
         "the failing row 1 was written");
   /* A policy whose head overflows to inf - inf = NaN, which tanh keeps (actoverflow.emo). */

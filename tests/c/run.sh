@@ -73,7 +73,10 @@ if [[ -e "$MUJOCO/lib/libmujoco.so" ]]; then
     "$CXX" -std=c++17 "${WARN[@]}" "$OUT/readme_control.cpp" -o "$OUT/readme_control" "$LIB" "${MJ[@]}" "${SYSLIBS[@]}"
     echo "-- the README's C++ control loop"
     # From $OUT: MuJoCo logs the task file's deprecation warning to MUJOCO_LOG.TXT in the cwd.
-    (cd "$OUT" && ./readme_control fixture/model.emo "$ROOT/$MUJOCO/assets/half_cheetah.xml")
+    # It exits 1 if a query is refused; its last line must report all 200 steps.
+    control=$(cd "$OUT" && ./readme_control fixture/model.emo "$ROOT/$MUJOCO/assets/half_cheetah.xml")
+    echo "$control"
+    grep -Eq '^x = -?[0-9]+[.][0-9]+ after 200 steps, mean u = [0-9]+[.][0-9]+$' <<< "$control"
     echo "-- MuJoCo plugins: half_cheetah.xml, 1000 steps"
     "$OUT/plugin" "$PLUGIN" "$MUJOCO/assets/half_cheetah.xml" "$FIXTURE"
     echo "-- MuJoCo plugins under ASan + UBSan"
