@@ -204,8 +204,7 @@ pub fn calibrate(
         });
     }
     crate::score::check_rules(&model.file().rules, env)?;
-    let file_name = ds.path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
-    crate::score::check_task(crate::score::task_named(&file_name), env)
+    crate::score::check_file_name(&ds.path, env)
         .map_err(|source| CalibrateError::DatasetTask { path: ds.path.clone(), source })?;
     let d = model.obs_dim();
     let (mut next, mut var) = (vec![0.0f32; d], vec![0.0f32; d + 1]);

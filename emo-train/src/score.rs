@@ -75,6 +75,13 @@ pub fn check_rules(rules: &Rules, env: &dyn emo_env::Env) -> Result<(), WrongTas
     check_task(task_of_rules(rules), env)
 }
 
+/// [`check_task`] for a dataset file by the task its file name names ([`task_named`]; none
+/// named, nothing to refuse): `collect` checks its output so, `calibrate` its input.
+pub fn check_file_name(path: &std::path::Path, env: &dyn emo_env::Env) -> Result<(), WrongTask> {
+    let name = path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+    check_task(task_named(&name), env)
+}
+
 /// [`check_task`] on an environment's name and shapes.
 fn mismatch(
     made_for: Option<Task>,

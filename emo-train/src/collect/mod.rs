@@ -367,9 +367,7 @@ pub fn collect(
 /// by a dataset's file name, so HalfCheetah rows written as `walker2d-medium.hdf5` would later
 /// be trained as walker2d (a pipeline would refuse the pair, but the file would stay misnamed).
 fn check_name(out: &std::path::Path, env: &dyn Env) -> Result<(), CollectError> {
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let named = crate::score::task_named(&name);
-    crate::score::check_task(named, env).map_err(|e| {
+    crate::score::check_file_name(out, env).map_err(|e| {
         CollectError::Invalid(format!(
             "{}: the file name is {}'s (presets are chosen by a dataset's file name), but {} is {}",
             out.display(),

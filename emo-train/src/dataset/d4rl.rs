@@ -68,6 +68,7 @@ pub(super) fn assemble(
     let qvel = state("infos/qvel")?;
 
     let mut warnings = Vec::new();
+    let limit = options.max_episode_steps.unwrap_or(D4RL_MAX_EPISODE_STEPS);
     let timeouts = match (timeouts, &next) {
         (Some(timeouts), Next::Given(next)) => {
             let breaks =
@@ -84,15 +85,14 @@ pub(super) fn assemble(
             // Without s' nothing shows a reset the file's timeouts miss (D4RL's hopper-medium-v1
             // has none marked over 1M rows), and a missed one makes a row's s' the next
             // episode's start. An episode past the time limit cannot be one: end it there.
-            let limit = options.max_episode_steps.unwrap_or(D4RL_MAX_EPISODE_STEPS);
             let ends: Vec<bool> = terminals.iter().zip(&timeouts).map(|(a, b)| *a || *b).collect();
             let missed = boundaries::timeouts_from_step_limit(&ends, limit);
-            if count(&missed) > 0 {
+            let n_missed = count(&missed);
+            if n_missed > 0 {
                 warnings.push(format!(
-                    "{} episodes run past {limit} steps with no terminal or timeout and no \
-                     'next_observations' to show where they were reset: a timeout inferred every \
-                     {limit} steps in them (LoadOptions::max_episode_steps sets the limit)",
-                    count(&missed)
+                    "{n_missed} episodes run past {limit} steps with no terminal or timeout and \
+                     no 'next_observations' to show where they were reset: a timeout inferred \
+                     every {limit} steps in them (LoadOptions::max_episode_steps sets the limit)"
                 ));
                 timeouts.iter_mut().zip(&missed).for_each(|(t, m)| *t |= m);
             }
@@ -108,7 +108,6 @@ pub(super) fn assemble(
             t
         }
         (None, Next::FromNextRow) => {
-            let limit = options.max_episode_steps.unwrap_or(D4RL_MAX_EPISODE_STEPS);
             let t = boundaries::timeouts_from_step_limit(&terminals, limit);
             warnings.push(format!(
                 "neither 'timeouts' nor 'next_observations': {} timeouts inferred, one every {limit} \
