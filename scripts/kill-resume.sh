@@ -85,10 +85,30 @@ for i in $(seq 1 "$n"); do
     fi
     wait "$pid" 2>/dev/null || true
     stage=model; [ -f "$out/model.emo" ] && stage=policy
+    # The stage's checkpoint as the kill left it: where one is on disk, the resume must start
+    # from it (a resume that quietly started the stage over would still end with the same bytes).
+    checkpoint="$out/model.checkpoint.json"; [ "$stage" = policy ] && checkpoint="$out/agent.checkpoint.json"
+    had_checkpoint=no; [ -f "$checkpoint" ] && had_checkpoint=yes
     pipeline "$out" --resume >/dev/null 2>"$out.resume.log" \
         || { echo "run $i: resume failed"; cat "$out.resume.log"; exit 1; }
     resumed=$(grep -o 'resumed [a-z -]*\(at\|after\) [a-z]* [0-9]*' "$out.resume.log" | head -1 || true)
     note="killed $how, in the $stage stage; ${resumed:-started the stage over}"
+    if [ "$had_checkpoint" = yes ] && [ -z "$resumed" ]; then
+        echo "run $i: $note, though $checkpoint was there"
+        exit 1
+    fi
+    # The marker was seen in a checkpoint before the kill, so a resume of the marker's own phase
+    # starts at that point or later, never earlier.
+    case "$marker" in
+        *'"epochs"'*) phase="the warm-up" ;;
+        *'"step"'*) phase="the regularisation" ;;
+        *) phase="policy learning" ;;
+    esac
+    seen=${marker//[^0-9]/}
+    if [ -n "$resumed" ] && [[ "$resumed" == *"$phase"* ]] && [ "${resumed##* }" -lt "$seen" ]; then
+        echo "run $i: $note, before the checkpoint $seen seen before the kill"
+        exit 1
+    fi
     if [ "$(digest "$out")" = "$want" ]; then
         same=$((same + 1))
         echo "run $i: $note: identical"

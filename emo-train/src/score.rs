@@ -115,8 +115,14 @@ mod tests {
             assert!(normalised_score(t, lo).abs() < 1e-12);
             assert!((normalised_score(t, hi) - 100.0).abs() < 1e-12);
         }
-        // A hand-computed point: halfcheetah return 4000 -> 100 * 4280.178953 / 12415.178953.
+        // Hand-computed points from D4RL's infos.py values (docs/reference.md section 1), one a
+        // task, so a wrong reference return fails here and not only in a score much later:
+        // halfcheetah 4000 -> 100 * 4280.178953 / 12415.178953,
+        // hopper 1000 -> 100 * 1020.272305 / 3254.572305,
+        // walker2d 2000 -> 100 * 1998.370992 / 4590.670992.
         assert!((normalised_score(Task::HalfCheetah, 4000.0) - 34.475_9).abs() < 1e-3);
+        assert!((normalised_score(Task::Hopper, 1000.0) - 31.348_9).abs() < 1e-3);
+        assert!((normalised_score(Task::Walker2d, 2000.0) - 43.531_1).abs() < 1e-3);
     }
 
     #[test]

@@ -247,10 +247,23 @@ fn dataset_info_describes_the_best_episodes_that_cloning_would_take() {
     let out = run(&["--best-episodes", "0.1"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
-    // 231 episodes: the best ceil(23.1) = 24, against the marks cloning itself makes.
+    // 231 episodes: the best ceil(23.1) = 24. Their rows counted here from the file's own
+    // flags and rewards (an episode ends at a terminal, a timeout or the last row), not by the
+    // cloning code that the command prints.
     let d = load("hopper-random-5k.hdf5");
-    let marked = emo_train::policy::cloning::best_episode_rows(&d, 0.1);
-    let rows = count(&marked);
+    let mut episodes: Vec<(f64, usize)> = Vec::new();
+    let (mut ret, mut len) = (0.0f64, 0usize);
+    for i in 0..d.len() {
+        (ret, len) = (ret + f64::from(d.rewards[i]), len + 1);
+        if d.terminals[i] || d.timeouts[i] || i + 1 == d.len() {
+            episodes.push((ret, len));
+            (ret, len) = (0.0, 0);
+        }
+    }
+    assert_eq!(episodes.len(), 231);
+    episodes.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let rows: usize = episodes[..24].iter().map(|e| e.1).sum();
+    assert_eq!(count(&emo_train::policy::cloning::best_episode_rows(&d, 0.1)), rows);
     assert!(text.contains(&format!(": 24 episodes, {rows} rows,")), "{text}");
     assert!(text.contains(&format!("all episodes: 231 episodes, {} rows", d.len())), "{text}");
     let out = run(&["--best-episodes", "1.5"]);

@@ -45,7 +45,26 @@ fn the_det_columns_of_the_diagnostics_are_the_det_penalty() {
     let ds = load("hopper-random-5k.hdf5");
     let mut cfg = quick("hopper-random");
     cfg.mdp.penalty = emo_core::format::PenaltyKind::Det;
-    let det = train(&ds, &cfg, &mut Quiet).unwrap().report.diagnostics;
+    let trained = train(&ds, &cfg, &mut Quiet).unwrap();
+    // The penalty itself, row by row, against sqrt(det Sigma) computed here in f64 from the
+    // network's log-variances (the report's two columns share one function, so their
+    // agreement alone would not show that either is the determinant).
+    let model = Model::load(&trained.model).unwrap();
+    let (d, out) = (model.obs_dim(), model.out_dim());
+    let (mut next, mut var, mut mean, mut log_var) =
+        (vec![0.0f32; d], vec![0.0f32; out], vec![0.0f32; out], vec![0.0f32; out]);
+    let (mut lowest, mut highest) = (f64::INFINITY, 0.0f64);
+    for i in 0..ds.len() {
+        let step = model.predict(ds.obs(i), ds.act(i), &mut next, &mut var).unwrap();
+        model.gaussian(ds.obs(i), ds.act(i), &mut mean, &mut log_var).unwrap();
+        let sqrt_det = log_var.iter().map(|&lv| f64::from(lv).exp()).product::<f64>().sqrt();
+        let u = f64::from(step.uncertainty);
+        assert!(((u - sqrt_det) / sqrt_det).abs() < 1e-4, "row {i}: u {u}, sqrt(det) {sqrt_det}");
+        (lowest, highest) = (lowest.min(sqrt_det), highest.max(sqrt_det));
+    }
+    let det = trained.report.diagnostics;
+    // The report's mean over D's rows is a mean of such values.
+    assert!((lowest..=highest).contains(&det.sqrt_det.data), "{lowest}..{highest}: {det:?}");
     for (u, sd) in [
         (det.mean_u_data, det.sqrt_det.data),
         (det.mean_u_rollouts_h2, det.sqrt_det.rollouts_h2),

@@ -191,6 +191,14 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
+    // Ended by SIGPIPE's default action where it wrote after the close, or done (exit 0) where
+    // its two lines fitted into the pipe first; a panic (101) or an error (1) is neither.
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        let piped = out.status.signal() == Some(13);
+        assert!(out.status.success() || piped, "{:?}: {err}", out.status);
+    }
     // Started again when everything is finished: nothing runs.
     let text = run(emo_train(&d).args(["sweep", "--out", "killed"]));
     assert!(text.contains("0 finished now, 2 kept"), "{text}");

@@ -119,6 +119,7 @@ mod tests {
             // Each operand within 2^-9 relative: a sum of k products within 2 * 2^-9 of |x||w|.
             assert!((a - e).abs() <= 4e-3 * scale, "[{i}] bf16 {a}, f32 {e} (scale {scale})");
         }
+        assert_ne!(bf16_out, f32_out, "bf16 rounds: its numbers are not f32's");
         let emulated = FrozenLayer {
             weights: Weights::RoundedBf16(w.iter().map(|&v| amx::round_bf16(v)).collect()),
             bias: b.clone(),
@@ -126,6 +127,28 @@ mod tests {
             fan_out: n,
         };
         let fallback = run(&emulated, &mut s);
+        // The fallback against the exact sums of the rounded operands, in f64: it is what every
+        // machine without AMX runs, so it is checked on its own, not only against the tiles.
+        for i in 0..rows {
+            for j in 0..n {
+                let (mut exact, mut size) = (f64::from(b[j]), f64::from(b[j].abs()));
+                for t in 0..k {
+                    let p = f64::from(amx::round_bf16(x[i * k + t]))
+                        * f64::from(amx::round_bf16(w[t * n + j]));
+                    exact += p;
+                    size += p.abs();
+                }
+                let got = f64::from(fallback[i * n + j]);
+                assert!((got - exact).abs() <= 1e-5 * size, "[{i},{j}] fallback {got}, {exact}");
+            }
+        }
+        let bf16 = FrozenLayer::new(&w, &b, k, n, Precision::Bf16);
+        if !matches!(bf16.weights, Weights::Tiles(_)) {
+            // Then bf16_out is the fallback itself; the tiles are checked where AMX is.
+            eprintln!("no AMX here: bf16 runs the fallback (checked above against f64)");
+            assert_eq!(bf16_out, fallback);
+            return;
+        }
         for (i, (a, e)) in bf16_out.iter().zip(&fallback).enumerate() {
             assert!((a - e).abs() <= 1e-5 * scale, "[{i}] tiles {a}, fallback {e}");
         }

@@ -604,6 +604,7 @@ pub(crate) mod tests {
     fn assert_same(label: &str, (ours, theirs): (f32, f32), fused: &FusedNet, grads: &[Vec<f32>]) {
         let close = (ours - theirs).abs() <= 1e-5 * theirs.abs().max(1.0);
         assert!(close, "{label}: loss {ours}, candle {theirs}");
+        assert_eq!(fused.gradients().len(), grads.len(), "{label}: variables");
         for (k, (a, b)) in fused.gradients().iter().zip(grads).enumerate() {
             assert_close(&format!("{label} var {k}"), a, b);
         }
@@ -780,6 +781,7 @@ pub(crate) mod tests {
         assert_eq!(runs[0].1, (l1, l2), "the losses of the two passes");
         let reference: Vec<Vec<f32>> = separate.gradients().iter().map(|g| g.to_vec()).collect();
         let (f, _) = &mut runs[0];
+        assert_eq!(f.gradients().len(), reference.len(), "variables");
         for (k, (a, b)) in f.gradients().iter().zip(&reference).enumerate() {
             assert_close(&format!("var {k}"), a, b);
         }
@@ -806,6 +808,7 @@ pub(crate) mod tests {
         assert_eq!(bits(&runs[0].0), bits(&runs[1].0), "one thread or two: the same bits");
         assert_eq!(runs[0].1.to_bits(), runs[1].1.to_bits());
         assert!((runs[0].1 - l1).abs() <= 1e-5 * l1.abs().max(1.0), "{} vs {l1}", runs[0].1);
+        assert_eq!(runs[0].0.gradients().len(), whole.gradients().len(), "variables");
         for (k, (a, b)) in runs[0].0.gradients().iter().zip(whole.gradients()).enumerate() {
             assert_close(&format!("var {k}"), a, b);
         }

@@ -878,8 +878,11 @@ mod tests {
         assert_eq!(agents[0].updates, agents[1].updates);
         assert_eq!(agents[0].optimiser_steps(), agents[1].optimiser_steps());
         let (t0, t1) = (agents[0].named_tensors(), agents[1].named_tensors());
-        for ((name, x), (_, y)) in t0.iter().zip(&t1) {
+        assert_eq!(t0.len(), t1.len(), "tensors");
+        for ((name, x), (other, y)) in t0.iter().zip(&t1) {
+            assert_eq!(name, other, "the same tensor on both sides");
             let (x, y) = (values(x).unwrap(), values(y).unwrap());
+            assert_eq!(x.len(), y.len(), "{name}: lengths");
             let scale = x.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-3);
             for (i, (p, q)) in x.iter().zip(&y).enumerate() {
                 assert!((p - q).abs() <= 1e-4 * scale, "{name}[{i}]: candle {p}, fused {q}");
@@ -915,6 +918,7 @@ mod tests {
             let theirs = sac.actor.act(&obs, 2100, stochastic, &mut r1).unwrap();
             let ours = policy.act(&obs, 2100, stochastic, &mut r2);
             assert_eq!(r1.state(), r2.state(), "the same draws");
+            assert_eq!(ours.len(), theirs.len(), "actions");
             for (i, (x, y)) in ours.iter().zip(&theirs).enumerate() {
                 close(&format!("stochastic {stochastic} action {i}"), *x, *y, 1e-5);
             }
@@ -947,7 +951,10 @@ mod tests {
             assert_eq!(runs[0].1, runs[1].1, "the same draws");
             if precision == Precision::F32 {
                 assert_eq!(bits(&runs[0].0), bits(&reference), "f32: the policy's own numbers");
+            } else {
+                assert_ne!(bits(&runs[0].0), bits(&reference), "bf16 rounds: not f32's numbers");
             }
+            assert_eq!(runs[0].0.len(), reference.len(), "actions");
             for (i, (x, y)) in runs[0].0.iter().zip(&reference).enumerate() {
                 close(&format!("{precision:?} action {i}"), *x, *y, 3e-2);
             }
