@@ -167,11 +167,7 @@ impl Plan {
         let read = |reason: String| SweepError::Read { path: path.clone(), reason };
         let text = std::fs::read(&path).map_err(|e| read(e.to_string()))?;
         let mut plan: Plan = serde_json::from_slice(&text).map_err(|e| read(e.to_string()))?;
-        plan.dir = if dir.is_absolute() {
-            dir.to_path_buf()
-        } else {
-            std::env::current_dir().map_err(|e| read(e.to_string()))?.join(dir)
-        };
+        plan.dir = std::path::absolute(dir).map_err(|e| read(e.to_string()))?;
         Ok(plan)
     }
 }
