@@ -24,7 +24,8 @@
 #define EMO_MAX_FILE_LEN 16098819
 
 // What a call of the C ABI returns. `EMO_STATUS_OK` is 0; every other value is a failure, and
-// then no out-parameter was written.
+// then no out-parameter was written, with one exception: `EMO_STATUS_NON_FINITE_OUTPUT` from
+// `emo_model_predict_batch` leaves the rows before the failing one written (see there).
 enum emo_status
 #if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
   : int32_t
@@ -45,7 +46,8 @@ enum emo_status
   EMO_STATUS_NO_POLICY = 5,
   // The file could not be read (missing, unreadable, or a path that is not valid).
   EMO_STATUS_IO = 6,
-  // The bytes end before the smallest valid `.emo` file (empty included).
+  // The bytes end inside the fixed header (magic, version and checksum: empty included, and
+  // any strict prefix of the magic). A longer cut of a file fails its checksum instead.
   EMO_STATUS_TRUNCATED = 7,
   // The bytes do not start with the `.emo` magic.
   EMO_STATUS_BAD_MAGIC = 8,
@@ -65,6 +67,10 @@ enum emo_status
   // A pointer argument is not aligned for its type (a `float *` taken at an odd byte of a
   // buffer, say): reading through it is undefined behaviour, so it is refused.
   EMO_STATUS_MISALIGNED_ARGUMENT = 15,
+  // Two array arguments share memory where the call would read one after writing the other
+  // (an output over an input or over another output). Only `next_obs == obs`, the very same
+  // array, is allowed: stepping in place.
+  EMO_STATUS_OVERLAPPING_ARGUMENTS = 16,
 };
 #ifndef __cplusplus
 #if __STDC_VERSION__ >= 202311L
@@ -161,8 +167,10 @@ emo_status emo_model_get_info(const emo_model *model, emo_model_info *out);
 // reward, `u(s, a)`, penalised reward and done into `*step`.
 //
 // Lengths: `obs_len == next_obs_len == obs_dim`, `act_len == act_dim`,
-// `variance_len == out_dim` (see `emo_model_get_info`). `next_obs` may be `obs` itself. On failure
-// nothing is written. Allocates nothing; safe to call from many threads on one handle.
+// `variance_len == out_dim` (see `emo_model_get_info`). `next_obs` may be `obs` itself; any
+// other overlap of `next_obs`, `variance` and `step` with each other or with an input is
+// `EMO_STATUS_OVERLAPPING_ARGUMENTS`. On failure nothing is written. Allocates nothing; safe to
+// call from many threads on one handle.
 //
 // # Safety
 //
@@ -187,6 +195,8 @@ emo_status emo_model_predict(const emo_model *model,
 // the call with nothing written. The one failure that can stop a batch part-way is
 // `EMO_STATUS_NON_FINITE_OUTPUT` (an answer overflowing on a finite input): then the rows
 // before the failing one are written and the rest untouched; `emo_last_error` names the row.
+// (With `next_obs == obs`, those rows' inputs are then their outputs: keep a copy of the
+// inputs where a batch must be retried.)
 //
 // # Safety
 //

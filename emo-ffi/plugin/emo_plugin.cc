@@ -12,11 +12,13 @@
 //
 // Built against the headers of the MuJoCo the project uses and linked with the emo-ffi static
 // library, so the .so depends on nothing but libmujoco.
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <exception>
 #include <limits>
 #include <memory>
 #include <sstream>
@@ -82,6 +84,14 @@ bool read_layout(const mjModel *m, int instance, const char *plugin, Layout *out
                         {"walker2d", 9, 9, 10.0}};
   for (const Task &t : tasks) {
     if (name != t.name) continue;
+    // A task layout is fixed: index lists or a clip given beside it would be ignored, so they
+    // are refused rather than taken as if they applied.
+    for (const char *key : {"qpos", "qvel", "qvel_clip"})
+      if (!config(m, instance, key).empty()) {
+        mju_warning("%s: `%s` applies to the generic layout only; layout '%s' fixes its observation", plugin, key,
+                    t.name);
+        return false;
+      }
     if (m->nq != t.nq || m->nv != t.nv) {
       mju_warning("%s: layout '%s' needs nq = %d and nv = %d, the model has nq = %ld, nv = %ld", plugin, t.name,
                   t.nq, t.nv, static_cast<long>(m->nq), static_cast<long>(m->nv));
@@ -105,8 +115,11 @@ bool read_layout(const mjModel *m, int instance, const char *plugin, Layout *out
   const std::string clip = config(m, instance, "qvel_clip");
   if (!clip.empty()) {
     char *end = nullptr;
+    errno = 0;
     out->clip = std::strtod(clip.c_str(), &end);
-    if (*end != '\0' || !(out->clip > 0)) {
+    // ERANGE: past double's range (1e999 read as infinity would turn the clip off unasked).
+    if (end == clip.c_str() || *end != '\0' || errno == ERANGE || !(out->clip > 0) || std::isinf(out->clip) ||
+        std::isspace(static_cast<unsigned char>(clip[0]))) {
       mju_warning("%s: qvel_clip '%s' is not a positive number", plugin, clip.c_str());
       return false;
     }
@@ -122,7 +135,21 @@ struct Instance {
   Layout layout;
   std::vector<float> obs, act, next_obs, variance, action;
   std::vector<int> targets;  // the sensors or actuators of this instance
+  bool warned = false;       // a failing query was reported; reset by the next success
   ~Instance() { emo_model_free(model); }
+
+  // A query's status during the simulation: the first failure of a stretch is reported once
+  // (a diverging state fails every step after), naming the status and the detail.
+  void report(const char *plugin, emo_status s, const mjData *d) {
+    if (s == EMO_STATUS_OK) {
+      warned = false;
+    } else if (!warned) {
+      warned = true;
+      mju_warning("%s: the query failed at time %g: %s (%s); %s until a query succeeds", plugin, d->time,
+                  emo_status_message(s), emo_last_error(),
+                  std::strcmp(plugin, "emo.policy") == 0 ? "the actuators get no force" : "the readings are NaN");
+    }
+  }
 
   void observe(const mjData *d) {
     size_t k = 0;
@@ -174,25 +201,47 @@ void no_reset(const mjModel *, mjtNum *, void *, int) {}
 
 constexpr char kSensor[] = "emo.uncertainty";
 
+// MuJoCo's C code calls the callbacks: a C++ exception (std::bad_alloc from a buffer) must not
+// unwind through it. `body` runs inside a catch-all; an exception is reported and `failed`
+// returned.
+template <typename F>
+int guarded(const char *plugin, int failed, F body) {
+  try {
+    return body();
+  } catch (const std::exception &e) {
+    mju_warning("%s: %s", plugin, e.what());
+  } catch (...) {
+    mju_warning("%s: an unknown C++ exception", plugin);
+  }
+  return failed;
+}
+
 int sensor_dim(const mjModel *m, int instance, int) {
   // u, the penalised reward, then the next observation: its size is the layout's, known without
   // loading the file (init checks it against the model).
-  Layout layout;
-  return read_layout(m, instance, kSensor, &layout) ? 2 + static_cast<int>(layout.dim()) : 0;
+  return guarded(kSensor, 0, [&] {
+    Layout layout;
+    return read_layout(m, instance, kSensor, &layout) ? 2 + static_cast<int>(layout.dim()) : 0;
+  });
 }
 
 int sensor_init(const mjModel *m, mjData *d, int instance) {
-  std::unique_ptr<Instance> in = create(m, instance, kSensor);
-  if (!in) return -1;
-  if (static_cast<size_t>(m->nu) < in->info.act_dim) {
-    mju_warning("%s: the model takes %zu actions, the MJCF has %ld actuators", kSensor, in->info.act_dim,
-                static_cast<long>(m->nu));
-    return -1;
-  }
-  for (int i = 0; i < m->nsensor; i++)
-    if (m->sensor_plugin[i] == instance) in->targets.push_back(i);
-  d->plugin_data[instance] = reinterpret_cast<uintptr_t>(in.release());
-  return 0;
+  return guarded(kSensor, -1, [&] {
+    std::unique_ptr<Instance> in = create(m, instance, kSensor);
+    if (!in) return -1;
+    // a is the forces of the first act_dim actuators: with more actuators than the model's
+    // actions, which of them are its actions is not known, so that is refused too.
+    if (static_cast<size_t>(m->nu) != in->info.act_dim) {
+      mju_warning("%s: the model takes %zu actions, the MJCF has %ld actuators (the sensor reads the forces of "
+                  "exactly act_dim actuators, in declaration order)",
+                  kSensor, in->info.act_dim, static_cast<long>(m->nu));
+      return -1;
+    }
+    for (int i = 0; i < m->nsensor; i++)
+      if (m->sensor_plugin[i] == instance) in->targets.push_back(i);
+    d->plugin_data[instance] = reinterpret_cast<uintptr_t>(in.release());
+    return 0;
+  });
 }
 
 void sensor_compute(const mjModel *m, mjData *d, int instance, int) {
@@ -205,6 +254,7 @@ void sensor_compute(const mjModel *m, mjData *d, int instance, int) {
   emo_status s = emo_model_predict(in->model, in->obs.data(), in->obs.size(), in->act.data(), in->act.size(),
                                    in->next_obs.data(), in->next_obs.size(), in->variance.data(),
                                    in->variance.size(), &step);
+  in->report(kSensor, s, d);
   for (int sensor : in->targets) {
     mjtNum *out = d->sensordata + m->sensor_adr[sensor];
     if (s != EMO_STATUS_OK) {
@@ -223,27 +273,30 @@ void sensor_compute(const mjModel *m, mjData *d, int instance, int) {
 constexpr char kPolicy[] = "emo.policy";
 
 int policy_init(const mjModel *m, mjData *d, int instance) {
-  std::unique_ptr<Instance> in = create(m, instance, kPolicy);
-  if (!in) return -1;
-  if (!in->info.has_policy) {
-    mju_warning("%s: model '%s' holds no policy", kPolicy, config(m, instance, "model").c_str());
-    return -1;
-  }
-  for (int i = 0; i < m->nu; i++)
-    if (m->actuator_plugin[i] == instance) in->targets.push_back(i);
-  if (in->targets.size() != in->info.act_dim) {
-    mju_warning("%s: the policy has %zu actions, the instance has %zu actuators", kPolicy, in->info.act_dim,
-                in->targets.size());
-    return -1;
-  }
-  d->plugin_data[instance] = reinterpret_cast<uintptr_t>(in.release());
-  return 0;
+  return guarded(kPolicy, -1, [&] {
+    std::unique_ptr<Instance> in = create(m, instance, kPolicy);
+    if (!in) return -1;
+    if (!in->info.has_policy) {
+      mju_warning("%s: model '%s' holds no policy", kPolicy, config(m, instance, "model").c_str());
+      return -1;
+    }
+    for (int i = 0; i < m->nu; i++)
+      if (m->actuator_plugin[i] == instance) in->targets.push_back(i);
+    if (in->targets.size() != in->info.act_dim) {
+      mju_warning("%s: the policy has %zu actions, the instance has %zu actuators", kPolicy, in->info.act_dim,
+                  in->targets.size());
+      return -1;
+    }
+    d->plugin_data[instance] = reinterpret_cast<uintptr_t>(in.release());
+    return 0;
+  });
 }
 
 void policy_compute(const mjModel *, mjData *d, int instance, int) {
   Instance *in = instance_of(d, instance);
   in->observe(d);
   emo_status s = emo_model_act(in->model, in->obs.data(), in->obs.size(), in->action.data(), in->action.size());
+  in->report(kPolicy, s, d);
   // Actuators in declaration order take the actions in order; no force on a failed query.
   for (size_t k = 0; k < in->targets.size(); k++)
     d->actuator_force[in->targets[k]] = s == EMO_STATUS_OK ? in->action[k] : 0.0;

@@ -15,6 +15,9 @@ const DETAIL_LEN: usize = 256;
 struct Detail {
     buf: [u8; DETAIL_LEN],
     len: usize,
+    /// A character did not fit: nothing more is written, so the detail is a prefix of the
+    /// message (a later, shorter piece of the same message must not follow the cut).
+    full: bool,
 }
 
 impl Write for Detail {
@@ -23,7 +26,8 @@ impl Write for Detail {
             let mut utf8 = [0u8; 4];
             let bytes = c.encode_utf8(&mut utf8).as_bytes();
             // Keep one byte for the NUL, and never split a character.
-            if self.len + bytes.len() >= DETAIL_LEN {
+            if self.full || self.len + bytes.len() >= DETAIL_LEN {
+                self.full = true;
                 break;
             }
             self.buf[self.len..self.len + bytes.len()].copy_from_slice(bytes);
@@ -34,7 +38,7 @@ impl Write for Detail {
 }
 
 thread_local! {
-    static DETAIL: RefCell<Detail> = const { RefCell::new(Detail { buf: [0; DETAIL_LEN], len: 0 }) };
+    static DETAIL: RefCell<Detail> = const { RefCell::new(Detail { buf: [0; DETAIL_LEN], len: 0, full: false }) };
 }
 
 /// Records `what` as this thread's last failure.
@@ -43,7 +47,7 @@ pub(crate) fn record(what: &dyn fmt::Display) {
     // the detail is dropped rather than panicking.
     let _ = DETAIL.try_with(|d| {
         if let Ok(mut d) = d.try_borrow_mut() {
-            d.len = 0;
+            (d.len, d.full) = (0, false);
             let _ = write!(d, "{what}");
             let end = d.len;
             d.buf[end] = 0;
@@ -83,6 +87,17 @@ mod tests {
         record(&long);
         let got = last();
         assert!(got.len() < DETAIL_LEN && got.chars().all(|c| c == 'é') && !got.is_empty());
+        // A message in pieces, cut inside the first: what is kept is a prefix of the whole
+        // message, not the first piece's start followed by a later, shorter piece.
+        let (head, tail) = ("a".repeat(254) + "é", ": tail");
+        record(&format_args!("{head}{tail}"));
+        let whole = format!("{head}{tail}");
+        let got = last();
+        assert!(whole.starts_with(&got), "{got:?} is not a prefix of the message");
+        assert_eq!(got.len(), 254, "cut before the character that does not fit");
+        // After a cut, the next record starts empty again.
+        record(&"short");
+        assert_eq!(last(), "short");
     }
 
     #[test]

@@ -5,7 +5,9 @@
 //! out-of-bounds slice, and a `float *` at an odd address an error, never undefined behaviour),
 //! computes into stack buffers and copies to the caller only on success. Inputs are read before
 //! outputs are written, so `next_obs` may be the very array `obs` is (in place); any other
-//! overlap is not allowed. Nothing here allocates.
+//! overlap of an output with an input or another output is refused
+//! (`EMO_STATUS_OVERLAPPING_ARGUMENTS`): a batch would read a row after writing over it, and
+//! two outputs in one place would return one answer as the other. Nothing here allocates.
 
 use core::ptr;
 
@@ -58,6 +60,45 @@ fn rows(n: usize, dim: usize) -> Result<usize, Failure> {
         .ok_or(Failure::Rows { n, dim })
 }
 
+/// An array argument's memory: its name, its first byte's address and its length in bytes.
+#[derive(Clone, Copy)]
+struct Span {
+    name: &'static str,
+    at: usize,
+    bytes: usize,
+}
+
+impl Span {
+    fn of<T>(name: &'static str, p: *const T, len: usize) -> Span {
+        // `len` was checked against `rows`, so `len * size_of::<T>()` is within isize::MAX.
+        Span { name, at: p.addr(), bytes: len.saturating_mul(size_of::<T>()) }
+    }
+
+    /// Whether the two share a byte (an empty span shares none).
+    fn overlaps(self, other: Span) -> bool {
+        self.bytes > 0
+            && other.bytes > 0
+            && self.at < other.at.saturating_add(other.bytes)
+            && other.at < self.at.saturating_add(self.bytes)
+    }
+}
+
+/// `Err(Failure::Overlap)` when an output of `outputs` overlaps another output or an input;
+/// `next_obs` over `obs` is allowed when it is the very same array (`in_place`).
+fn disjoint(inputs: [Span; 2], outputs: [Span; 3], in_place: bool) -> Result<(), Failure> {
+    for (i, w) in outputs.iter().enumerate() {
+        let others = inputs.iter().chain(&outputs[i + 1..]);
+        for o in others {
+            // outputs[0] is next_obs, inputs[0] obs: equal start and length is stepping in place.
+            let allowed = in_place && i == 0 && o.name == inputs[0].name;
+            if !allowed && w.overlaps(*o) {
+                return Err(Failure::Overlap { written: w.name, other: o.name });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// `len` floats at `p`, after the NULL and length checks.
 ///
 /// # Safety
@@ -85,8 +126,10 @@ fn predict_row(
 /// reward, `u(s, a)`, penalised reward and done into `*step`.
 ///
 /// Lengths: `obs_len == next_obs_len == obs_dim`, `act_len == act_dim`,
-/// `variance_len == out_dim` (see `emo_model_get_info`). `next_obs` may be `obs` itself. On failure
-/// nothing is written. Allocates nothing; safe to call from many threads on one handle.
+/// `variance_len == out_dim` (see `emo_model_get_info`). `next_obs` may be `obs` itself; any
+/// other overlap of `next_obs`, `variance` and `step` with each other or with an input is
+/// `EMO_STATUS_OVERLAPPING_ARGUMENTS`. On failure nothing is written. Allocates nothing; safe to
+/// call from many threads on one handle.
 ///
 /// # Safety
 ///
@@ -132,6 +175,8 @@ pub unsafe extern "C" fn emo_model_predict(
 /// the call with nothing written. The one failure that can stop a batch part-way is
 /// `EMO_STATUS_NON_FINITE_OUTPUT` (an answer overflowing on a finite input): then the rows
 /// before the failing one are written and the rest untouched; `emo_last_error` names the row.
+/// (With `next_obs == obs`, those rows' inputs are then their outputs: keep a copy of the
+/// inputs where a batch must be retried.)
 ///
 /// # Safety
 ///
@@ -202,6 +247,16 @@ unsafe fn predict_rows(
         length(Arg::Act, act_len, rows(n, a)?)?;
         length(Arg::NextObs, next_obs_len, rows(n, d)?)?;
         length(Arg::Variance, variance_len, rows(n, out)?)?;
+        disjoint(
+            [Span::of("obs", obs, obs_len), Span::of("act", act, act_len)],
+            [
+                Span::of("next_obs", next_obs, next_obs_len),
+                Span::of("variance", variance, variance_len),
+                Span::of(steps_name, steps, n),
+            ],
+            // The same start and (checked above) the same length n * obs_dim.
+            next_obs.cast_const() == obs,
+        )?;
         {
             // SAFETY: non-NULL, lengths checked; the inputs are only read.
             let (obs, act) = unsafe { (input(obs, obs_len), input(act, act_len)) };
@@ -223,7 +278,8 @@ unsafe fn predict_rows(
                 )?
             };
             // SAFETY: in bounds as above; the sources are this function's stack buffers, which
-            // no caller pointer can overlap. `ptr::copy` also tolerates `next_obs == obs`.
+            // no caller pointer can overlap, and the outputs are disjoint from each other and
+            // from every later row's inputs (`disjoint`). `ptr::copy` tolerates `next_obs == obs`.
             unsafe {
                 ptr::copy(row_next.as_ptr(), next_obs.add(row * d), d);
                 ptr::copy(row_var.as_ptr(), variance.add(row * out), out);

@@ -13,7 +13,8 @@ use emo_core::Error;
 use crate::model::EMO_MAX_FILE_LEN;
 
 /// What a call of the C ABI returns. `EMO_STATUS_OK` is 0; every other value is a failure, and
-/// then no out-parameter was written.
+/// then no out-parameter was written, with one exception: `EMO_STATUS_NON_FINITE_OUTPUT` from
+/// `emo_model_predict_batch` leaves the rows before the failing one written (see there).
 #[allow(non_camel_case_types)]
 #[repr(i32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,7 +34,8 @@ pub enum emo_status {
     NoPolicy = 5,
     /// The file could not be read (missing, unreadable, or a path that is not valid).
     Io = 6,
-    /// The bytes end before the smallest valid `.emo` file (empty included).
+    /// The bytes end inside the fixed header (magic, version and checksum: empty included, and
+    /// any strict prefix of the magic). A longer cut of a file fails its checksum instead.
     Truncated = 7,
     /// The bytes do not start with the `.emo` magic.
     BadMagic = 8,
@@ -53,11 +55,15 @@ pub enum emo_status {
     /// A pointer argument is not aligned for its type (a `float *` taken at an odd byte of a
     /// buffer, say): reading through it is undefined behaviour, so it is refused.
     MisalignedArgument = 15,
+    /// Two array arguments share memory where the call would read one after writing the other
+    /// (an output over an input or over another output). Only `next_obs == obs`, the very same
+    /// array, is allowed: stepping in place.
+    OverlappingArguments = 16,
 }
 
 /// Every code, in order: the table `emo_status_message` looks a C caller's code up in. Private,
 /// so that cbindgen leaves it out of the header.
-const ALL: [emo_status; 16] = [
+const ALL: [emo_status; 17] = [
     emo_status::Ok,
     emo_status::NullArgument,
     emo_status::ArgLength,
@@ -74,6 +80,7 @@ const ALL: [emo_status; 16] = [
     emo_status::TooLarge,
     emo_status::Internal,
     emo_status::MisalignedArgument,
+    emo_status::OverlappingArguments,
 ];
 
 impl emo_status {
@@ -100,6 +107,7 @@ impl emo_status {
             emo_status::TooLarge => "the model is larger than this library supports\0",
             emo_status::Internal => "internal error in emo (a caught panic): please report it\0",
             emo_status::MisalignedArgument => "a pointer argument is not aligned for its type\0",
+            emo_status::OverlappingArguments => "two array arguments overlap in memory\0",
         }
     }
 }
@@ -133,6 +141,8 @@ pub(crate) enum Failure {
     Null(&'static str),
     /// A pointer argument not aligned for its type, by name, with the alignment it needs.
     Misaligned { name: &'static str, align: usize },
+    /// Two array arguments, by name, whose memory overlaps (`written` is an output).
+    Overlap { written: &'static str, other: &'static str },
     /// `emo-core` refused.
     Core(Error),
     /// Row `row` of a batch failed (after the whole batch's inputs were checked).
@@ -156,6 +166,7 @@ impl Failure {
         match self {
             Failure::Null(_) => emo_status::NullArgument,
             Failure::Misaligned { .. } => emo_status::MisalignedArgument,
+            Failure::Overlap { .. } => emo_status::OverlappingArguments,
             Failure::Core(e) | Failure::Row { error: e, .. } => e.into(),
             Failure::Rows { .. } => emo_status::ArgLength,
             Failure::Path | Failure::Io { .. } => emo_status::Io,
@@ -178,23 +189,29 @@ impl fmt::Display for Failure {
             Failure::Misaligned { name, align } => {
                 write!(f, "argument `{name}` is not aligned to {align} bytes")
             }
+            Failure::Overlap { written, other } => write!(
+                f,
+                "arguments `{written}` and `{other}` overlap in memory (only next_obs == obs, the \
+                 same array, is allowed)"
+            ),
             Failure::Core(e) => write!(f, "{e}"),
             Failure::Row { row, error } => write!(f, "row {row}: {error}"),
             Failure::Rows { n, dim } => {
                 write!(f, "{n} rows of {dim} values overflow the address space")
             }
             Failure::Path => f.write_str("the path is not valid UTF-8"),
-            Failure::Io { path, error } => write!(f, "cannot read {}: {error}", path.display()),
+            // The reason first: a long path is what the detail's length limit cuts.
+            Failure::Io { path, error } => write!(f, "{error}: cannot read {}", path.display()),
             Failure::TooLong { path, len: Some(len) } => write!(
                 f,
-                "{} is {len} bytes, longer than the largest valid .emo file \
-                 (EMO_MAX_FILE_LEN, {EMO_MAX_FILE_LEN} bytes)",
+                "longer than the largest valid .emo file (EMO_MAX_FILE_LEN, {EMO_MAX_FILE_LEN} \
+                 bytes): {} is {len} bytes",
                 path.display()
             ),
             Failure::TooLong { path, len: None } => write!(
                 f,
-                "{} holds more than the largest valid .emo file (EMO_MAX_FILE_LEN, \
-                 {EMO_MAX_FILE_LEN} bytes): read stopped there",
+                "longer than the largest valid .emo file (EMO_MAX_FILE_LEN, {EMO_MAX_FILE_LEN} \
+                 bytes), read stopped there: {}",
                 path.display()
             ),
             Failure::Panic => {

@@ -183,3 +183,65 @@ fn an_overflowing_reward_is_non_finite_output_and_a_batch_stops_at_its_row() {
     // SAFETY: loaded above, freed once.
     unsafe { emo_model_free(h) };
 }
+
+/// `emo_model_predict_batch` on raw pointers into one buffer, `(obs, act, next_obs, variance,
+/// steps)` at the given float offsets of `buf` (steps as `emo_step`s over the floats).
+fn batch_at(h: *const emo_model, n: usize, buf: &mut [f32], at: [usize; 5]) -> emo_status {
+    let p = buf.as_mut_ptr();
+    let [o, a, x, v, s] = at;
+    assert!(s + n * 4 <= buf.len() && v + n * 18 <= buf.len() && x + n * 17 <= buf.len());
+    assert!(o + n * 17 <= buf.len() && a + n * 6 <= buf.len());
+    // SAFETY: every span lies inside `buf` (asserted above); emo_step is four 4-byte fields
+    // (3 f32 and a bool padded), aligned to 4 as f32 is.
+    unsafe {
+        emo_model_predict_batch(
+            h,
+            n,
+            p.add(o),
+            n * 17,
+            p.add(a),
+            n * 6,
+            p.add(x),
+            n * 17,
+            p.add(v),
+            n * 18,
+            p.add(s).cast::<emo_step>(),
+        )
+    }
+}
+
+#[test]
+fn overlapping_arrays_are_refused_by_name_and_stepping_in_place_is_allowed() {
+    assert_eq!(std::mem::size_of::<emo_step>(), 16);
+    let h = load(&common::halfcheetah_bytes(3));
+    // Two rows: obs at 0..34, act at 40..52, next_obs at 60..94, variance at 100..136, steps at
+    // 140..148 (as floats): disjoint, the reference answers.
+    let fresh = || -> Vec<f32> { (0..200).map(|i| (i % 13) as f32 * 0.05 - 0.3).collect() };
+    let mut reference = fresh();
+    assert_eq!(batch_at(h, 2, &mut reference, [0, 40, 60, 100, 140]), emo_status::Ok);
+    for (at, written, other) in [
+        ([0, 40, 60, 60, 140], "next_obs", "variance"),
+        ([0, 40, 1, 100, 140], "next_obs", "obs"), // next_obs one float past obs: not in place
+        ([0, 40, 60, 100, 30], "steps", "obs"),
+        ([0, 40, 60, 20, 140], "variance", "obs"),
+        ([0, 40, 45, 100, 140], "next_obs", "act"),
+        ([0, 40, 60, 100, 130], "variance", "steps"),
+    ] {
+        let mut buf = fresh();
+        let s = batch_at(h, 2, &mut buf, at);
+        assert_eq!(s, emo_status::OverlappingArguments, "{at:?}: {}", last_error());
+        let detail = last_error();
+        assert!(detail.contains(&format!("`{written}`")) && detail.contains(&format!("`{other}`")));
+        assert_eq!(buf, fresh(), "{at:?}: written on a refusal");
+    }
+    // In place: next_obs is obs, and the answers are the disjoint run's.
+    let mut buf = fresh();
+    assert_eq!(batch_at(h, 2, &mut buf, [0, 40, 0, 100, 140]), emo_status::Ok, "{}", last_error());
+    assert_eq!(buf[..34], reference[60..94], "next observations");
+    assert_eq!(buf[100..148], reference[100..148], "variances and steps");
+    // An empty batch touches nothing, so its pointers may be anywhere (here all the same).
+    let mut buf = fresh();
+    assert_eq!(batch_at(h, 0, &mut buf, [0, 0, 0, 0, 0]), emo_status::Ok);
+    // SAFETY: loaded above, freed once.
+    unsafe { emo_model_free(h) };
+}

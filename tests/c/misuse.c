@@ -6,23 +6,49 @@
  * and never crash (the driver also runs this under ASan + UBSan and valgrind).
  * Usage: misuse FIXTURE_DIR
  */
+#include <ctype.h>
+
 #include "fixture.h"
 
 /* A value no call writes: out-parameters must keep it when a call fails. */
 #define SENTINEL 12345.0f
 
-/* `call` must return `want`, with a non-empty message and detail. */
+/* A failure of this test's own, whose detail names MARKER: made before each EXPECT'd call, so
+ * that a failing call which recorded no detail of its own is seen (the detail of an earlier
+ * failure would otherwise still be there: successes and silent failures leave it alone). */
+#define MARKER "emo-misuse-marker"
+static void mark_detail(void) {
+  emo_model *ignored = NULL;
+  (void)emo_model_load_file("/nonexistent/" MARKER, &ignored);
+}
+
+/* `call` must return `want`, with its code's own message and a detail of its own. */
 #define EXPECT(call, want)                                                                         \
   do {                                                                                             \
+    mark_detail();                                                                                 \
     emo_status got_ = (call);                                                                      \
     CHECK(got_ == (want), "%s returned %d (%s), want %d", #call, (int)got_, emo_status_message(got_), \
           (int)(want));                                                                            \
-    CHECK(strlen(emo_status_message(got_)) > 0, "empty message for %d", (int)got_);                \
-    CHECK(got_ == EMO_STATUS_OK || strlen(emo_last_error()) > 0, "no detail after %s", #call);     \
+    CHECK(strstr(emo_status_message(got_), "unknown") == NULL, "no message of its own for %d", (int)got_); \
+    CHECK(got_ == EMO_STATUS_OK || (strlen(emo_last_error()) > 0 && strstr(emo_last_error(), MARKER) == NULL), \
+          "no detail of its own after %s (detail '%s')", #call, emo_last_error());                 \
   } while (0)
 
-/* The detail of the last failure must mention `word`. */
-#define EXPECT_DETAIL(word) CHECK(strstr(emo_last_error(), (word)) != NULL, "detail '%s' lacks '%s'", emo_last_error(), (word))
+static int is_name_char(char c) { return isalnum((unsigned char)c) || c == '_'; }
+
+/* Whether `word` is in `text` as a whole name: "obs" is not in "next_obs buffer". */
+static int has_word(const char *text, const char *word) {
+  size_t n = strlen(word);
+  for (const char *at = strstr(text, word); at; at = strstr(at + 1, word)) {
+    int starts = at == text || !is_name_char(at[-1]) || !is_name_char(word[0]);
+    int ends = !is_name_char(at[n]) || !is_name_char(word[n - 1]);
+    if (starts && ends) return 1;
+  }
+  return 0;
+}
+
+/* The detail of the last failure must mention `word`, as a whole name. */
+#define EXPECT_DETAIL(word) CHECK(has_word(emo_last_error(), (word)), "detail '%s' lacks '%s'", emo_last_error(), (word))
 
 static void fill(float *xs, size_t n, float v) {
   for (size_t i = 0; i < n; i++) xs[i] = v;
@@ -68,7 +94,10 @@ static void expect_load(const unsigned char *bytes, size_t len, emo_status want,
 static void null_arguments(const emo_model *m, const char *path, const unsigned char *bytes, size_t len) {
   float obs[17] = {0}, act[6] = {0}, next_obs[17], variance[18], action[6];
   emo_step step = {SENTINEL, SENTINEL, SENTINEL, true};
-  emo_model *out = NULL;
+  /* A non-NULL value no call writes: a failing load that wrote NULL would be seen. */
+  static char untouched_storage;
+  emo_model *const untouched = (emo_model *)(void *)&untouched_storage;
+  emo_model *out = untouched;
   emo_model_info info = {7, 7, 7, false};
   EXPECT(emo_model_load(NULL, len, &out), EMO_STATUS_NULL_ARGUMENT);
   EXPECT_DETAIL("bytes");
@@ -78,7 +107,7 @@ static void null_arguments(const emo_model *m, const char *path, const unsigned 
   EXPECT(emo_model_load_file(NULL, &out), EMO_STATUS_NULL_ARGUMENT);
   EXPECT_DETAIL("path");
   EXPECT(emo_model_load_file(path, NULL), EMO_STATUS_NULL_ARGUMENT);
-  CHECK(out == NULL, "load wrote its out-parameter on failure");
+  CHECK(out == untouched, "load wrote its out-parameter on failure");
   emo_model_free(NULL);
   EXPECT(emo_model_get_info(NULL, &info), EMO_STATUS_NULL_ARGUMENT);
   EXPECT_DETAIL("model");
@@ -174,6 +203,34 @@ static void wrong_lengths(const emo_model *m) {
   /* n = 0 with empty arrays is a batch of nothing: success, nothing written. */
   EXPECT(emo_model_predict_batch(m, 0, obs, 0, act, 0, next_obs, 0, variance, 0, steps), EMO_STATUS_OK);
   CHECK(all_are(next_obs, 40, SENTINEL) && steps[0].reward == SENTINEL, "an empty batch wrote");
+}
+
+/* Outputs over inputs or over each other: refused by name, nothing written; next_obs == obs is
+ * stepping in place and answers as separate arrays do. */
+static void overlapping(const emo_model *m) {
+  float obs[34], obs0[34], act[12], next_obs[34], variance[36], want_next[34];
+  emo_step steps[2] = {{SENTINEL, SENTINEL, SENTINEL, true}, {SENTINEL, SENTINEL, SENTINEL, true}};
+  for (size_t i = 0; i < 34; i++) obs[i] = 0.01f * (float)i;
+  memcpy(obs0, obs, sizeof obs);
+  fill(act, 12, 0.2f);
+  fill(next_obs, 34, SENTINEL);
+  fill(variance, 36, SENTINEL);
+  EXPECT(emo_model_predict(m, obs, 17, act, 6, variance, 17, variance, 18, steps), EMO_STATUS_OVERLAPPING_ARGUMENTS);
+  EXPECT_DETAIL("`next_obs`");
+  EXPECT_DETAIL("`variance`");
+  EXPECT(emo_model_predict(m, obs, 17, act, 6, next_obs, 17, variance, 18, (emo_step *)(void *)variance),
+         EMO_STATUS_OVERLAPPING_ARGUMENTS);
+  EXPECT_DETAIL("`step`");
+  /* A batch whose row 0 output would land on row 1's input. */
+  EXPECT(emo_model_predict_batch(m, 2, obs, 34, act, 12, obs + 17, 34, variance, 36, steps),
+         EMO_STATUS_OVERLAPPING_ARGUMENTS);
+  CHECK(all_are(next_obs, 34, SENTINEL) && all_are(variance, 36, SENTINEL) && steps[0].reward == SENTINEL &&
+            memcmp(obs, obs0, sizeof obs) == 0,
+        "an out-parameter was written by a call with overlapping arrays");
+  EXPECT(emo_model_predict_batch(m, 2, obs, 34, act, 12, next_obs, 34, variance, 36, steps), EMO_STATUS_OK);
+  memcpy(want_next, next_obs, sizeof want_next);
+  EXPECT(emo_model_predict_batch(m, 2, obs, 34, act, 12, obs, 34, variance, 36, steps), EMO_STATUS_OK);
+  CHECK(memcmp(obs, want_next, sizeof want_next) == 0, "stepping in place answered otherwise");
 }
 
 static void non_finite(const emo_model *m, const emo_model *no_policy, const emo_model *act_overflow) {
@@ -279,7 +336,9 @@ static void bad_files(const char *dir, const unsigned char *good, size_t len) {
   EXPECT_DETAIL("after");
   free(copy);
   /* Files that decode but are not valid models, and paths that are not files. */
-  emo_model *m = NULL;
+  static char untouched_storage;
+  emo_model *const untouched = (emo_model *)(void *)&untouched_storage;
+  emo_model *m = untouched;
   EXPECT(emo_model_load_file(fixture_path(path, sizeof path, dir, "invalid.emo"), &m), EMO_STATUS_INVALID_MODEL);
   EXPECT_DETAIL("lambda");
   EXPECT(emo_model_load_file(fixture_path(path, sizeof path, dir, "toolarge.emo"), &m), EMO_STATUS_TOO_LARGE);
@@ -301,18 +360,18 @@ static void bad_files(const char *dir, const unsigned char *good, size_t len) {
     EXPECT(emo_model_load_file("/dev/zero", &m), EMO_STATUS_TOO_LARGE);
     EXPECT_DETAIL("read stopped");
   }
-  CHECK(m == NULL, "a failed load wrote its handle");
+  CHECK(m == untouched, "a failed load wrote its handle");
 }
 
 static void status_messages(void) {
-  const char *seen[16];
-  for (int code = 0; code < 16; code++) {
+  const char *seen[17];
+  for (int code = 0; code < 17; code++) {
     seen[code] = emo_status_message(code);
     CHECK(seen[code] && strlen(seen[code]) > 0 && strstr(seen[code], "unknown") == NULL, "message of %d", code);
     for (int other = 0; other < code; other++)
       CHECK(strcmp(seen[code], seen[other]) != 0, "codes %d and %d share a message", code, other);
   }
-  const int unknown[] = {-1, 16, 1000, INT32_MIN};
+  const int unknown[] = {-1, 17, 1000, INT32_MIN};
   for (size_t i = 0; i < 4; i++)
     CHECK(strstr(emo_status_message(unknown[i]), "unknown") != NULL, "message of unknown code %d", unknown[i]);
 }
@@ -338,6 +397,7 @@ int main(int argc, char **argv) {
   status_messages();
   null_arguments(m, path, bytes, len);
   wrong_lengths(m);
+  overlapping(m);
   non_finite(m, no_policy, act_overflow);
   bad_files(argv[1], bytes, len);
   emo_model_free(m);

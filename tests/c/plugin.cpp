@@ -88,9 +88,13 @@ int main(int argc, char **argv) {
   mjData *d = mj_makeData(m);
   emo_model *emo = nullptr;
   emo_status s = emo_model_load_file(model_path.c_str(), &emo);
-  CHECK(s == EMO_STATUS_OK && d, "load %s: %s", model_path.c_str(), emo_last_error());
-  emo_model_info info;
-  emo_model_get_info(emo, &info);
+  if (s != EMO_STATUS_OK || !d) {
+    std::fprintf(stderr, "plugin.cpp: load %s: %s\n", model_path.c_str(), emo_last_error());
+    return 1;
+  }
+  emo_model_info info{};
+  s = emo_model_get_info(emo, &info);
+  CHECK(s == EMO_STATUS_OK, "get_info: %s", emo_last_error());
   CHECK(m->nsensordata == static_cast<long>(2 + info.obs_dim), "nsensordata %ld", static_cast<long>(m->nsensordata));
 
   std::vector<float> obs(info.obs_dim), action(info.act_dim), next_obs(info.obs_dim), variance(info.out_dim);
@@ -126,6 +130,29 @@ int main(int argc, char **argv) {
   CHECK(moved > 1e-2, "the policy did not move the cheetah (root x moved %g)", moved);
   std::printf("plugin.cpp: %d steps; sensor = emo-core, actuators = policy (|a| up to %.3f, root x moved %.3f)\n",
               steps, largest_action, moved);
+  // A state the model cannot take (NaN): NaN readings and no force, each plugin saying so once
+  // per failing stretch, not once a step.
+  auto count = [](const std::string &text, const std::string &what) {
+    size_t n = 0;
+    for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) n++;
+    return n;
+  };
+  warnings.clear();
+  d->qvel[0] = std::nan("");
+  mj_forward(m, d);
+  mj_forward(m, d);
+  CHECK(std::isnan(d->sensordata[m->sensor_adr[0]]), "a NaN state gave the reading %g", d->sensordata[m->sensor_adr[0]]);
+  for (int k = 0; k < m->nu; k++) CHECK(d->actuator_force[k] == 0, "a NaN state gave actuator %d a force", k);
+  CHECK(count(warnings, "emo.uncertainty: the query failed") == 1 && count(warnings, "emo.policy: the query failed") == 1 &&
+            warnings.find("NaN or infinity") != std::string::npos,
+        "a failing stretch of two steps is not reported once by each plugin: %s", warnings.c_str());
+  d->qvel[0] = 0;
+  mj_forward(m, d);
+  CHECK(!std::isnan(d->sensordata[m->sensor_adr[0]]), "the reading stayed NaN after the state recovered");
+  d->qvel[0] = std::nan("");
+  mj_forward(m, d);
+  CHECK(count(warnings, "emo.uncertainty: the query failed") == 2, "a second failing stretch is not reported: %s",
+        warnings.c_str());
   mj_deleteData(d);
   mj_deleteModel(m);
   emo_model_free(emo);
@@ -138,6 +165,13 @@ int main(int argc, char **argv) {
   expect_refused(patched(xml, model_path, "hopper"), dir, "layout 'hopper' needs nq = 6", "wrong layout");
   expect_refused(patched(xml, model_path, "quadruped"), dir, "none of halfcheetah", "unknown layout");
   expect_refused(patched(xml, model_path, "halfcheetah", false), dir, "no `model` attribute", "no model attribute");
+  // A seventh actuator: which six are the model's actions is not known, so the sensor refuses.
+  std::string extra = patched(xml, model_path, "halfcheetah");
+  replace_all(extra, "<actuator>", "<actuator><motor name=\"extra\" joint=\"bthigh\" gear=\"1\"/>");
+  expect_refused(extra, dir, "the MJCF has 7 actuators", "an actuator more than the model's actions");
+  // Keys the chosen layout does not read, and a clip past double's range.
+  expect_refused(patched(xml, model_path, "halfcheetah\"/><config key=\"qvel_clip\" value=\"5"), dir,
+                 "`qvel_clip` applies to the generic layout only", "a clip beside a task layout");
   // The generic layout's index lists: halfcheetah's own (qpos 1..8, qvel 0..8) compile; a list
   // with a token that is not an index is refused, even where the rest would have the model's
   // 17 values (a parser that stopped at it once dropped it silently).
@@ -156,11 +190,16 @@ int main(int argc, char **argv) {
   expect_refused(generic("1 2 3 4 5 6 7 8 -"), dir, generic_needle, "a trailing non-index");
   expect_refused(generic("1 2 3 4 5 6 7 8 99999999999999999999"), dir, generic_needle, "an index past long");
   expect_refused(generic("1 2 3 4 5 6 7 8x"), dir, generic_needle, "an index with a tail");
+  expect_refused(patched(xml, model_path,
+                         "generic\"/><config key=\"qpos\" value=\"1 2 3 4 5 6 7 8\"/><config key=\"qvel\" "
+                         "value=\"0 1 2 3 4 5 6 7 8\"/><config key=\"qvel_clip\" value=\"1e999"),
+                 dir, "qvel_clip '1e999' is not a positive number", "a clip past double's range");
   if (emo_test_failures) {
     std::fprintf(stderr, "plugin.cpp: %d checks failed\n", emo_test_failures);
     return 1;
   }
-  std::printf("plugin.cpp: a missing model, a non-model file, a wrong or unknown layout, no model attribute and bad "
-              "generic index lists are refused with their reason\n");
+  std::printf("plugin.cpp: a NaN state is reported once a stretch; a missing model, a non-model file, a wrong or "
+              "unknown layout, no model attribute, an extra actuator, a key the layout ignores, bad generic index "
+              "lists and an out-of-range clip are refused with their reason\n");
   return 0;
 }

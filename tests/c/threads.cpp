@@ -111,12 +111,17 @@ int main(int argc, char **argv) {
       }
     });
   for (auto &th : threads) th.join();
-  size_t differ = 0;
+  size_t differ = 0, failed = 0;
   for (int t = 0; t < kThreads; t++)
-    for (size_t q = 0; q < kQueries; q++)
+    for (size_t q = 0; q < kQueries; q++) {
       if (!same(got[t][q], expected[t][q])) differ++;
+      // Every query answered: failures alike on both sides (outputs left as zeros) would
+      // otherwise compare equal.
+      for (const Answer *a : {&got[t][q], &expected[t][q]})
+        if (a->predict_status != EMO_STATUS_OK || a->act_status != EMO_STATUS_OK) failed++;
+    }
   CHECK(differ == 0, "%zu of %zu answers from 8 threads differ from one thread's", differ, kThreads * kQueries);
-  CHECK(expected[0][0].predict_status == EMO_STATUS_OK, "the reference queries failed: %s", emo_last_error());
+  CHECK(failed == 0, "%zu of %zu queries failed", failed, 2 * kThreads * kQueries);
 
   fixture_free(&fx);
   if (emo_test_failures) {
