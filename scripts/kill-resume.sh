@@ -38,6 +38,11 @@ score_last = 2
 checkpoint_every = 1
 [diagnostics]
 samples = 100
+[informed]
+# Algorithm 4 (the last run below): three rounds of 30 model steps and 2 policy epochs.
+rounds = 3
+model_steps = 30
+policy_epochs = 2
 TOML
 data="$work/pendulum-random.hdf5"
 "$bin" collect --quiet --env Pendulum-v1 --kind random --size 2000 --seed 3 --out "$data" >/dev/null
@@ -119,3 +124,29 @@ for i in $(seq 1 "$n"); do
 done
 echo "$same of $n killed and resumed runs end with the uninterrupted run's bytes"
 [ "$same" -eq "$n" ]
+
+# Algorithm 4 (`--method emo-informed`), killed in its second round (after the checkpoint of the
+# first): its model and its rounds' streams are in the checkpoint too, so the same bytes.
+informed=(model.informed.emo agent.emo agent.curve.csv metrics.jsonl)
+pipeline "$work/informed-reference" --method emo-informed >/dev/null 2>&1
+want=$(cd "$work/informed-reference" && sha256sum "${informed[@]}")
+out="$work/informed-killed"
+"$bin" pipeline --quiet --env Pendulum-v1 --dataset "$data" --config "$work/c.toml" \
+    --method emo-informed --out "$out" >/dev/null 2>&1 &
+pid=$!
+until grep -qE '"informed":\{[^}]*"rounds":1[,}]' "$out/agent.checkpoint.json" 2>/dev/null || ! kill -0 "$pid" 2>/dev/null; do
+    sleep 0.002
+done
+kill -9 "$pid" 2>/dev/null || { echo "emo-informed: finished before the kill"; exit 1; }
+wait "$pid" 2>/dev/null || true
+pipeline "$out" --method emo-informed --resume >/dev/null 2>"$out.resume.log" \
+    || { echo "emo-informed: resume failed"; cat "$out.resume.log"; exit 1; }
+grep -q 'resumed algorithm 4 after epoch [0-9]* (round 1)' "$out.resume.log" \
+    || { echo "emo-informed: the resume did not start from round 1's checkpoint"; cat "$out.resume.log"; exit 1; }
+if [ "$(cd "$out" && sha256sum "${informed[@]}")" = "$want" ]; then
+    echo "emo-informed: killed in round 2, resumed from round 1's checkpoint: identical"
+else
+    echo "emo-informed: killed in round 2 and resumed: DIFFERENT"
+    diff <(echo "$want") <(cd "$out" && sha256sum "${informed[@]}") || true
+    exit 1
+fi

@@ -28,6 +28,10 @@ pub enum ConfigError {
     Invalid { key: &'static str, value: String, reason: &'static str },
 }
 
+/// The most rows the policy stage's model buffer may hold (`retain_rounds * rollout_starts *
+/// horizon`): about 17 GB at halfcheetah's shapes, 80 times MOPO's 1.25M.
+const MAX_MODEL_BUFFER_ROWS: usize = 100_000_000;
+
 /// The first of `counts` (config keys and their values) that is 0.
 fn first_zero(counts: &[(&'static str, usize)]) -> Option<&'static str> {
     counts.iter().find(|(_, v)| *v == 0).map(|(key, _)| *key)
@@ -702,10 +706,12 @@ impl ModelConfig {
         if s.batch_size == 0 {
             return invalid("sac.batch_size", "0".into(), "must be > 0");
         }
-        for (key, v) in [("sac.gamma", s.gamma), ("sac.tau", s.tau)] {
-            if !(0.0..=1.0).contains(&v) {
-                return invalid(key, v.to_string(), "must be in [0, 1]");
-            }
+        if !(0.0..=1.0).contains(&s.gamma) {
+            return invalid("sac.gamma", s.gamma.to_string(), "must be in [0, 1]");
+        }
+        // tau = 0 would never move the target critics from their initial weights.
+        if !(s.tau > 0.0 && s.tau <= 1.0) {
+            return invalid("sac.tau", s.tau.to_string(), "must be in (0, 1]");
         }
         if !(s.initial_alpha.is_finite() && s.initial_alpha > 0.0) {
             let v = s.initial_alpha.to_string();
@@ -730,6 +736,25 @@ impl ModelConfig {
             ("policy.eval_episodes", p.eval_episodes),
             ("policy.score_last", p.score_last),
             ("policy.checkpoint_every", p.checkpoint_every),
+        ]) {
+            return invalid(key, "0".into(), "must be > 0");
+        }
+        // The model buffer holds retain_rounds rounds of rollout_starts x horizon rows.
+        let rows =
+            p.retain_rounds.checked_mul(p.rollout_starts).and_then(|r| r.checked_mul(p.horizon));
+        if rows.is_none_or(|r| r > MAX_MODEL_BUFFER_ROWS) {
+            let count = rows.map_or("past usize".to_string(), |r| r.to_string());
+            return invalid(
+                "policy.retain_rounds",
+                format!("{} ({count} model rows with rollout_starts and horizon)", p.retain_rounds),
+                "keeps retain_rounds * rollout_starts * horizon model rows: at most 100,000,000",
+            );
+        }
+        let i = &self.informed;
+        if let Some(key) = first_zero(&[
+            ("informed.rounds", i.rounds),
+            ("informed.model_steps", i.model_steps),
+            ("informed.policy_epochs", i.policy_epochs),
         ]) {
             return invalid(key, "0".into(), "must be > 0");
         }
@@ -1182,7 +1207,19 @@ mod tests {
         let refused = |text: &str| base.clone().with_toml("c.toml", text).unwrap_err().to_string();
         for (text, want) in [
             ("[sac]\ngamma = 1.5\n", "sac.gamma = 1.5: must be in [0, 1]"),
-            ("[sac]\ntau = -0.1\n", "sac.tau = -0.1: must be in [0, 1]"),
+            ("[sac]\ntau = -0.1\n", "sac.tau = -0.1: must be in (0, 1]"),
+            ("[sac]\ntau = 0.0\n", "sac.tau = 0: must be in (0, 1]"),
+            ("[informed]\nrounds = 0\n", "informed.rounds = 0: must be > 0"),
+            ("[informed]\nmodel_steps = 0\n", "informed.model_steps = 0: must be > 0"),
+            ("[informed]\npolicy_epochs = 0\n", "informed.policy_epochs = 0: must be > 0"),
+            (
+                "[policy]\nretain_rounds = 9223372036854775807\n",
+                "(past usize model rows with rollout_starts and horizon): keeps retain_rounds",
+            ),
+            (
+                "[policy]\nretain_rounds = 1000\nrollout_starts = 50000\nhorizon = 5\n",
+                "policy.retain_rounds = 1000 (250000000 model rows",
+            ),
             ("[sac]\nbatch_size = 0\n", "sac.batch_size = 0: must be > 0"),
             ("[sac]\ninitial_alpha = 0.0\n", "sac.initial_alpha = 0: must be finite and > 0"),
             ("[sac]\nlog_std_min = 3.0\n", "sac.log_std_min = 3: must be finite and below"),

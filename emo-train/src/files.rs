@@ -50,6 +50,17 @@ impl Stamp {
         crate::output::write_json(&Stamp::path(main), self)
     }
 
+    /// Whether `main`'s stage has a stamp.
+    pub fn exists(main: &Path) -> bool {
+        Stamp::path(main).exists()
+    }
+
+    /// Removes the stamp of `main`'s stage (none there is fine): done before a stage runs, so
+    /// that no stamp vouches for outputs while they are being replaced.
+    pub fn remove(main: &Path) -> Result<(), crate::output::WriteError> {
+        remove_if_there(&Stamp::path(main))
+    }
+
     /// `Ok` when `main`'s stage was made as this stamp says; else the names of what differs
     /// (or why the stamp cannot be read).
     pub fn check(&self, main: &Path) -> Result<(), String> {
@@ -70,6 +81,16 @@ impl Stamp {
         } else {
             Err(differ.join(", "))
         }
+    }
+}
+
+/// Removes `path` where it is; a missing file is fine.
+pub fn remove_if_there(path: &Path) -> Result<(), crate::output::WriteError> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(crate::output::WriteError { path: path.into(), source: e })
+        }
+        _ => Ok(()),
     }
 }
 

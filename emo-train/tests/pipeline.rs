@@ -716,4 +716,14 @@ fn a_finished_stage_made_for_another_run_is_not_kept() {
     // The same run resumed keeps both stages.
     let text = run(&mut pipeline(&["--resume", "--seed", "3"]));
     assert!(text.contains("model stage: kept") && text.contains("policy stage: kept"), "{text}");
+    // Finished outputs without their stamp (a run killed after writing them, before the stamp):
+    // nothing vouches for them, so the stage runs again (here from nothing: its checkpoint was
+    // removed) and ends with the same agent, stamped.
+    let agent = std::fs::read(out.join("agent.emo")).unwrap();
+    std::fs::remove_file(out.join("agent.stamp.json")).unwrap();
+    let text = run(&mut pipeline(&["--resume", "--seed", "3"]));
+    assert!(text.contains("model stage: kept") && text.contains("without their stamp"), "{text}");
+    assert!(!text.contains("policy stage: kept"), "{text}");
+    assert_eq!(std::fs::read(out.join("agent.emo")).unwrap(), agent, "the same agent again");
+    assert!(out.join("agent.stamp.json").exists() && out.join("report.json").exists());
 }

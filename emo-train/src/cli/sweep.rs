@@ -61,6 +61,11 @@ fn status(plan: &Plan) {
                 (0, "finished".to_string(), sweep::local::result_of(&folder.report_json()))
             }
             sweep::CellState::Running(pid) => (1, format!("running (process {pid})"), None),
+            sweep::CellState::RunningOn => {
+                let lock = std::fs::read_to_string(sweep::lock_file(plan, cell));
+                let holder = lock.unwrap_or_default().trim().to_string();
+                (1, format!("running on {holder}"), None)
+            }
             sweep::CellState::Unfinished => (2, "unfinished".to_string(), None),
         };
         counts[i] += 1;

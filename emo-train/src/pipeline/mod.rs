@@ -216,14 +216,32 @@ pub fn model_stage(
         ("dataset", ds.sha256.clone()),
         ("model config", cfg.model_identity()),
     ]);
-    if run.resume && files.finished() {
+    if run.resume && files.finished() && Stamp::exists(&files.model) {
         stamp.check(&files.model).map_err(|what| stale("model", &files.model, what))?;
         observer.message("model stage: kept from the earlier run");
         return Ok(ModelStage::Single(read_report(&files.report())?));
     }
+    if run.resume && files.finished() {
+        observer.message(UNSTAMPED);
+    }
+    unfinish(run, &files.model)?;
     let trained = train_model(ds, cfg, &files, run.resume, observer)?;
     stamp.write(&files.model)?;
     Ok(ModelStage::Single(trained.report))
+}
+
+/// Finished outputs without their stamp: a run stopped between writing them and the stamp (or
+/// a fresh run stopped while it replaced another's), so nothing vouches for them.
+const UNSTAMPED: &str = "a stage's outputs are there without their stamp (a run stopped while \
+                         writing them): the stage runs again, from its checkpoint where there is one";
+
+/// Before a stage runs: its stamp is removed (nothing vouches for its outputs while they are
+/// replaced; a stage is kept only with its stamp, written after its outputs), and so is the
+/// run's `report.json` (a table or a sweep would take the folder for a finished run).
+fn unfinish(run: &PipelineRun, main: &Path) -> Result<(), PipelineError> {
+    Stamp::remove(main)?;
+    crate::files::remove_if_there(&run.folder.report_json())?;
+    Ok(())
 }
 
 /// The report a kept stage wrote, read back with serde: an unreadable one is an error.
@@ -268,11 +286,15 @@ pub fn policy_stage(
         ("config", cfg.to_toml()),
         ("model", model_sha.clone()),
     ]);
-    if run.resume && files.finished() {
+    if run.resume && files.finished() && Stamp::exists(&files.agent) {
         stamp.check(&files.agent).map_err(|what| stale("policy", &files.agent, what))?;
         observer.message("policy stage: kept from the earlier run");
         return read_report(&files.report());
     }
+    if run.resume && files.finished() {
+        observer.message(UNSTAMPED);
+    }
+    unfinish(run, &files.agent)?;
     let policy_run = |mdp, model, rules| PolicyRun {
         mdp,
         model,

@@ -82,7 +82,10 @@ pub fn learn_informed(
             ));
         }
     }
-    let mut rng = stream(cfg.seed, purpose::REGULARISE);
+    // Each round's K3 block draws from its own stream, derived from the run's seed and the
+    // round alone: a resumed run (whose checkpoint holds no stream) draws what an unbroken one
+    // does. (Chaining each round's stream from the last one's end reset it on a resume.)
+    let base = stream(cfg.seed, purpose::REGULARISE).state();
     let inf = cfg.informed.clone();
     let p = &cfg.policy;
     observer.phase("emo-informed (SAC updates)", (p.epochs * p.steps_per_epoch) as u64);
@@ -113,7 +116,7 @@ pub fn learn_informed(
         let round_model_end = (progress.rounds + 1) * inf.model_steps;
         if progress.model_steps < round_model_end {
             let mut pi_e = learner.sac.actor.clone();
-            let mut step_rng = SplitMix64::new(rng.state() ^ progress.rounds as u64);
+            let mut step_rng = SplitMix64::new(base ^ progress.rounds as u64);
             for it in progress.model_steps..round_model_end {
                 reg.step(
                     it,
@@ -124,7 +127,6 @@ pub fn learn_informed(
                 )?;
             }
             reg.settle(&net)?;
-            rng = step_rng;
             progress.model_steps = round_model_end;
             progress.adam_t = reg.adam().t;
             learner.state.informed = Some(progress);

@@ -75,7 +75,7 @@ fn claim(plan: &Plan, cell: &Cell) -> Result<Claim, SweepError> {
     for _ in 0..2 {
         match cell_state(plan, cell) {
             CellState::Finished => return Ok(Claim::Finished),
-            CellState::Running(_) => return Ok(Claim::Elsewhere),
+            CellState::Running(_) | CellState::RunningOn => return Ok(Claim::Elsewhere),
             CellState::Unfinished => {}
         }
         if let Some(parent) = lock.parent() {
@@ -116,8 +116,13 @@ fn spawn(plan: &Plan, cell: &Cell, exe: &Path, log: Option<&Path>) -> Result<Chi
         let err = file.try_clone().map_err(|e| spawn_err(e.to_string()))?;
         cmd.stdout(file).stderr(err);
     }
-    let child = cmd.spawn().map_err(|e| spawn_err(format!("{}: {e}", exe.display())))?;
-    write_atomic(&lock_file(plan, cell), lock_text(child.id()).as_bytes())?;
+    let mut child = cmd.spawn().map_err(|e| spawn_err(format!("{}: {e}", exe.display())))?;
+    if let Err(e) = write_atomic(&lock_file(plan, cell), lock_text(child.id()).as_bytes()) {
+        // A run without its lock could be started a second time by another sweep: stopped.
+        let _ = child.kill();
+        let _ = child.wait();
+        return Err(e.into());
+    }
     Ok(child)
 }
 
@@ -165,8 +170,18 @@ fn log_of(plan: &Plan, cell: &Cell) -> PathBuf {
     plan.dir.join(&cell.name).join("log.txt")
 }
 
-fn finish(plan: &Plan, cell: &Cell, status: std::io::Result<ExitStatus>) -> Result<(), String> {
-    let _ = std::fs::remove_file(lock_file(plan, cell));
+fn finish(
+    plan: &Plan,
+    cell: &Cell,
+    pid: u32,
+    status: std::io::Result<ExitStatus>,
+) -> Result<(), String> {
+    // Only its own lock: one taken over meanwhile (the folder removed and the cell started
+    // again) belongs to another run.
+    let lock = lock_file(plan, cell);
+    if std::fs::read_to_string(&lock).is_ok_and(|text| text == lock_text(pid)) {
+        let _ = std::fs::remove_file(&lock);
+    }
     match status {
         Ok(s) if s.success() => Ok(()),
         Ok(s) => Err(format!(
@@ -191,7 +206,9 @@ pub fn run_local(
     for cell in &plan.cells {
         match cell_state(plan, cell) {
             CellState::Finished => summary.kept.push(cell.name.clone()),
-            CellState::Running(_) => summary.running_elsewhere.push(cell.name.clone()),
+            CellState::Running(_) | CellState::RunningOn => {
+                summary.running_elsewhere.push(cell.name.clone())
+            }
             CellState::Unfinished => queue.push_back(cell),
         }
     }
@@ -236,9 +253,9 @@ pub fn run_local(
             match running[i].1.try_wait() {
                 Ok(None) => i += 1,
                 status => {
-                    let (cell, _) = running.swap_remove(i);
+                    let (cell, child) = running.swap_remove(i);
                     let status = status.map(|s| s.unwrap_or_default());
-                    match finish(plan, cell, status) {
+                    match finish(plan, cell, child.id(), status) {
                         Ok(()) => {
                             observer.ended(cell, None);
                             summary.finished.push(cell.name.clone());
@@ -294,7 +311,7 @@ pub fn run_cell(plan: &Plan, index: usize, exe: &Path) -> Result<bool, SweepErro
         let _ = std::fs::remove_file(lock_file(plan, cell));
     })?;
     let status = child.wait();
-    match finish(plan, cell, status) {
+    match finish(plan, cell, child.id(), status) {
         Ok(()) => Ok(true),
         Err(e) => {
             eprintln!("{}: {e}", cell.name);
@@ -399,6 +416,20 @@ mod tests {
         assert_eq!(names, ["sweep.lock"]);
         std::fs::write(plan.folder(cell).report_json(), "{}").unwrap();
         assert_eq!(claim(&plan, cell).unwrap(), Claim::Finished);
+        let _ = std::fs::remove_dir_all(&plan.dir);
+    }
+
+    /// A Slurm task's lock on a compute node is not taken over by a sweep on the login node:
+    /// both would write one folder.
+    #[test]
+    fn a_lock_written_on_another_machine_is_left_to_it() {
+        let plan = plan("remote", &["a"]);
+        let cell = &plan.cells[0];
+        let remote = "a-compute-node-of-another-name 4711 slurm:99_0";
+        std::fs::write(lock_file(&plan, cell), remote).unwrap();
+        assert_eq!(cell_state(&plan, cell), CellState::RunningOn);
+        assert_eq!(claim(&plan, cell).unwrap(), Claim::Elsewhere);
+        assert_eq!(std::fs::read_to_string(lock_file(&plan, cell)).unwrap(), remote);
         let _ = std::fs::remove_dir_all(&plan.dir);
     }
 }

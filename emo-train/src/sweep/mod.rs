@@ -63,12 +63,16 @@ pub enum CellState {
     Finished,
     /// A live process holds its lock.
     Running(u32),
+    /// Its lock was written on another machine (a Slurm task on a node), whose process cannot
+    /// be checked from here: it counts as running there, and is never taken over from here
+    /// (removing the lock file is the way to release one whose task is gone).
+    RunningOn,
     /// Not started, or stopped before it finished.
     Unfinished,
 }
 
 /// The lock file of a cell: the process id of the `pipeline` running it.
-fn lock_file(plan: &Plan, cell: &Cell) -> PathBuf {
+pub fn lock_file(plan: &Plan, cell: &Cell) -> PathBuf {
     plan.dir.join(&cell.name).join("sweep.lock")
 }
 
@@ -90,24 +94,45 @@ fn host() -> String {
         .unwrap_or_default()
 }
 
-/// The text of a lock held by process `pid` on this machine.
-fn lock_text(pid: u32) -> String {
-    format!("{} {pid}", host())
+/// The Slurm array task this process runs as (`slurm:JOB_TASK`), if it is one.
+fn slurm_task() -> Option<String> {
+    let job = std::env::var("SLURM_ARRAY_JOB_ID").ok()?;
+    let task = std::env::var("SLURM_ARRAY_TASK_ID").ok()?;
+    Some(format!("slurm:{job}_{task}"))
 }
 
-/// Where `cell` of `plan` is. A lock written on another machine (a Slurm task elsewhere) does
-/// not count: its process cannot be checked from here, and there Slurm runs each task once.
+/// The text of a lock held by process `pid` on this machine: `HOST PID`, and the Slurm task
+/// where this process is one.
+fn lock_text(pid: u32) -> String {
+    match slurm_task() {
+        Some(task) => format!("{} {pid} {task}", host()),
+        None => format!("{} {pid}", host()),
+    }
+}
+
+/// Where `cell` of `plan` is. A lock written here counts while its process lives. A lock
+/// written on another machine counts as running there ([`CellState::RunningOn`]: a sweep on a
+/// login node must not take the cells of a Slurm array running on the compute nodes), except
+/// for this very Slurm task's own lock (a task requeued onto another node: Slurm runs each task
+/// once at a time).
 pub fn cell_state(plan: &Plan, cell: &Cell) -> CellState {
     if plan.folder(cell).report_json().exists() {
         return CellState::Finished;
     }
     let lock = std::fs::read_to_string(lock_file(plan, cell)).unwrap_or_default();
-    let pid = match lock.split_whitespace().collect::<Vec<_>>()[..] {
-        [h, pid] if h == host() => pid.parse().ok(),
-        _ => None,
-    };
-    match pid {
-        Some(pid) if alive(pid) => CellState::Running(pid),
+    lock_state(&lock, &host(), slurm_task().as_deref())
+}
+
+/// What a lock's text says, read on machine `here` by a process that is Slurm task `task`.
+fn lock_state(lock: &str, here: &str, task: Option<&str>) -> CellState {
+    match lock.split_whitespace().collect::<Vec<_>>()[..] {
+        [h, pid, ..] if h == here => match pid.parse() {
+            Ok(pid) if alive(pid) => CellState::Running(pid),
+            _ => CellState::Unfinished,
+        },
+        [_, _, holder] if Some(holder) == task => CellState::Unfinished,
+        [_, _, ..] => CellState::RunningOn,
+        // No lock, or one cut or emptied: nothing holds the cell.
         _ => CellState::Unfinished,
     }
 }
@@ -176,4 +201,37 @@ pub fn save_plan(expanded: &Expanded) -> Result<(), SweepError> {
     }
     crate::output::write_json(&path, plan)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lock_from_another_machine_counts_as_running_there_unless_it_is_this_slurm_task() {
+        let me = std::process::id();
+        // Written here: the process decides.
+        assert_eq!(lock_state(&format!("here {me}"), "here", None), CellState::Running(me));
+        assert_eq!(
+            lock_state(&format!("here {me} slurm:7_3"), "here", None),
+            CellState::Running(me)
+        );
+        assert_eq!(lock_state("here 4294967295", "here", None), CellState::Unfinished);
+        // Written on a node: its process cannot be checked from here, so it is running there
+        // (a login node's sweep must not take a running array's cells), with or without Slurm.
+        assert_eq!(lock_state("node12 4711", "here", None), CellState::RunningOn);
+        assert_eq!(lock_state("node12 4711 slurm:7_3", "here", None), CellState::RunningOn);
+        assert_eq!(
+            lock_state("node12 4711 slurm:7_3", "here", Some("slurm:7_4")),
+            CellState::RunningOn
+        );
+        // The same Slurm task requeued onto another node: its own old lock.
+        assert_eq!(
+            lock_state("node12 4711 slurm:7_3", "here", Some("slurm:7_3")),
+            CellState::Unfinished
+        );
+        // No lock, or a cut one.
+        assert_eq!(lock_state("", "here", None), CellState::Unfinished);
+        assert_eq!(lock_state("node12", "here", None), CellState::Unfinished);
+    }
 }
