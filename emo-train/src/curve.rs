@@ -107,9 +107,10 @@ pub type Canvas<'a> =
     plotters::drawing::DrawingArea<plotters::backend::BitMapBackend<'a>, plotters::coord::Shift>;
 
 /// Every plot's frame: a white `size` picture drawn by `draw` (given whether text can be drawn,
-/// see [`register_font`]) into a temp file beside `path`, then renamed onto it, so a reader
-/// never sees half a picture; a failed drawing leaves neither file. `err` turns a plotting or
-/// file error into the caller's error.
+/// see [`register_font`]) into a temp file of its own beside `path` (a unique name, as
+/// [`crate::output::write_atomic`]'s: two processes plotting one path do not share it),
+/// flushed, then renamed onto it, so a reader never sees half a picture; a failed drawing leaves
+/// neither file. `err` turns a plotting or file error into the caller's error.
 pub fn write_png<E>(
     path: &Path,
     size: (u32, u32),
@@ -118,15 +119,21 @@ pub fn write_png<E>(
 ) -> Result<(), E> {
     use plotters::prelude::*;
     let labelled = register_font();
-    let tmp = path.with_extension("tmp.png");
+    let dir = crate::output::folder_of(path);
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    // Created exclusively, then drawn into by name: the `.png` ending picks plotters' encoder.
+    let (tmp, _) = crate::output::create_temp(dir, &name, ".png").map_err(|e| err(&e))?;
     let drawn = (|| {
         let root = BitMapBackend::new(&tmp, size).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
         draw(&root, labelled)?;
-        root.present().map_err(|e| err(&e))
+        root.present().map_err(|e| err(&e))?;
+        std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| err(&e))
     })();
     match drawn {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| err(&e)),
+        Ok(()) => std::fs::rename(&tmp, path)
+            .and_then(|()| crate::output::sync_dir(dir))
+            .map_err(|e| err(&e)),
         Err(e) => {
             let _ = std::fs::remove_file(&tmp); // best effort: the drawing error is the one to report
             Err(e)
@@ -295,7 +302,19 @@ mod tests {
         let failed = dir.join("q.png");
         let e = write_png(&failed, (40, 30), &err, |_, _| Err("no data".to_string()));
         assert_eq!(e, Err("no data".to_string()));
-        assert!(!failed.exists() && !failed.with_extension("tmp.png").exists());
+        assert!(!failed.exists());
+        // A file of the old fixed temp name (another process's picture half drawn) is not
+        // touched, and no temp file is left beside the outputs.
+        let others = dir.join("p.tmp.png");
+        std::fs::write(&others, b"another process's").unwrap();
+        write_png(&path, (40, 30), &err, |_, _| Ok(())).unwrap();
+        assert_eq!(std::fs::read(&others).unwrap(), b"another process's");
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["p.png", "p.tmp.png"]);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

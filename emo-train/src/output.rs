@@ -20,12 +20,9 @@ pub struct WriteError {
 /// the target, then the folder itself flushed so that the rename survives a crash.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     let err = |source| WriteError { path: path.to_path_buf(), source };
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
+    let dir = folder_of(path);
     let name = path.file_name().ok_or_else(|| err(std::io::Error::other("not a file path")))?;
-    let (tmp, mut f) = create_temp(dir, &name.to_string_lossy()).map_err(err)?;
+    let (tmp, mut f) = create_temp(dir, &name.to_string_lossy(), "").map_err(err)?;
     let result = (|| {
         f.write_all(bytes)?;
         f.sync_all()?;
@@ -39,9 +36,18 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     result.map_err(err)
 }
 
-/// A new file `.NAME.tmp-<pid>-<n>` in `dir`, opened with `create_new` (so an existing file or
-/// link of that name is never opened); `n` comes from the clock and a counter.
-fn create_temp(dir: &Path, name: &str) -> std::io::Result<(PathBuf, fs::File)> {
+/// The folder `path` is in (`.` for a bare name).
+pub fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+/// A new file `.NAME.tmp-<pid>-<n>SUFFIX` in `dir`, opened with `create_new` (so an existing
+/// file or link of that name is never opened); `n` comes from the clock and a counter. The
+/// suffix keeps an extension a writer chooses its format by (`.png`).
+pub fn create_temp(dir: &Path, name: &str, suffix: &str) -> std::io::Result<(PathBuf, fs::File)> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let nanos = std::time::SystemTime::now()
@@ -51,7 +57,7 @@ fn create_temp(dir: &Path, name: &str) -> std::io::Result<(PathBuf, fs::File)> {
         let n = nanos
             ^ COUNTER.fetch_add(1, Ordering::Relaxed).wrapping_mul(0x9e37_79b9_7f4a_7c15)
             ^ attempt;
-        let tmp = dir.join(format!(".{name}.tmp-{}-{n:016x}", std::process::id()));
+        let tmp = dir.join(format!(".{name}.tmp-{}-{n:016x}{suffix}", std::process::id()));
         match fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
             Ok(f) => return Ok((tmp, f)),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
