@@ -159,7 +159,8 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let lock = std::fs::read_to_string(first.join("sweep.lock")).unwrap();
-    let pid = lock.split_whitespace().last().unwrap().to_string();
+    // `HOST PID` and its tags (when the process started; the Slurm task).
+    let pid = lock.split_whitespace().nth(1).unwrap().to_string();
     sweep.kill().unwrap();
     sweep.wait().unwrap();
     let _ = Command::new("kill").args(["-9", pid.trim()]).status();

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use super::{cell_state, lock_file, lock_text, Cell, CellState, Plan, SweepError};
+use super::{cell_state, holds, lock_file, lock_text, Cell, CellState, Plan, SweepError};
 use crate::output::write_atomic;
 
 /// What the sweep did.
@@ -179,7 +179,7 @@ fn finish(
     // Only its own lock: one taken over meanwhile (the folder removed and the cell started
     // again) belongs to another run.
     let lock = lock_file(plan, cell);
-    if std::fs::read_to_string(&lock).is_ok_and(|text| text == lock_text(pid)) {
+    if std::fs::read_to_string(&lock).is_ok_and(|text| holds(&text, pid)) {
         let _ = std::fs::remove_file(&lock);
     }
     match status {
@@ -358,6 +358,8 @@ mod tests {
         let plan = plan("claim", &["a", "b", "c"]);
         // A live process standing for another sweep's run of cell b.
         let mut other = Command::new("sleep").arg("30").spawn().unwrap();
+        // Its lock as written while it lives (the text records when it started).
+        let other_lock = lock_text(other.id());
         // The `emo-train` this sweep runs: it records each cell it is started for and, while
         // running cell a, has "another sweep" take cell b and finish cell c.
         let calls = plan.dir.join("calls");
@@ -371,7 +373,7 @@ mod tests {
                  printf '%s' '{lock}' > {dir}/b/sweep.lock\n\
                  echo '{{}}' > {dir}/c/report.json\nfi\n",
                 calls = calls.display(),
-                lock = lock_text(other.id()),
+                lock = other_lock,
                 dir = plan.dir.display(),
             ),
         )
@@ -387,10 +389,7 @@ mod tests {
         assert!(summary.failed.is_empty(), "{:?}", summary.failed);
         // The finished run's lock is gone; the other process's is left as it was.
         assert!(!lock_file(&plan, &plan.cells[0]).exists());
-        assert_eq!(
-            std::fs::read_to_string(lock_file(&plan, &plan.cells[1])).unwrap(),
-            lock_text(other.id())
-        );
+        assert_eq!(std::fs::read_to_string(lock_file(&plan, &plan.cells[1])).unwrap(), other_lock);
         let _ = std::fs::remove_dir_all(&plan.dir);
     }
 

@@ -87,6 +87,17 @@ fn alive(pid: u32) -> bool {
     !matches!(state, Some('Z' | 'X') | None)
 }
 
+/// When process `pid` started, as `start:BOOT_ID:TICKS` (the boot's id and the process's start
+/// in clock ticks since boot, field 22 of `/proc/PID/stat`): a PID and its start name one
+/// process, where a PID alone may be another's after a reboot or a wrap-around.
+fn started(pid: u32) -> Option<String> {
+    let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").ok()?;
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // After the command's closing bracket come fields 3 (the state) onwards.
+    let ticks = stat.rsplit_once(')')?.1.split_whitespace().nth(22 - 3)?;
+    Some(format!("start:{}:{ticks}", boot.trim()))
+}
+
 /// This machine's name, as the lock files record it.
 fn host() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
@@ -101,13 +112,17 @@ fn slurm_task() -> Option<String> {
     Some(format!("slurm:{job}_{task}"))
 }
 
-/// The text of a lock held by process `pid` on this machine: `HOST PID`, and the Slurm task
-/// where this process is one.
+/// The text of a lock held by process `pid` on this machine: `HOST PID`, then when the process
+/// started (where `/proc` says) and the Slurm task (where this process is one).
 fn lock_text(pid: u32) -> String {
-    match slurm_task() {
-        Some(task) => format!("{} {pid} {task}", host()),
-        None => format!("{} {pid}", host()),
-    }
+    let tags: Vec<String> = [started(pid), slurm_task()].into_iter().flatten().collect();
+    std::iter::once(format!("{} {pid}", host())).chain(tags).collect::<Vec<_>>().join(" ")
+}
+
+/// Whether `lock` was written for process `pid` of this machine (whatever its tags say).
+pub(crate) fn holds(lock: &str, pid: u32) -> bool {
+    let mut fields = lock.split_whitespace();
+    fields.next() == Some(host().as_str()) && fields.next() == Some(pid.to_string().as_str())
 }
 
 /// Where `cell` of `plan` is. A lock written here counts while its process lives. A lock
@@ -125,12 +140,21 @@ pub fn cell_state(plan: &Plan, cell: &Cell) -> CellState {
 
 /// What a lock's text says, read on machine `here` by a process that is Slurm task `task`.
 fn lock_state(lock: &str, here: &str, task: Option<&str>) -> CellState {
-    match lock.split_whitespace().collect::<Vec<_>>()[..] {
+    let fields: Vec<&str> = lock.split_whitespace().collect();
+    let tag = |prefix: &str| fields.iter().skip(2).find(|f| f.starts_with(prefix)).copied();
+    match fields[..] {
+        // A live process of that PID, and (where the lock says when it started) that very
+        // process: one that took the PID over later does not hold the cell.
         [h, pid, ..] if h == here => match pid.parse() {
-            Ok(pid) if alive(pid) => CellState::Running(pid),
+            Ok(pid)
+                if alive(pid)
+                    && tag("start:").is_none_or(|s| started(pid).as_deref() == Some(s)) =>
+            {
+                CellState::Running(pid)
+            }
             _ => CellState::Unfinished,
         },
-        [_, _, holder] if Some(holder) == task => CellState::Unfinished,
+        [_, _, ..] if task.is_some() && tag("slurm:") == task => CellState::Unfinished,
         [_, _, ..] => CellState::RunningOn,
         // No lock, or one cut or emptied: nothing holds the cell.
         _ => CellState::Unfinished,
@@ -230,6 +254,13 @@ mod tests {
             lock_state("node12 4711 slurm:7_3", "here", Some("slurm:7_3")),
             CellState::Unfinished
         );
+        // A lock that records when its process started is that process's only: the PID taken
+        // over by another process (after a reboot, or a wrap-around) holds nothing.
+        let mine = started(me).unwrap();
+        assert_eq!(lock_state(&format!("here {me} {mine}"), "here", None), CellState::Running(me));
+        let reused = format!("here {me} start:another-boot:1");
+        assert_eq!(lock_state(&reused, "here", None), CellState::Unfinished);
+        assert!(lock_text(me).contains(&mine));
         // No lock, or a cut one.
         assert_eq!(lock_state("", "here", None), CellState::Unfinished);
         assert_eq!(lock_state("node12", "here", None), CellState::Unfinished);
