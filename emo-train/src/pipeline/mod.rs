@@ -216,32 +216,42 @@ pub fn model_stage(
         ("dataset", ds.sha256.clone()),
         ("model config", cfg.model_identity()),
     ]);
-    if run.resume && files.finished() && Stamp::exists(&files.model) {
-        stamp.check(&files.model).map_err(|what| stale("model", &files.model, what))?;
-        observer.message("model stage: kept from the earlier run");
+    if keep_stage(run, "model", &files.model, files.finished(), &stamp, observer)? {
         return Ok(ModelStage::Single(read_report(&files.report())?));
     }
-    if run.resume && files.finished() {
-        observer.message(UNSTAMPED);
-    }
-    unfinish(run, &files.model)?;
     let trained = train_model(ds, cfg, &files, run.resume, observer)?;
     stamp.write(&files.model)?;
     Ok(ModelStage::Single(trained.report))
 }
 
-/// Finished outputs without their stamp: a run stopped between writing them and the stamp (or
-/// a fresh run stopped while it replaced another's), so nothing vouches for them.
-const UNSTAMPED: &str = "a stage's outputs are there without their stamp (a run stopped while \
-                         writing them): the stage runs again, from its checkpoint where there is one";
-
-/// Before a stage runs: its stamp is removed (nothing vouches for its outputs while they are
-/// replaced; a stage is kept only with its stamp, written after its outputs), and so is the
-/// run's `report.json` (a table or a sweep would take the folder for a finished run).
-fn unfinish(run: &PipelineRun, main: &Path) -> Result<(), PipelineError> {
+/// Whether the finished `stage` whose main file is `main` is kept: on resume, when its stamp
+/// says it was made for this run (another stamp is refused, naming what differs). Otherwise it
+/// is about to run, and its stamp and the run's `report.json` are removed first: nothing vouches
+/// for its outputs while they are replaced (a stamp is written after its outputs), and a table
+/// or a sweep does not take the folder for a finished run. Outputs without a stamp (a run
+/// stopped between the two) are run again, from the stage's checkpoint where there is one.
+fn keep_stage(
+    run: &PipelineRun,
+    stage: &'static str,
+    main: &Path,
+    finished: bool,
+    stamp: &Stamp,
+    observer: &mut dyn Observer,
+) -> Result<bool, PipelineError> {
+    if run.resume && finished {
+        if Stamp::exists(main) {
+            stamp.check(main).map_err(|what| stale(stage, main, what))?;
+            observer.message(&format!("{stage} stage: kept from the earlier run"));
+            return Ok(true);
+        }
+        observer.message(
+            "a stage's outputs are there without their stamp (a run stopped while writing them): \
+             the stage runs again, from its checkpoint where there is one",
+        );
+    }
     Stamp::remove(main)?;
     crate::files::remove_if_there(&run.folder.report_json())?;
-    Ok(())
+    Ok(false)
 }
 
 /// The report a kept stage wrote, read back with serde: an unreadable one is an error.
@@ -286,15 +296,9 @@ pub fn policy_stage(
         ("config", cfg.to_toml()),
         ("model", model_sha.clone()),
     ]);
-    if run.resume && files.finished() && Stamp::exists(&files.agent) {
-        stamp.check(&files.agent).map_err(|what| stale("policy", &files.agent, what))?;
-        observer.message("policy stage: kept from the earlier run");
+    if keep_stage(run, "policy", &files.agent, files.finished(), &stamp, observer)? {
         return read_report(&files.report());
     }
-    if run.resume && files.finished() {
-        observer.message(UNSTAMPED);
-    }
-    unfinish(run, &files.agent)?;
     let policy_run = |mdp, model, rules| PolicyRun {
         mdp,
         model,

@@ -76,26 +76,27 @@ pub fn lock_file(plan: &Plan, cell: &Cell) -> PathBuf {
     plan.dir.join(&cell.name).join("sweep.lock")
 }
 
-/// Whether process `pid` is alive (Linux: its `/proc` entry, not a zombie: a run killed
-/// while its sweep was killed too may wait unreaped where no init process reaps orphans).
-fn alive(pid: u32) -> bool {
-    let Ok(stat) = std::fs::read_to_string(Path::new(&format!("/proc/{pid}/stat"))) else {
-        return false;
-    };
-    // `pid (comm) S ...`: the state is the first field after the command's closing bracket.
-    let state = stat.rsplit_once(')').and_then(|(_, rest)| rest.trim_start().chars().next());
-    !matches!(state, Some('Z' | 'X') | None)
+/// What `/proc/PID/stat` says of a live process `pid` (Linux): `None` when there is none, or
+/// only a zombie (a run killed while its sweep was killed too may wait unreaped where no init
+/// process reaps orphans); otherwise when it started, as `start:BOOT_ID:TICKS` (the boot's id
+/// and field 22, the start in clock ticks since boot), `None` inside when that cannot be read.
+/// A PID and its start name one process, where a PID alone may be another's after a reboot or
+/// a wrap-around. One read of the file answers both.
+fn live_process(pid: u32) -> Option<Option<String>> {
+    let stat = std::fs::read_to_string(Path::new(&format!("/proc/{pid}/stat"))).ok()?;
+    // `pid (comm) S ...`: after the command's closing bracket come fields 3 (the state) onwards.
+    let mut fields = stat.rsplit_once(')')?.1.split_whitespace();
+    if matches!(fields.next().and_then(|state| state.chars().next()), Some('Z' | 'X') | None) {
+        return None;
+    }
+    let ticks = fields.nth(22 - 4);
+    let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").ok();
+    Some(ticks.zip(boot).map(|(ticks, boot)| format!("start:{}:{ticks}", boot.trim())))
 }
 
-/// When process `pid` started, as `start:BOOT_ID:TICKS` (the boot's id and the process's start
-/// in clock ticks since boot, field 22 of `/proc/PID/stat`): a PID and its start name one
-/// process, where a PID alone may be another's after a reboot or a wrap-around.
+/// When process `pid` started (see [`live_process`]), while it lives.
 fn started(pid: u32) -> Option<String> {
-    let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").ok()?;
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // After the command's closing bracket come fields 3 (the state) onwards.
-    let ticks = stat.rsplit_once(')')?.1.split_whitespace().nth(22 - 3)?;
-    Some(format!("start:{}:{ticks}", boot.trim()))
+    live_process(pid).flatten()
 }
 
 /// This machine's name, as the lock files record it.
@@ -146,13 +147,13 @@ fn lock_state(lock: &str, here: &str, task: Option<&str>) -> CellState {
         // A live process of that PID, and (where the lock says when it started) that very
         // process: one that took the PID over later does not hold the cell.
         [h, pid, ..] if h == here => match pid.parse() {
-            Ok(pid)
-                if alive(pid)
-                    && tag("start:").is_none_or(|s| started(pid).as_deref() == Some(s)) =>
-            {
-                CellState::Running(pid)
-            }
-            _ => CellState::Unfinished,
+            Ok(pid) => match live_process(pid) {
+                Some(start) if tag("start:").is_none_or(|s| start.as_deref() == Some(s)) => {
+                    CellState::Running(pid)
+                }
+                _ => CellState::Unfinished,
+            },
+            Err(_) => CellState::Unfinished,
         },
         [_, _, ..] if task.is_some() && tag("slurm:") == task => CellState::Unfinished,
         [_, _, ..] => CellState::RunningOn,
