@@ -48,7 +48,7 @@ data="$work/pendulum-random.hdf5"
 "$bin" collect --quiet --env Pendulum-v1 --kind random --size 2000 --seed 3 --out "$data" >/dev/null
 pipeline() { "$bin" pipeline --quiet --env Pendulum-v1 --dataset "$data" --config "$work/c.toml" --out "$1" "${@:2}"; }
 outputs=(model.emo model.warm-up.emo agent.emo agent.curve.csv metrics.jsonl)
-digest() { (cd "$1" && sha256sum "${outputs[@]}"); }
+digest() { local dir=$1; shift; (cd "$dir" && sha256sum "${@:-${outputs[@]}}"); }  # DIR [FILE...]
 
 pipeline "$work/reference" >/dev/null 2>&1
 want=$(digest "$work/reference")
@@ -129,7 +129,7 @@ echo "$same of $n killed and resumed runs end with the uninterrupted run's bytes
 # first): its model and its rounds' streams are in the checkpoint too, so the same bytes.
 informed=(model.informed.emo agent.emo agent.curve.csv metrics.jsonl)
 pipeline "$work/informed-reference" --method emo-informed >/dev/null 2>&1
-want=$(cd "$work/informed-reference" && sha256sum "${informed[@]}")
+want=$(digest "$work/informed-reference" "${informed[@]}")
 out="$work/informed-killed"
 "$bin" pipeline --quiet --env Pendulum-v1 --dataset "$data" --config "$work/c.toml" \
     --method emo-informed --out "$out" >/dev/null 2>&1 &
@@ -143,10 +143,10 @@ pipeline "$out" --method emo-informed --resume >/dev/null 2>"$out.resume.log" \
     || { echo "emo-informed: resume failed"; cat "$out.resume.log"; exit 1; }
 grep -q 'resumed algorithm 4 after epoch [0-9]* (round 1)' "$out.resume.log" \
     || { echo "emo-informed: the resume did not start from round 1's checkpoint"; cat "$out.resume.log"; exit 1; }
-if [ "$(cd "$out" && sha256sum "${informed[@]}")" = "$want" ]; then
+if [ "$(digest "$out" "${informed[@]}")" = "$want" ]; then
     echo "emo-informed: killed in round 2, resumed from round 1's checkpoint: identical"
 else
     echo "emo-informed: killed in round 2 and resumed: DIFFERENT"
-    diff <(echo "$want") <(cd "$out" && sha256sum "${informed[@]}") || true
+    diff <(echo "$want") <(digest "$out" "${informed[@]}") || true
     exit 1
 fi

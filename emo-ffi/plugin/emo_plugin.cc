@@ -139,15 +139,15 @@ struct Instance {
   ~Instance() { emo_model_free(model); }
 
   // A query's status during the simulation: the first failure of a stretch is reported once
-  // (a diverging state fails every step after), naming the status and the detail.
-  void report(const char *plugin, emo_status s, const mjData *d) {
+  // (a diverging state fails every step after), naming the status, the detail and what the
+  // plugin gives meanwhile (`meanwhile`).
+  void report(const char *plugin, emo_status s, const mjData *d, const char *meanwhile) {
     if (s == EMO_STATUS_OK) {
       warned = false;
     } else if (!warned) {
       warned = true;
       mju_warning("%s: the query failed at time %g: %s (%s); %s until a query succeeds", plugin, d->time,
-                  emo_status_message(s), emo_last_error(),
-                  std::strcmp(plugin, "emo.policy") == 0 ? "the actuators get no force" : "the readings are NaN");
+                  emo_status_message(s), emo_last_error(), meanwhile);
     }
   }
 
@@ -254,7 +254,7 @@ void sensor_compute(const mjModel *m, mjData *d, int instance, int) {
   emo_status s = emo_model_predict(in->model, in->obs.data(), in->obs.size(), in->act.data(), in->act.size(),
                                    in->next_obs.data(), in->next_obs.size(), in->variance.data(),
                                    in->variance.size(), &step);
-  in->report(kSensor, s, d);
+  in->report(kSensor, s, d, "the readings are NaN");
   for (int sensor : in->targets) {
     mjtNum *out = d->sensordata + m->sensor_adr[sensor];
     if (s != EMO_STATUS_OK) {
@@ -296,7 +296,7 @@ void policy_compute(const mjModel *, mjData *d, int instance, int) {
   Instance *in = instance_of(d, instance);
   in->observe(d);
   emo_status s = emo_model_act(in->model, in->obs.data(), in->obs.size(), in->action.data(), in->action.size());
-  in->report(kPolicy, s, d);
+  in->report(kPolicy, s, d, "the actuators get no force");
   // Actuators in declaration order take the actions in order; no force on a failed query.
   for (size_t k = 0; k < in->targets.size(); k++)
     d->actuator_force[in->targets[k]] = s == EMO_STATUS_OK ? in->action[k] : 0.0;
