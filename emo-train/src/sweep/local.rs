@@ -57,14 +57,35 @@ enum Claim {
     Elsewhere,
 }
 
+/// The sweep's claim mutex: an exclusive advisory lock (`flock`) on `sweep.claim` in the
+/// sweep's folder, held while a process decides that a cell's lock is stale and replaces it,
+/// and while a run's end removes its lock. Without it, two sweeps that found one stale lock in
+/// the same instant could both take the cell: the later one's removal of the stale lock met
+/// the earlier one's new lock, and both ran. The mutex is released when the file is closed
+/// (the guard dropped), also when its process dies. `None` where the filesystem has no such
+/// locks (a cluster filesystem mounted without them): claims go on without the mutex, as they
+/// did before it, rather than no cell ever starting.
+fn claim_mutex(plan: &Plan) -> std::io::Result<Option<std::fs::File>> {
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(plan.dir.join("sweep.claim"))?;
+    match file.lock() {
+        Ok(()) => Ok(Some(file)),
+        Err(e) if e.kind() == std::io::ErrorKind::Unsupported => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
 /// Takes `cell`'s lock for this process just before its run starts.
 ///
-/// The lock is made whole in a file of this process's own and then hard-linked into place,
-/// which fails when a lock is there already: of two sweeps reaching a free cell at once, one
-/// takes it, and neither ever reads a half-written lock. A stale lock (its process gone) is
-/// removed and the claim tried once more. What is left open: two sweeps that find the same
-/// stale lock in the same instant, where the later one's removal can meet the earlier one's
-/// new lock.
+/// Under the sweep's claim mutex ([`claim_mutex`]) the cell's state is read once: finished,
+/// held by a live process (here or on another machine), or free. A free cell's lock, if one is
+/// there, is stale (its process is gone) or cut, and no other claim is deciding meanwhile, so
+/// it is removed. The new lock is made whole in a file of this process's own and hard-linked
+/// into place, which fails when a lock is there already (a sweep of an emo-train from before
+/// the mutex took the cell meanwhile), and no reader ever sees a half-written lock.
 fn claim(plan: &Plan, cell: &Cell) -> Result<Claim, SweepError> {
     let lock = lock_file(plan, cell);
     let mine = lock.with_file_name(format!("sweep.lock.{}", std::process::id()));
@@ -72,32 +93,37 @@ fn claim(plan: &Plan, cell: &Cell) -> Result<Claim, SweepError> {
         what: cell.name.clone(),
         reason: format!("cannot take its lock {}: {e}", lock.display()),
     };
-    for _ in 0..2 {
-        match cell_state(plan, cell) {
-            CellState::Finished => return Ok(Claim::Finished),
-            CellState::Running(_) | CellState::RunningOn => return Ok(Claim::Elsewhere),
-            CellState::Unfinished => {}
-        }
-        if let Some(parent) = lock.parent() {
-            std::fs::create_dir_all(parent).map_err(failed)?;
-        }
-        std::fs::write(&mine, lock_text(std::process::id())).map_err(failed)?;
-        let linked = std::fs::hard_link(&mine, &lock);
-        let _ = std::fs::remove_file(&mine);
-        match linked {
-            Ok(()) => return Ok(Claim::Taken),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                // Unfinished with a lock there: stale, or another sweep's of a moment ago.
-                if cell_state(plan, cell) == CellState::Unfinished {
-                    let _ = std::fs::remove_file(&lock);
-                }
-            }
-            Err(e) => return Err(failed(e)),
-        }
-    }
+    // Held to the end of the claim.
+    let _mutex = claim_mutex(plan).map_err(|e| SweepError::Spawn {
+        what: cell.name.clone(),
+        reason: format!(
+            "cannot take the sweep's claim mutex {}: {e}",
+            plan.dir.join("sweep.claim").display()
+        ),
+    })?;
     match cell_state(plan, cell) {
-        CellState::Finished => Ok(Claim::Finished),
-        _ => Ok(Claim::Elsewhere),
+        CellState::Finished => return Ok(Claim::Finished),
+        CellState::Running(_) | CellState::RunningOn => return Ok(Claim::Elsewhere),
+        CellState::Unfinished => {}
+    }
+    if let Some(parent) = lock.parent() {
+        std::fs::create_dir_all(parent).map_err(failed)?;
+    }
+    match std::fs::remove_file(&lock) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(failed(e)),
+    }
+    std::fs::write(&mine, lock_text(std::process::id())).map_err(failed)?;
+    let linked = std::fs::hard_link(&mine, &lock);
+    let _ = std::fs::remove_file(&mine);
+    match linked {
+        Ok(()) => Ok(Claim::Taken),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => match cell_state(plan, cell) {
+            CellState::Finished => Ok(Claim::Finished),
+            _ => Ok(Claim::Elsewhere),
+        },
+        Err(e) => Err(failed(e)),
     }
 }
 
@@ -177,7 +203,10 @@ fn finish(
     status: std::io::Result<ExitStatus>,
 ) -> Result<(), String> {
     // Only its own lock: one taken over meanwhile (the folder removed and the cell started
-    // again) belongs to another run.
+    // again) belongs to another run. Under the claim mutex, because the run's process is gone
+    // and its lock is stale to every other sweep: one could replace it between this read and
+    // the removal. Without the mutex (it cannot be opened) the lock is still removed.
+    let _mutex = claim_mutex(plan).ok();
     let lock = lock_file(plan, cell);
     if std::fs::read_to_string(&lock).is_ok_and(|text| holds(&text, pid)) {
         let _ = std::fs::remove_file(&lock);
@@ -415,6 +444,35 @@ mod tests {
         assert_eq!(names, ["sweep.lock"]);
         std::fs::write(plan.folder(cell).report_json(), "{}").unwrap();
         assert_eq!(claim(&plan, cell).unwrap(), Claim::Finished);
+        let _ = std::fs::remove_dir_all(&plan.dir);
+    }
+
+    /// Two sweeps that find one stale lock: the second decides only after the first has
+    /// replaced it, so it finds the cell held. Here the first is this test holding the claim
+    /// mutex while it writes a live lock over the stale one (what the other sweep's claim
+    /// does); a claim that did not wait would take the cell on the stale lock it read.
+    #[test]
+    fn a_claim_waits_for_another_claim_on_the_same_stale_lock() {
+        let plan = plan("claim-race", &["a"]);
+        let cell = plan.cells[0].clone();
+        let mut gone = Command::new("true").spawn().unwrap();
+        gone.wait().unwrap();
+        std::fs::write(lock_file(&plan, &cell), lock_text(gone.id())).unwrap();
+        let held = claim_mutex(&plan).unwrap();
+        let second = {
+            let (plan, cell) = (plan.clone(), cell.clone());
+            std::thread::spawn(move || claim(&plan, &cell).unwrap())
+        };
+        std::thread::sleep(Duration::from_millis(300));
+        assert!(!second.is_finished(), "the claim went on while another held the mutex");
+        // The first claim's outcome: the stale lock replaced by a live process's.
+        std::fs::write(lock_file(&plan, &cell), lock_text(std::process::id())).unwrap();
+        drop(held);
+        assert_eq!(second.join().unwrap(), Claim::Elsewhere);
+        assert_eq!(
+            std::fs::read_to_string(lock_file(&plan, &cell)).unwrap(),
+            lock_text(std::process::id())
+        );
         let _ = std::fs::remove_dir_all(&plan.dir);
     }
 
