@@ -220,9 +220,38 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     let script = std::fs::read_to_string(d.join("killed/slurm/sweep.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=1%4\n"), "{script}");
     assert!(
-        script.contains("sweep --out") && script.contains("--cell \"$SLURM_ARRAY_TASK_ID\""),
+        script.contains("sweep --out")
+            && script.contains("--cell \"${cells[$SLURM_ARRAY_TASK_ID]}\"")
+            && script.contains(&format!("\n  [1]='{}'\n", names[1])),
         "{script}"
     );
+    // A grid grown into the folder while the array waits re-plans the cells (lambda 0.25's
+    // come first), so index 1 is another cell now; the waiting task still runs its own.
+    std::fs::write(d.join("old.sbatch"), &script).unwrap();
+    std::fs::write(
+        d.join("grown.toml"),
+        std::fs::read_to_string(d.join("grid.toml")).unwrap().replace("[0.5]", "[0.25, 0.5]"),
+    )
+    .unwrap();
+    run(emo_train(&d).args(["sweep", "--grid", "grown.toml", "--out", "killed", "--slurm"]));
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("killed/sweep.json")).unwrap())
+            .unwrap();
+    let planned: Vec<&str> =
+        plan["cells"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(planned.len(), 4, "{planned:?}");
+    assert_ne!(planned[1], names[1], "the grown plan kept the order: {planned:?}");
+    let out = Command::new("bash")
+        .arg(d.join("old.sbatch"))
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(d.join("killed").join(names[1]).join("report.json").exists(), "its cell did not run");
+    for other in planned.iter().filter(|n| n.contains("lambda=0.25")) {
+        assert!(!d.join("killed").join(other).join("report.json").exists(), "{other} ran");
+    }
 }
 
 #[test]

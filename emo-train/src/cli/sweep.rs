@@ -1,5 +1,5 @@
 //! `emo-train sweep`: a grid of pipeline runs, `--jobs N` at a time here, or as a Slurm job
-//! array (`--slurm`, `--submit`); `--cell K` is what each array task runs.
+//! array (`--slurm`, `--submit`); `--cell NAME` is what each array task runs.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -33,9 +33,10 @@ pub struct SweepArgs {
     submit: bool,
     #[command(flatten)]
     slurm_options: SlurmOptions,
-    /// Run cell K of the plan in --out and exit (what each Slurm array task runs).
-    #[arg(long, conflicts_with_all = ["grid", "slurm"])]
-    cell: Option<usize>,
+    /// Run the cell of this name in --out's plan and exit (what each Slurm array task runs);
+    /// a number that names no cell is the cell's index in the plan.
+    #[arg(long, value_name = "NAME", conflicts_with_all = ["grid", "slurm"])]
+    cell: Option<String>,
     /// Print each cell's state (finished, running, unfinished, with where it is) and exit;
     /// writes nothing (with --grid: that grid's cells in --out, the folder left as it is).
     #[arg(long, conflicts_with_all = ["slurm", "cell"])]
@@ -181,7 +182,7 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         status(&plan);
         return Ok(());
     }
-    if let Some(k) = args.cell {
+    if let Some(k) = &args.cell {
         return match sweep::run_cell(&plan, k, &exe)? {
             true => Ok(()),
             false => Err(format!("cell {k} did not finish").into()),

@@ -311,14 +311,21 @@ pub fn run_local(
     Ok(summary)
 }
 
-/// Runs cell `index` of the sweep in `plan.dir` to its end, its output on this process's own
+/// Runs cell `which` of the sweep in `plan.dir` to its end, its output on this process's own
 /// (what a Slurm task does); returns whether it finished. A finished cell is left as it is.
-pub fn run_cell(plan: &Plan, index: usize, exe: &Path) -> Result<bool, SweepError> {
-    let cell = plan.cells.get(index).ok_or_else(|| SweepError::NoCell {
-        index,
-        dir: plan.dir.clone(),
-        cells: plan.cells.len(),
-    })?;
+/// `which` is a cell's name, or a number that names no cell: its index in the plan (what the
+/// scripts of emo-train before names were passed give).
+pub fn run_cell(plan: &Plan, which: &str, exe: &Path) -> Result<bool, SweepError> {
+    let cell = plan
+        .cells
+        .iter()
+        .find(|c| c.name == which)
+        .or_else(|| which.parse::<usize>().ok().and_then(|i| plan.cells.get(i)))
+        .ok_or_else(|| SweepError::NoCell {
+            cell: which.to_string(),
+            dir: plan.dir.clone(),
+            cells: plan.cells.len(),
+        })?;
     match claim(plan, cell)? {
         Claim::Finished => {
             println!("{}: finished earlier, kept", cell.name);

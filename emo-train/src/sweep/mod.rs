@@ -39,9 +39,9 @@ pub enum SweepError {
     /// A planned cell's config is no longer what the grid gives it.
     #[error("cell {cell}: the grid now gives it another config than {file}, the one it was planned with (has the grid's config file changed?); resume the sweep as planned with `emo-train sweep --out {dir}` (no --grid), or plan the new grid in a new --out folder")]
     ConfigChanged { cell: String, file: PathBuf, dir: PathBuf },
-    /// `--cell` names no cell of the plan.
-    #[error("cell {index}: the plan in {dir} has {cells} cells (0 to {last})", last = cells.saturating_sub(1))]
-    NoCell { index: usize, dir: PathBuf, cells: usize },
+    /// `--cell` names no cell of the plan, by name or by index.
+    #[error("cell {cell}: no cell of the plan in {dir} has that name or index (it has {cells} cells; their names: emo-train sweep --out {dir} --status)")]
+    NoCell { cell: String, dir: PathBuf, cells: usize },
     /// `--only` matches no cell of the plan.
     #[error("--only {only:?}: no cell of the plan in {dir} has a name containing it (the names: emo-train sweep --out {dir} --status)")]
     NoMatch { only: Vec<String>, dir: PathBuf },

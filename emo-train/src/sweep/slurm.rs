@@ -1,5 +1,7 @@
 //! A sweep as a Slurm job array: one array task per unfinished cell, each running
-//! `emo-train sweep --out DIR --cell K`, which runs that cell's `pipeline --resume`. A task
+//! `emo-train sweep --out DIR --cell NAME`, which runs that cell's `pipeline --resume`. The
+//! script maps each task's index to its cell's name: a grid grown into the folder while the
+//! array waits re-plans the cells in a new order, and an index would then name another cell. A task
 //! that is preempted or requeued (`--requeue`) starts again and continues from the cell's
 //! checkpoints; its log (`slurm/logs/cell-K.log`) is appended to, not replaced.
 //!
@@ -40,12 +42,21 @@ pub fn script_file(plan: &Plan) -> PathBuf {
     plan.dir.join("slurm").join("sweep.sbatch")
 }
 
+/// The plan indices of the cells nobody has finished or holds.
+fn unfinished(plan: &Plan) -> Vec<usize> {
+    (0..plan.cells.len())
+        .filter(|&i| cell_state(plan, &plan.cells[i]) == CellState::Unfinished)
+        .collect()
+}
+
 /// The `--array` indices of the unfinished cells, `0,2-5`-style, with `%max` when `max` is set;
 /// `None` when every cell is finished or running.
 pub fn array_spec(plan: &Plan, max: Option<usize>) -> Option<String> {
-    let todo: Vec<usize> = (0..plan.cells.len())
-        .filter(|&i| cell_state(plan, &plan.cells[i]) == CellState::Unfinished)
-        .collect();
+    spec_of(&unfinished(plan), max)
+}
+
+/// [`array_spec`] of the cell indices `todo` (ascending).
+fn spec_of(todo: &[usize], max: Option<usize>) -> Option<String> {
     if todo.is_empty() {
         return None;
     }
@@ -79,7 +90,8 @@ pub fn write_job(
     opts: &SlurmOptions,
     max_running: Option<usize>,
 ) -> Result<Option<PathBuf>, SweepError> {
-    let Some(array) = array_spec(plan, max_running) else { return Ok(None) };
+    let todo = unfinished(plan);
+    let Some(array) = spec_of(&todo, max_running) else { return Ok(None) };
     let logs = plan.dir.join("slurm").join("logs");
     std::fs::create_dir_all(&logs)
         .map_err(|source| crate::output::WriteError { path: logs.clone(), source })?;
@@ -101,8 +113,16 @@ pub fn write_job(
     s.push_str(&format!("#SBATCH --output={}/cell-%a.log\n", logs.to_string_lossy()));
     s.push_str(&format!("#SBATCH --chdir={dir}\n"));
     s.push_str("set -euo pipefail\n");
+    s.push_str(
+        "# Each task's cell by name: a grid grown into the folder re-plans the cells' order.\n",
+    );
+    s.push_str("cells=(\n");
+    for &i in &todo {
+        s.push_str(&format!("  [{i}]={}\n", quoted(&plan.cells[i].name)));
+    }
+    s.push_str(")\n");
     s.push_str(&format!(
-        "exec {} sweep --out {} --cell \"$SLURM_ARRAY_TASK_ID\"\n",
+        "exec {} sweep --out {} --cell \"${{cells[$SLURM_ARRAY_TASK_ID]}}\"\n",
         quoted(&exe.to_string_lossy()),
         quoted(&dir)
     ));
