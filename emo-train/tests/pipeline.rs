@@ -499,9 +499,17 @@ fn a_resumed_mopo_run_keeps_its_finished_members_and_only_those() {
     );
     assert_eq!(
         (member(1), member(2)),
-        (m1, m2.clone()),
+        (m1.clone(), m2.clone()),
         "member 2 is trained again to the same bytes"
     );
+    // Another member's file in member 1's place (copied over, or left from another run): its
+    // report describes another network (its holdout MSE picks the elites), so it is trained
+    // again, not kept.
+    std::fs::copy(out.join("ensemble/member-0.emo"), out.join("ensemble/member-1.emo")).unwrap();
+    std::fs::remove_file(out.join("agent.emo")).unwrap();
+    let text = run(&mut pipeline(&["--resume"]));
+    assert!(text.contains("member 0: kept") && !text.contains("member 1: kept"), "{text}");
+    assert_eq!(member(1), m1, "member 1 is trained again to its own bytes");
     // The penalty's kind is not part of a member's recipe (training does not depend on it):
     // the members are kept, and the policy learns with, and the agent carries, the config's
     // rules, not those written in the kept members' files.

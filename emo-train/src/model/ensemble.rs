@@ -19,7 +19,7 @@ use super::train::{checked_training_data, purpose, stream, Observer};
 use super::warm_up::warm_up;
 use super::TrainError;
 use crate::config::{EnsembleStopping, ModelConfig};
-use crate::dataset::Dataset;
+use crate::dataset::{sha256_hex, Dataset};
 use crate::output::{write_atomic, write_json};
 
 /// One trained member.
@@ -34,6 +34,11 @@ pub struct MemberReport {
     /// What the member depends on (dataset hash, seed, network and warm-up settings): a member
     /// of another recipe is retrained, not reused, by a resumed run.
     pub recipe: String,
+    /// The sha256 of its `.emo` (hex), so that a resumed run keeps the file this report
+    /// describes (its holdout MSE picks the elites), not another one copied or left over in its
+    /// place. Absent in the reports of emo-train before it (those are kept on the recipe alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sha256: Option<String>,
 }
 
 /// The recipe string of the members of `cfg` on `ds`.
@@ -107,8 +112,9 @@ pub fn train_ensemble(
             holdout_mse: warm.best_holdout_mse,
             epochs: warm.epochs,
             recipe: recipe(ds, cfg),
+            sha256: None,
         };
-        let bytes = save_member(dir, &net, ds, cfg, &report)?;
+        let (report, bytes) = save_member(dir, &net, ds, cfg, report)?;
         observer.message(&format!(
             "member {k}: holdout MSE {:.5} after {} epochs",
             report.holdout_mse, report.epochs
@@ -138,8 +144,8 @@ impl Ensemble {
     }
 }
 
-/// Member `k` of an earlier run in `dir`, when its file and report are there and its recipe is
-/// this run's.
+/// Member `k` of an earlier run in `dir`, when its file and report are there, its recipe is
+/// this run's, and the file is the one its report hashed (where the report has a hash).
 fn kept_member(
     ds: &Dataset,
     cfg: &ModelConfig,
@@ -149,7 +155,9 @@ fn kept_member(
     let (file, report) = member_files(dir, k);
     let report: MemberReport = serde_json::from_slice(&std::fs::read(report).ok()?).ok()?;
     (report.recipe == recipe(ds, cfg)).then_some(())?;
-    Some((report, std::fs::read(file).ok()?))
+    let bytes = std::fs::read(file).ok()?;
+    report.sha256.as_ref().is_none_or(|h| *h == sha256_hex(&bytes)).then_some(())?;
+    Some((report, bytes))
 }
 
 /// The members of a jointly trained run kept on resume: every member of this recipe, or none
@@ -202,9 +210,15 @@ fn train_jointly(
     )?;
     let (mut reports, mut files) = (Vec::new(), Vec::new());
     for (k, (net, o)) in nets.iter().zip(&outcomes).enumerate() {
-        let report =
-            MemberReport { index: k, holdout_mse: o.holdout_mse, epochs, recipe: recipe(ds, cfg) };
-        files.push(save_member(dir, net, ds, cfg, &report)?);
+        let report = MemberReport {
+            index: k,
+            holdout_mse: o.holdout_mse,
+            epochs,
+            recipe: recipe(ds, cfg),
+            sha256: None,
+        };
+        let (report, bytes) = save_member(dir, net, ds, cfg, report)?;
+        files.push(bytes);
         observer.message(&format!(
             "member {k}: holdout MSE {:.5} (best at epoch {} of {epochs})",
             o.holdout_mse, o.best_epoch
@@ -222,20 +236,22 @@ pub fn member_files(dir: &Path, k: usize) -> (PathBuf, PathBuf) {
 }
 
 /// Writes one finished member of `cfg`'s ensemble on `ds` into `dir` (its `.emo`, lambda the
-/// ensemble's, and `report`), atomically; returns the model's bytes. A resumed run keeps a
-/// member written here when its recipe is the run's.
+/// ensemble's, and `report` with the file's sha256), atomically, the report last; returns the
+/// report as written and the model's bytes. A resumed run keeps a member written here when
+/// its recipe is the run's and its file is the one the report hashed.
 pub fn save_member(
     dir: &Path,
     net: &GaussianNet,
     ds: &Dataset,
     cfg: &ModelConfig,
-    report: &MemberReport,
-) -> Result<Vec<u8>, TrainError> {
+    report: MemberReport,
+) -> Result<(MemberReport, Vec<u8>), TrainError> {
     let mut member_cfg = cfg.clone();
     member_cfg.mdp.lambda = cfg.ensemble.lambda;
     let bytes = export(net, &member_cfg, &Provenance::of(ds, &member_cfg))?;
+    let report = MemberReport { sha256: Some(sha256_hex(&bytes)), ..report };
     let (file, report_path) = member_files(dir, report.index);
     write_atomic(&file, &bytes).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
-    write_json(&report_path, report).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
-    Ok(bytes)
+    write_json(&report_path, &report).map_err(|err| TrainError::Checkpoint(err.to_string()))?;
+    Ok((report, bytes))
 }
