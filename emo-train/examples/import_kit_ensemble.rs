@@ -134,9 +134,14 @@ fn main() -> Result<(), Failure> {
             learn_log_var_max: false,
         };
         let mse = holdout_metrics(&net, &data, kind)?.mse;
-        let report =
-            MemberReport { index: k, holdout_mse: mse, epochs: 0, recipe: recipe(&ds, &cfg) };
-        save_member(&dir, &net, &ds, &cfg, &report)?;
+        let report = MemberReport {
+            index: k,
+            holdout_mse: mse,
+            epochs: 0,
+            recipe: recipe(&ds, &cfg),
+            sha256: None,
+        };
+        save_member(&dir, &net, &ds, &cfg, report)?;
         println!(
             "member {k}: holdout MSE {mse:.5} on this run's split{}",
             if index.elites.contains(&k) { " (a Kit elite)" } else { "" }
