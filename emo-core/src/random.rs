@@ -120,9 +120,14 @@ impl<'a> RandomSpec<'a> {
     /// Bytes of scratch [`RandomSpec::build`] needs (`usize::MAX` for a spec too large to
     /// build, which [`RandomSpec::build`] refuses as such).
     pub fn scratch_len(&self) -> usize {
-        if self.check_limits().is_err() {
-            return usize::MAX;
+        match self.check_limits() {
+            Ok(()) => self.scratch_len_within_limits(),
+            Err(_) => usize::MAX,
         }
+    }
+
+    /// [`RandomSpec::scratch_len`] of a spec [`RandomSpec::check_limits`] accepted.
+    fn scratch_len_within_limits(&self) -> usize {
         // Within the limits no sum below reaches 2^40 floats (widths <= 2^16, <= 8 layers).
         let (obs, act) = (usize::from(self.obs_dim), usize::from(self.act_dim));
         let layer = |(i, o): (usize, usize)| i * o + o;
@@ -143,7 +148,7 @@ impl<'a> RandomSpec<'a> {
     /// [`RandomSpec::scratch_len`] bytes; fewer is [`Error::BufferTooSmall`]).
     pub fn build<'s>(&self, seed: u64, scratch: &'s mut [u8]) -> Result<EmoFile<'s>, Error> {
         self.check_limits()?;
-        let needed = self.scratch_len();
+        let needed = self.scratch_len_within_limits();
         if scratch.len() < needed {
             return Err(Error::BufferTooSmall { needed, found: scratch.len() });
         }

@@ -208,19 +208,17 @@ fn policy(p: &Policy<'_>, d: &Dynamics<'_>) -> Result<(), Error> {
     layer(Part::PolicyHead, &p.mean_head, hidden, Some(act))?;
     array(Part::ActionBounds, "action_low", &p.action_low, act)?;
     array(Part::ActionBounds, "action_high", &p.action_high, act)?;
-    if p.action_low.iter().zip(p.action_high.iter()).any(|(lo, hi)| lo >= hi) {
-        return Err(Error::InvalidValue {
-            part: Part::ActionBounds,
-            reason: "action_low must be below action_high",
-        });
-    }
-    // The action is `low + (tanh + 1) / 2 * (high - low)`: a span past f32's range would make
-    // every action infinite or NaN.
-    if p.action_low.iter().zip(p.action_high.iter()).any(|(lo, hi)| !(hi - lo).is_finite()) {
-        return Err(Error::InvalidValue {
-            part: Part::ActionBounds,
-            reason: "action_high - action_low overflows f32",
-        });
+    for (lo, hi) in p.action_low.iter().zip(p.action_high.iter()) {
+        let reason = if lo >= hi {
+            "action_low must be below action_high"
+        } else if !(hi - lo).is_finite() {
+            // The action is `low + (tanh + 1) / 2 * (high - low)`: a span past f32's range
+            // would make every action infinite or NaN.
+            "action_high - action_low overflows f32"
+        } else {
+            continue;
+        };
+        return Err(Error::InvalidValue { part: Part::ActionBounds, reason });
     }
     Ok(())
 }
