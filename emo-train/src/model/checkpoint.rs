@@ -6,7 +6,7 @@
 //! files beside the output: `name.checkpoint-<generation>.safetensors` (tensors) and
 //! `name.checkpoint.json` (counters, random state, and which tensor file is current). The
 //! tensor file is written first and flushed to disk, then the JSON (which holds the tensor
-//! file's SHA-256) atomically, then the previous tensor file is removed: a kill at any point
+//! file's SHA-256) atomically, then every other tensor file of the run is removed: a kill at any point
 //! leaves a consistent pair, and a tensor file that is not the one the JSON names (damaged,
 //! cut short, swapped) is refused. The JSON may name only a file of this run beside it. A
 //! checkpoint of another config or dataset is refused, with the first difference, not silently
@@ -84,7 +84,6 @@ pub struct Checkpointer {
     config: String,
     dataset_sha256: String,
     generation: u64,
-    previous: Option<PathBuf>,
     metrics: Option<PathBuf>,
 }
 
@@ -145,7 +144,6 @@ impl Checkpointer {
             config: config.into(),
             dataset_sha256: dataset_sha256.into(),
             generation: 0,
-            previous: None,
             metrics: None,
         }
     }
@@ -213,10 +211,31 @@ impl Checkpointer {
         let json = serde_json::to_vec(&meta).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
         write_atomic(&self.meta_path(), &json)
             .map_err(|e| TrainError::Checkpoint(e.to_string()))?;
-        if let Some(old) = self.previous.replace(file) {
-            let _ = std::fs::remove_file(old);
-        }
+        self.remove_tensor_files_but(Some(&file));
         Ok(())
+    }
+
+    /// Removes this run's checkpoint tensor files (`STEM.checkpoint-<generation>.safetensors`
+    /// beside the output) but `keep`: the one before the newest, and any a kill between a
+    /// checkpoint's JSON and that removal left, or an earlier run into the same folder did.
+    fn remove_tensor_files_but(&self, keep: Option<&Path>) {
+        let Some(stem) = self.base.file_stem() else { return };
+        let prefix = format!("{}.checkpoint-", stem.to_string_lossy());
+        let dir = crate::output::folder_of(&self.base);
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for entry in entries.flatten() {
+            let name = entry.file_name();
+            let generation = name
+                .to_str()
+                .and_then(|n| n.strip_prefix(&prefix))
+                .and_then(|rest| rest.strip_suffix(".safetensors"));
+            let ours =
+                generation.is_some_and(|g| !g.is_empty() && g.bytes().all(|b| b.is_ascii_digit()));
+            if ours && keep.is_none_or(|k| k.file_name() != Some(name.as_os_str())) {
+                // A file left is only disk space; not worth failing a run.
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
     }
 
     /// The checkpoint of this run, if one exists; one of another config or dataset is an error.
@@ -297,7 +316,6 @@ impl Checkpointer {
                 .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
         }
         self.generation = meta.generation;
-        self.previous = Some(file);
         Ok(Some((saved, tensors)))
     }
 
@@ -335,9 +353,7 @@ impl Checkpointer {
         let _ = std::fs::remove_file(self.meta_path());
         let _ = std::fs::remove_file(self.start_mark_path());
         let _ = std::fs::remove_file(self.warm_up_model_path());
-        if let Some(old) = self.previous.take() {
-            let _ = std::fs::remove_file(old);
-        }
+        self.remove_tensor_files_but(None);
     }
 }
 
@@ -387,6 +403,40 @@ mod tests {
         assert!(e.contains("3 tensors net.*") && e.contains("needs 4"), "{e}");
         assert!(list_of(&tensors, "net", 2).is_err());
         assert!(list_of(&tensors, "best", 3).is_err(), "a missing list is noticed");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A checkpoint leaves one tensor file of its run: the one before it, one a kill left
+    /// between a JSON and that removal, and an earlier run's in the same folder all go; other
+    /// runs' files stay. The run's end removes the last one.
+    #[test]
+    fn a_checkpoint_leaves_one_tensor_file_of_its_run() {
+        let (dir, mut c, tensors) = setup("leftovers");
+        let names = |dir: &Path| {
+            let mut n: Vec<String> = std::fs::read_dir(dir)
+                .unwrap()
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .filter(|n| n.ends_with(".safetensors"))
+                .collect();
+            n.sort();
+            n
+        };
+        let others = ["other.checkpoint-3.safetensors", "run.checkpoint-x.safetensors"];
+        for f in
+            ["run.checkpoint-36.safetensors", "run.checkpoint-0.safetensors"].iter().chain(&others)
+        {
+            std::fs::write(dir.join(f), b"left").unwrap();
+        }
+        c.load_tensors::<u32>(&Device::Cpu).unwrap().unwrap();
+        c.save_tensors(&tensors, &8u32).unwrap();
+        let mut want = vec!["run.checkpoint-2.safetensors".to_string()];
+        want.extend(others.iter().map(|s| s.to_string()));
+        want.sort();
+        assert_eq!(names(&dir), want);
+        c.remove();
+        let mut want: Vec<String> = others.iter().map(|s| s.to_string()).collect();
+        want.sort();
+        assert_eq!(names(&dir), want);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
