@@ -50,23 +50,22 @@ impl Stamp {
         crate::output::write_json(&Stamp::path(main), self)
     }
 
-    /// Whether `main`'s stage has a stamp.
-    pub fn exists(main: &Path) -> bool {
-        Stamp::path(main).exists()
-    }
-
     /// Removes the stamp of `main`'s stage (none there is fine): done before a stage runs, so
     /// that no stamp vouches for outputs while they are being replaced.
     pub fn remove(main: &Path) -> Result<(), crate::output::WriteError> {
         remove_if_there(&Stamp::path(main))
     }
 
-    /// `Ok` when `main`'s stage was made as this stamp says; else the names of what differs
-    /// (or why the stamp cannot be read).
-    pub fn check(&self, main: &Path) -> Result<(), String> {
+    /// `Ok(true)` when `main`'s stage was made as this stamp says, `Ok(false)` when it has no
+    /// stamp; else the names of what differs (or why the stamp cannot be read). One read, so a
+    /// stamp is judged as it was found.
+    pub fn check(&self, main: &Path) -> Result<bool, String> {
         let path = Stamp::path(main);
-        let text = std::fs::read(&path)
-            .map_err(|e| format!("{}: {e} (a stage from an older emo-train?)", path.display()))?;
+        let text = match std::fs::read(&path) {
+            Ok(text) => text,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+            Err(e) => return Err(format!("{}: {e}", path.display())),
+        };
         let then: Stamp =
             serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", path.display()))?;
         let keys: std::collections::BTreeSet<&String> =
@@ -77,7 +76,7 @@ impl Stamp {
             .map(String::as_str)
             .collect();
         if differ.is_empty() {
-            Ok(())
+            Ok(true)
         } else {
             Err(differ.join(", "))
         }

@@ -239,8 +239,7 @@ fn keep_stage(
     observer: &mut dyn Observer,
 ) -> Result<bool, PipelineError> {
     if run.resume && finished {
-        if Stamp::exists(main) {
-            stamp.check(main).map_err(|what| stale(stage, main, what))?;
+        if stamp.check(main).map_err(|what| stale(stage, main, what))? {
             observer.message(&format!("{stage} stage: kept from the earlier run"));
             return Ok(true);
         }
