@@ -57,73 +57,109 @@ enum Claim {
     Elsewhere,
 }
 
+/// How long a claim waits for the sweep's claim mutex before it says why it cannot start the
+/// cell. A claim holds it for the few file operations of one cell, so a wait this long means a
+/// holder stopped in the middle (`kill -STOP`) or a lock server that no longer answers.
+const CLAIM_WAIT: Duration = Duration::from_secs(60);
+
 /// The sweep's claim mutex: an exclusive advisory lock (`flock`) on `sweep.claim` in the
 /// sweep's folder, held while a process decides that a cell's lock is stale and replaces it,
 /// and while a run's end removes its lock. Without it, two sweeps that found one stale lock in
 /// the same instant could both take the cell: the later one's removal of the stale lock met
 /// the earlier one's new lock, and both ran. The mutex is released when the file is closed
-/// (the guard dropped), also when its process dies. `None` where the filesystem has no such
-/// locks (a cluster filesystem mounted without them): claims go on without the mutex, as they
-/// did before it, rather than no cell ever starting.
-fn claim_mutex(plan: &Plan) -> std::io::Result<Option<std::fs::File>> {
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(plan.dir.join("sweep.claim"))?;
-    match file.lock() {
-        Ok(()) => Ok(Some(file)),
-        Err(e) if e.kind() == std::io::ErrorKind::Unsupported => Ok(None),
-        Err(e) => Err(e),
+/// (the guard dropped), also when its process dies.
+///
+/// `None` where the filesystem has no such locks (a cluster filesystem mounted without them,
+/// NFS without its lock daemon): claims then go on as they did before the mutex (a free cell is
+/// still taken by one sweep only; two that find one stale lock in the same instant can both
+/// take it), rather than no cell ever starting. The file is opened read-only where it cannot be
+/// written (another user's sweep made it): `flock` needs no write access.
+fn claim_mutex(plan: &Plan) -> Result<Option<std::fs::File>, String> {
+    let path = plan.dir.join("sweep.claim");
+    let mut options = std::fs::OpenOptions::new();
+    options.create(true).truncate(false).write(true);
+    let file = match options.open(&path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+            std::fs::File::open(&path).map_err(|e| format!("{}: {e}", path.display()))?
+        }
+        Err(e) => return Err(format!("{}: {e}", path.display())),
+    };
+    let start = std::time::Instant::now();
+    loop {
+        match file.try_lock() {
+            Ok(()) => return Ok(Some(file)),
+            Err(std::fs::TryLockError::WouldBlock) if start.elapsed() < CLAIM_WAIT => {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(format!(
+                    "{}: held by another process for {} s (a sweep stopped while claiming a                      cell?)",
+                    path.display(),
+                    CLAIM_WAIT.as_secs()
+                ))
+            }
+            Err(std::fs::TryLockError::Error(e)) if no_locks_here(&e) => return Ok(None),
+            Err(std::fs::TryLockError::Error(e)) => return Err(format!("{}: {e}", path.display())),
+        }
     }
+}
+
+/// Whether `flock` failed because the filesystem has no locks (rather than for a reason to
+/// report): ENOSYS and EOPNOTSUPP (a filesystem without them), ENOLCK (NFS without its lock
+/// daemon).
+fn no_locks_here(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::Unsupported
+        || matches!(e.raw_os_error(), Some(libc::ENOLCK | libc::EOPNOTSUPP | libc::ENOSYS))
 }
 
 /// Takes `cell`'s lock for this process just before its run starts.
 ///
-/// Under the sweep's claim mutex ([`claim_mutex`]) the cell's state is read once: finished,
-/// held by a live process (here or on another machine), or free. A free cell's lock, if one is
-/// there, is stale (its process is gone) or cut, and no other claim is deciding meanwhile, so
-/// it is removed. The new lock is made whole in a file of this process's own and hard-linked
-/// into place, which fails when a lock is there already (a sweep of an emo-train from before
-/// the mutex took the cell meanwhile), and no reader ever sees a half-written lock.
+/// The lock is made whole in a file of this process's own and then hard-linked into place,
+/// which fails when a lock is there already: of two sweeps reaching a free cell at once, one
+/// takes it, and neither ever reads a half-written lock. A lock there whose process is gone is
+/// stale: it is removed and the link tried once more. That removal is done under the sweep's
+/// claim mutex ([`claim_mutex`]), so no other claim can have replaced the stale lock with its
+/// own meanwhile (where the filesystem has no locks, two sweeps that find one stale lock in the
+/// same instant can both take the cell).
 fn claim(plan: &Plan, cell: &Cell) -> Result<Claim, SweepError> {
     let lock = lock_file(plan, cell);
     let mine = lock.with_file_name(format!("sweep.lock.{}", std::process::id()));
-    let failed = |e: std::io::Error| SweepError::Spawn {
+    let failed = |reason: String| SweepError::Spawn {
         what: cell.name.clone(),
-        reason: format!("cannot take its lock {}: {e}", lock.display()),
+        reason: format!("cannot take its lock {}: {reason}", lock.display()),
     };
     // Held to the end of the claim.
-    let _mutex = claim_mutex(plan).map_err(|e| SweepError::Spawn {
-        what: cell.name.clone(),
-        reason: format!(
-            "cannot take the sweep's claim mutex {}: {e}",
-            plan.dir.join("sweep.claim").display()
-        ),
-    })?;
+    let _mutex = claim_mutex(plan)
+        .map_err(|e| failed(format!("cannot take the sweep's claim mutex {e}")))?;
+    let io = |e: std::io::Error| failed(e.to_string());
+    for _ in 0..2 {
+        match cell_state(plan, cell) {
+            CellState::Finished => return Ok(Claim::Finished),
+            CellState::Running(_) | CellState::RunningOn => return Ok(Claim::Elsewhere),
+            CellState::Unfinished => {}
+        }
+        if let Some(parent) = lock.parent() {
+            std::fs::create_dir_all(parent).map_err(io)?;
+        }
+        std::fs::write(&mine, lock_text(std::process::id())).map_err(io)?;
+        let linked = std::fs::hard_link(&mine, &lock);
+        let _ = std::fs::remove_file(&mine);
+        match linked {
+            Ok(()) => return Ok(Claim::Taken),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                // Unfinished with a lock there: stale, or another sweep's of a moment ago (one
+                // of an emo-train before the mutex, or where there are no locks).
+                if cell_state(plan, cell) == CellState::Unfinished {
+                    let _ = std::fs::remove_file(&lock);
+                }
+            }
+            Err(e) => return Err(io(e)),
+        }
+    }
     match cell_state(plan, cell) {
-        CellState::Finished => return Ok(Claim::Finished),
-        CellState::Running(_) | CellState::RunningOn => return Ok(Claim::Elsewhere),
-        CellState::Unfinished => {}
-    }
-    if let Some(parent) = lock.parent() {
-        std::fs::create_dir_all(parent).map_err(failed)?;
-    }
-    match std::fs::remove_file(&lock) {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(failed(e)),
-    }
-    std::fs::write(&mine, lock_text(std::process::id())).map_err(failed)?;
-    let linked = std::fs::hard_link(&mine, &lock);
-    let _ = std::fs::remove_file(&mine);
-    match linked {
-        Ok(()) => Ok(Claim::Taken),
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => match cell_state(plan, cell) {
-            CellState::Finished => Ok(Claim::Finished),
-            _ => Ok(Claim::Elsewhere),
-        },
-        Err(e) => Err(failed(e)),
+        CellState::Finished => Ok(Claim::Finished),
+        _ => Ok(Claim::Elsewhere),
     }
 }
 
@@ -206,7 +242,7 @@ fn finish(
     // again) belongs to another run. Under the claim mutex, because the run's process is gone
     // and its lock is stale to every other sweep: one could replace it between this read and
     // the removal. Without the mutex (it cannot be opened) the lock is still removed.
-    let _mutex = claim_mutex(plan).ok();
+    let _mutex = claim_mutex(plan).ok().flatten();
     let lock = lock_file(plan, cell);
     if std::fs::read_to_string(&lock).is_ok_and(|text| holds(&text, pid)) {
         let _ = std::fs::remove_file(&lock);
@@ -481,6 +517,18 @@ mod tests {
             lock_text(std::process::id())
         );
         let _ = std::fs::remove_dir_all(&plan.dir);
+    }
+
+    /// A filesystem without locks lets claims go on (as before the mutex); any other failure
+    /// of the lock is reported.
+    #[test]
+    fn only_a_filesystem_without_locks_lets_claims_go_on_without_the_mutex() {
+        for errno in [libc::ENOLCK, libc::EOPNOTSUPP, libc::ENOSYS] {
+            assert!(no_locks_here(&std::io::Error::from_raw_os_error(errno)), "{errno}");
+        }
+        for errno in [libc::EACCES, libc::EIO, libc::EBADF] {
+            assert!(!no_locks_here(&std::io::Error::from_raw_os_error(errno)), "{errno}");
+        }
     }
 
     /// A Slurm task's lock on a compute node is not taken over by a sweep on the login node:
