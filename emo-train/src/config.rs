@@ -1138,12 +1138,14 @@ mod tests {
     }
 
     #[test]
-    fn halfcheetah_medium_has_the_data_box_and_its_mopo_does_not() {
+    fn halfcheetah_medium_has_the_data_box_as_an_end_and_its_mopo_has_no_box() {
         let data = Path::new("runs/data/halfcheetah-medium-s2-100k.hdf5");
         let emo = ConfigChoice::default().resolve(data).unwrap();
         assert!(emo.policy.data_box && emo.policy.data_box_margin == 0.0);
+        // Since session 23: lambda 1.5 with the box as an end.
+        assert!(emo.policy.data_box_ends && emo.mdp.lambda == 1.5);
         let mopo = ConfigChoice::default().resolve_for(data, Some("mopo")).unwrap();
-        assert!(!mopo.policy.data_box);
+        assert!(!mopo.policy.data_box && !mopo.policy.data_box_ends);
         // Written out and read back, the switch is kept (it is left out only when off).
         let text = toml::to_string(&emo).unwrap();
         assert!(text.contains("data_box = true"), "{text}");

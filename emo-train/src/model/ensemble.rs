@@ -4,8 +4,9 @@
 //! uncertainty is the disagreement-free `max_k ||sigma_k||` of the elites.
 //!
 //! Each finished member is written as `member-K.emo` in the ensemble's folder (with its
-//! holdout MSE and recipe in `member-K.json`), so a killed run resumes at the member it was
-//! training; a member of another recipe (dataset, seed, network, warm-up) is trained again.
+//! holdout MSE, recipe and the file's sha256 in `member-K.json`), so a killed run resumes at the
+//! member it was training; a member of another recipe (dataset, seed, network, warm-up), or
+//! whose file is not the one its report hashed, is trained again.
 
 use std::path::{Path, PathBuf};
 
