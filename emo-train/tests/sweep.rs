@@ -254,6 +254,31 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     }
 }
 
+/// An `emo-train` rebuilt or removed while a sweep runs: the cells still start, on the binary
+/// the sweep started with (its path named a deleted file, and every cell failed to start).
+#[test]
+fn a_sweep_whose_binary_is_removed_meanwhile_still_runs_its_cells() {
+    let d = dir("removed-binary");
+    setup(&d);
+    let copy = d.join("emo-train-copy");
+    std::fs::copy(env!("CARGO_BIN_EXE_emo-train"), &copy).unwrap();
+    let mut sweep = Command::new(&copy);
+    sweep
+        .current_dir(&d)
+        .env("RAYON_NUM_THREADS", "1")
+        .args(["sweep", "--grid", "grid.toml", "--out", "gone", "--jobs", "1", "--quiet"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    // `spawn` returns once the binary is executing: removing its file now is a rebuild's `mv`.
+    let child = sweep.spawn().unwrap();
+    std::fs::remove_file(&copy).unwrap();
+    let out = child.wait_with_output().unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("2 finished now"), "{text}");
+}
+
 #[test]
 fn bad_grids_are_refused_naming_the_problem() {
     let d = dir("bad");

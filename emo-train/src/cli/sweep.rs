@@ -162,6 +162,19 @@ fn report(summary: &SweepSummary, plan: &Plan) -> Result<(), CliError> {
         .into())
 }
 
+/// The binary the cells of a sweep run here: this process's own, through `/proc/self/exe`
+/// where there is one. An `emo-train` rebuilt or removed while the sweep runs (its path then
+/// names another file, or none) leaves every cell on the binary the sweep started with, which
+/// is also what a resumed cell's checkpoint was written by; `exe` elsewhere.
+fn running_binary(exe: PathBuf) -> PathBuf {
+    let own = PathBuf::from("/proc/self/exe");
+    if own.exists() {
+        own
+    } else {
+        exe
+    }
+}
+
 /// Runs `emo-train sweep`.
 pub fn run(args: &SweepArgs) -> Result<(), CliError> {
     let exe = std::env::current_exe()?;
@@ -183,7 +196,7 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         return Ok(());
     }
     if let Some(k) = &args.cell {
-        return match sweep::run_cell(&plan, k, &exe)? {
+        return match sweep::run_cell(&plan, k, &running_binary(exe))? {
             true => Ok(()),
             false => Err(format!("cell {k} did not finish").into()),
         };
@@ -211,7 +224,7 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         args.jobs.or_else(|| std::thread::available_parallelism().ok()).map_or(1, |n| n.get());
     sweep::check_inputs(&plan)?;
     let mut progress = Progress::new(args.quiet);
-    let summary = sweep::run_local(&plan, &exe, jobs, &mut progress)?;
+    let summary = sweep::run_local(&plan, &running_binary(exe), jobs, &mut progress)?;
     drop(progress);
     report(&summary, &plan)
 }
