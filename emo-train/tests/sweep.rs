@@ -221,7 +221,7 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     assert!(script.contains("#SBATCH --array=1%4\n"), "{script}");
     assert!(
         script.contains("sweep --out")
-            && script.contains("--cell \"${cells[$SLURM_ARRAY_TASK_ID]}\"")
+            && script.contains("--cell=\"${cells[$SLURM_ARRAY_TASK_ID]}\"")
             && script.contains(&format!("\n  [1]='{}'\n", names[1])),
         "{script}"
     );

@@ -122,7 +122,7 @@ pub fn write_job(
     }
     s.push_str(")\n");
     s.push_str(&format!(
-        "exec {} sweep --out {} --cell \"${{cells[$SLURM_ARRAY_TASK_ID]}}\"\n",
+        "exec {} sweep --out {} --cell=\"${{cells[$SLURM_ARRAY_TASK_ID]}}\"\n",
         quoted(&exe.to_string_lossy()),
         quoted(&dir)
     ));
