@@ -6,8 +6,8 @@
 //! files beside the output: `name.checkpoint-<generation>.safetensors` (tensors) and
 //! `name.checkpoint.json` (counters, random state, and which tensor file is current). The
 //! tensor file is written first and flushed to disk, then the JSON (which holds the tensor
-//! file's SHA-256) atomically, then every other tensor file of the run is removed: a kill at any point
-//! leaves a consistent pair, and a tensor file that is not the one the JSON names (damaged,
+//! file's SHA-256) atomically, then every other tensor file of the run is removed: a kill at
+//! any point leaves a consistent pair, and a tensor file that is not the one the JSON names (damaged,
 //! cut short, swapped) is refused. The JSON may name only a file of this run beside it. A
 //! checkpoint of another config or dataset is refused, with the first difference, not silently
 //! resumed.

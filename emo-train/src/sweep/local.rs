@@ -85,7 +85,7 @@ fn claim_mutex(plan: &Plan) -> Result<Option<std::fs::File>, String> {
         }
         Err(e) => return Err(format!("{}: {e}", path.display())),
     };
-    let start = std::time::Instant::now();
+    let start = Instant::now();
     loop {
         match file.try_lock() {
             Ok(()) => return Ok(Some(file)),
@@ -94,7 +94,7 @@ fn claim_mutex(plan: &Plan) -> Result<Option<std::fs::File>, String> {
             }
             Err(std::fs::TryLockError::WouldBlock) => {
                 return Err(format!(
-                    "{}: held by another process for {} s (a sweep stopped while claiming a                      cell?)",
+                    "{}: held by another process for {} s (a sweep stopped while claiming a cell?)",
                     path.display(),
                     CLAIM_WAIT.as_secs()
                 ))
