@@ -221,7 +221,8 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     assert!(script.contains("#SBATCH --array=1%4\n"), "{script}");
     assert!(
         script.contains("sweep --out")
-            && script.contains("--cell=\"${cells[$SLURM_ARRAY_TASK_ID]}\"")
+            && script.contains("cell=\"${cells[$SLURM_ARRAY_TASK_ID]}\"\n")
+            && script.contains("--cell=\"$cell\"")
             && script.contains(&format!("\n  [1]='{}'\n", names[1])),
         "{script}"
     );
@@ -249,6 +250,11 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(d.join("killed").join(names[1]).join("report.json").exists(), "its cell did not run");
+    // Its output is in the log named by its cell (an index-named one would be shared by the
+    // cells at that index before and after the grid grew).
+    let log = d.join("killed/slurm/logs").join(format!("{}.log", names[1]));
+    let log = std::fs::read_to_string(&log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    assert!(log.starts_with(&format!("{}: emo-train pipeline", names[1])), "{log}");
     for other in planned.iter().filter(|n| n.contains("lambda=0.25")) {
         assert!(!d.join("killed").join(other).join("report.json").exists(), "{other} ran");
     }
@@ -277,6 +283,44 @@ fn a_sweep_whose_binary_is_removed_meanwhile_still_runs_its_cells() {
         String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{text}");
     assert!(text.contains("2 finished now"), "{text}");
+}
+
+/// A cell started through `/proc/self/exe` showed in `ps` as "/proc/self/exe pipeline ...",
+/// and `pgrep -f emo-train` did not find it: it shows under the name the sweep was started by.
+#[test]
+fn a_sweeps_cells_show_under_the_name_it_was_started_by() {
+    let d = dir("shown-as");
+    setup(&d);
+    let copy = d.join("emo-train-shown");
+    std::fs::copy(env!("CARGO_BIN_EXE_emo-train"), &copy).unwrap();
+    let mut sweep = Command::new(&copy)
+        .current_dir(&d)
+        .env("RAYON_NUM_THREADS", "1")
+        .args(["sweep", "--grid", "grid.toml", "--out", "shown", "--jobs", "1", "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Each cell runs for seconds with its pid in its lock: the first one seen is read.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let argv0 = loop {
+        assert!(std::time::Instant::now() < deadline, "no running cell seen in two minutes");
+        assert!(sweep.try_wait().unwrap().is_none(), "the sweep ended before a cell was seen");
+        let seen =
+            std::fs::read_dir(d.join("shown")).into_iter().flatten().flatten().find_map(|e| {
+                let lock = std::fs::read_to_string(e.path().join("sweep.lock")).ok()?;
+                let pid = lock.split_whitespace().nth(1)?.to_string();
+                let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+                let argv0 = cmdline.split(|b| *b == 0).next()?.to_vec();
+                Some(String::from_utf8(argv0).unwrap())
+            });
+        if let Some(a) = seen {
+            break a;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    assert_eq!(argv0, copy.to_str().unwrap());
+    assert!(sweep.wait().unwrap().success());
 }
 
 #[test]

@@ -59,8 +59,9 @@ done
 if [ -n "$(squeue -h -j "$job" 2>/dev/null)" ]; then
   echo "slurm test: job $job still queued after 5 minutes" >&2; squeue >&2; scancel "$job" || true; exit 1
 fi
-for k in 0 1; do
-  test -s "slurm-sweep/slurm/logs/cell-$k.log" || { echo "slurm test: no log of task $k" >&2; exit 1; }
+for seed in 1 2; do
+  log="slurm-sweep/slurm/logs/pendulum-random_emo_seed-$seed.log"
+  test -s "$log" || { echo "slurm test: no log $log" >&2; ls slurm-sweep/slurm/logs >&2; exit 1; }
 done
 "$exe" table slurm-sweep >/dev/null
 

@@ -163,16 +163,17 @@ fn report(summary: &SweepSummary, plan: &Plan) -> Result<(), CliError> {
 }
 
 /// The binary the cells of a sweep run here: this process's own, through `/proc/self/exe`
-/// where there is one. An `emo-train` rebuilt or removed while the sweep runs (its path then
-/// names another file, or none) leaves every cell on the binary the sweep started with, which
-/// is also what a resumed cell's checkpoint was written by; `exe` elsewhere.
-fn running_binary(exe: PathBuf) -> PathBuf {
+/// where there is one, shown under the name this sweep was started by. An `emo-train`
+/// rebuilt or removed while the sweep runs (its path then names another file, or none)
+/// leaves every cell on the binary the sweep started with, which is also what a resumed
+/// cell's checkpoint was written by; `exe` elsewhere.
+fn running_binary(exe: PathBuf) -> sweep::Binary {
     let own = PathBuf::from("/proc/self/exe");
-    if own.exists() {
-        own
-    } else {
-        exe
+    if !own.exists() {
+        return sweep::Binary::new(exe);
     }
+    let shown_as = std::env::args_os().next().unwrap_or_else(|| exe.into_os_string());
+    sweep::Binary { file: own, shown_as }
 }
 
 /// Runs `emo-train sweep`.

@@ -1,12 +1,33 @@
 //! Running a sweep's cells on this machine, `jobs` at a time, each `emo-train pipeline` in its
 //! own process with its output in the cell's `log.txt`.
 
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use super::{cell_state, holds, lock_file, lock_text, Cell, CellState, Plan, SweepError};
 use crate::output::write_atomic;
+
+/// The `emo-train` a sweep's cells run: the file started, and the name each cell shows
+/// under in `ps` and `pgrep` (its `argv[0]`). Cells started through `/proc/self/exe` would
+/// otherwise show as "/proc/self/exe pipeline ...", and `pgrep -f emo-train` would not find
+/// them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Binary {
+    /// The file executed.
+    pub file: PathBuf,
+    /// The name it is started under.
+    pub shown_as: OsString,
+}
+
+impl Binary {
+    /// `file`, shown under its own path.
+    pub fn new(file: impl Into<PathBuf>) -> Binary {
+        let file = file.into();
+        Binary { shown_as: file.clone().into_os_string(), file }
+    }
+}
 
 /// What the sweep did.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -165,9 +186,11 @@ fn claim(plan: &Plan, cell: &Cell) -> Result<Claim, SweepError> {
 
 /// Starts `cell`'s pipeline with `exe` (the `emo-train` binary), its output to `log` (or this
 /// process's own when `None`), and writes the cell's lock.
-fn spawn(plan: &Plan, cell: &Cell, exe: &Path, log: Option<&Path>) -> Result<Child, SweepError> {
+fn spawn(plan: &Plan, cell: &Cell, exe: &Binary, log: Option<&Path>) -> Result<Child, SweepError> {
     let spawn_err = |reason: String| SweepError::Spawn { what: cell.name.clone(), reason };
-    let mut cmd = Command::new(exe);
+    let mut cmd = Command::new(&exe.file);
+    #[cfg(unix)]
+    std::os::unix::process::CommandExt::arg0(&mut cmd, &exe.shown_as);
     cmd.args(plan.pipeline_args(cell)).stdin(Stdio::null());
     if let Some(log) = log {
         let file = std::fs::OpenOptions::new()
@@ -178,7 +201,7 @@ fn spawn(plan: &Plan, cell: &Cell, exe: &Path, log: Option<&Path>) -> Result<Chi
         let err = file.try_clone().map_err(|e| spawn_err(e.to_string()))?;
         cmd.stdout(file).stderr(err);
     }
-    let mut child = cmd.spawn().map_err(|e| spawn_err(format!("{}: {e}", exe.display())))?;
+    let mut child = cmd.spawn().map_err(|e| spawn_err(format!("{}: {e}", exe.file.display())))?;
     if let Err(e) = write_atomic(&lock_file(plan, cell), lock_text(child.id()).as_bytes()) {
         // A run without its lock could be started a second time by another sweep: stopped.
         let _ = child.kill();
@@ -261,7 +284,7 @@ fn finish(
 /// Runs every unfinished cell of `plan`, `jobs` at a time, with `exe` as `emo-train`.
 pub fn run_local(
     plan: &Plan,
-    exe: &Path,
+    exe: &Binary,
     jobs: usize,
     observer: &mut dyn SweepObserver,
 ) -> Result<SweepSummary, SweepError> {
@@ -351,7 +374,7 @@ pub fn run_local(
 /// (what a Slurm task does); returns whether it finished. A finished cell is left as it is.
 /// `which` is a cell's name, or a number that names no cell: its index in the plan (what the
 /// scripts of emo-train before names were passed give).
-pub fn run_cell(plan: &Plan, which: &str, exe: &Path) -> Result<bool, SweepError> {
+pub fn run_cell(plan: &Plan, which: &str, exe: &Binary) -> Result<bool, SweepError> {
     let cell = plan
         .cells
         .iter()
@@ -451,7 +474,7 @@ mod tests {
         )
         .unwrap();
         std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
-        let summary = run_local(&plan, &exe, 1, &mut Silent).unwrap();
+        let summary = run_local(&plan, &Binary::new(&exe), 1, &mut Silent).unwrap();
         other.kill().unwrap();
         let _ = other.wait();
         assert_eq!(std::fs::read_to_string(&calls).unwrap(), "a\n");

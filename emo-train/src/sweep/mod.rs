@@ -19,7 +19,7 @@ pub mod table;
 use std::path::{Path, PathBuf};
 
 pub use grid::{expand, read_grid, Cell, Expanded, Grid, Plan};
-pub use local::{run_cell, run_local, SweepSummary};
+pub use local::{run_cell, run_local, Binary, SweepSummary};
 
 /// What a sweep can fail on.
 #[derive(Debug, thiserror::Error)]

@@ -3,7 +3,10 @@
 //! script maps each task's index to its cell's name: a grid grown into the folder while the
 //! array waits re-plans the cells in a new order, and an index would then name another cell. A task
 //! that is preempted or requeued (`--requeue`) starts again and continues from the cell's
-//! checkpoints; its log (`slurm/logs/cell-K.log`) is appended to, not replaced.
+//! checkpoints. Its output goes to `slurm/logs/NAME.log` (NAME the cell's), appended to, not
+//! replaced; Slurm's own messages about the task (a time limit's cancellation) go to
+//! `slurm/logs/task-JOB_K.log`, one file per submission and index, so a grid re-submitted after
+//! it grew never writes two cells into one file.
 //!
 //! Slurm is the scheduler; nothing here schedules. `write_job` writes the batch script,
 //! `submit` hands it to `sbatch`.
@@ -110,7 +113,7 @@ pub fn write_job(
         s.push_str(&format!("#SBATCH --partition={p}\n"));
     }
     s.push_str("#SBATCH --requeue\n#SBATCH --open-mode=append\n");
-    s.push_str(&format!("#SBATCH --output={}/cell-%a.log\n", logs.to_string_lossy()));
+    s.push_str(&format!("#SBATCH --output={}/task-%A_%a.log\n", logs.to_string_lossy()));
     s.push_str(&format!("#SBATCH --chdir={dir}\n"));
     s.push_str("set -euo pipefail\n");
     s.push_str(
@@ -121,8 +124,13 @@ pub fn write_job(
         s.push_str(&format!("  [{i}]={}\n", quoted(&plan.cells[i].name)));
     }
     s.push_str(")\n");
+    s.push_str("cell=\"${cells[$SLURM_ARRAY_TASK_ID]}\"\n");
+    s.push_str(
+        "# The cell's output in a log named by it (Slurm's own messages stay in --output).\n",
+    );
+    s.push_str(&format!("exec >>{}/\"$cell.log\" 2>&1\n", quoted(&logs.to_string_lossy())));
     s.push_str(&format!(
-        "exec {} sweep --out {} --cell=\"${{cells[$SLURM_ARRAY_TASK_ID]}}\"\n",
+        "exec {} sweep --out {} --cell=\"$cell\"\n",
         quoted(&exe.to_string_lossy()),
         quoted(&dir)
     ));
