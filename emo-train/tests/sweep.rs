@@ -323,6 +323,70 @@ fn a_sweeps_cells_show_under_the_name_it_was_started_by() {
     assert!(sweep.wait().unwrap().success());
 }
 
+/// `[[cases]]`: settings taken together, one case at a time with every override combination,
+/// where a product of their values would hold cells the config refuses (cloning's episode
+/// filter without cloning) or cells that are the same run.
+#[test]
+fn a_grids_cases_are_settings_taken_together() {
+    let d = dir("cases");
+    setup(&d);
+    std::fs::write(
+        d.join("cases.toml"),
+        "methods = [\"emo\"]\nseeds = [1, 2]\nconfig = \"tiny.toml\"\n\
+         [overrides]\n\"mdp.lambda\" = [0.5, 1.0]\n\
+         [[cases]]\n\"policy.bc_weight\" = 0.0\n\
+         [[cases]]\n\"policy.bc_weight\" = 2.5\n\"policy.bc_best_episodes\" = 0.25\n\"policy.real_ratio\" = 0.05\n\
+         [[datasets]]\npath = \"pendulum-random.hdf5\"\nenv = \"Pendulum-v1\"\n",
+    )
+    .unwrap();
+    run(emo_train(&d).args(["sweep", "--grid", "cases.toml", "--out", "cases", "--slurm"]));
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("cases/sweep.json")).unwrap())
+            .unwrap();
+    let names: Vec<&str> =
+        plan["cells"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    let base = "pendulum-random_emo_mdp.lambda=";
+    let cloned = "policy.bc_best_episodes=0.25_policy.bc_weight=2.5_policy.real_ratio=0.05";
+    let mut expected = Vec::new();
+    for lambda in ["0.5", "1.0"] {
+        for case in ["policy.bc_weight=0.0", cloned] {
+            for seed in [1, 2] {
+                expected.push(format!("{base}{lambda}_{case}_seed-{seed}"));
+            }
+        }
+    }
+    assert_eq!(names, expected);
+    let config = |name: &str| -> toml::Table {
+        std::fs::read_to_string(d.join("cases").join(name).join("grid.toml"))
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let c = config(&format!("{base}1.0_{cloned}_seed-2"));
+    assert_eq!(c["mdp"]["lambda"].as_float(), Some(1.0));
+    assert_eq!(c["policy"]["bc_weight"].as_float(), Some(2.5));
+    assert_eq!(c["policy"]["bc_best_episodes"].as_float(), Some(0.25));
+    // The grid's config is kept under the case (its other policy keys are still there).
+    assert_eq!(c["policy"]["epochs"].as_integer(), Some(4));
+    let c = config(&format!("{base}0.5_policy.bc_weight=0.0_seed-1"));
+    assert_eq!(c["policy"]["bc_weight"].as_float(), Some(0.0));
+    assert!(c["policy"].get("bc_best_episodes").is_none(), "{c}");
+    // The same settings as a product: refused, naming the cell the config refuses.
+    std::fs::write(
+        d.join("product.toml"),
+        "methods = [\"emo\"]\nseeds = [1]\nconfig = \"tiny.toml\"\n\
+         [overrides]\n\"policy.bc_weight\" = [0.0, 2.5]\n\"policy.bc_best_episodes\" = [1.0, 0.25]\n\"policy.real_ratio\" = [0.05]\n\
+         [[datasets]]\npath = \"pendulum-random.hdf5\"\nenv = \"Pendulum-v1\"\n",
+    )
+    .unwrap();
+    let e =
+        fails(emo_train(&d).args(["sweep", "--grid", "product.toml", "--out", "p", "--status"]));
+    assert!(
+        e.contains("bc_best_episodes=0.25_policy.bc_weight=0.0") && e.contains("bc_weight is 0"),
+        "{e}"
+    );
+}
+
 #[test]
 fn bad_grids_are_refused_naming_the_problem() {
     let d = dir("bad");
@@ -353,6 +417,24 @@ fn bad_grids_are_refused_naming_the_problem() {
     let g = grid("twice.toml", &format!("methods = [\"emo\"]\nseeds = [1, 1]\n{ds}"));
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
     assert!(e.contains("share the folder"), "{e}");
+    let case = |keys: &str| {
+        format!("methods = [\"emo\"]\nseeds = [1]\n[overrides]\n\"mdp.lambda\" = [1.0]\n[[cases]]\n\"policy.epochs\" = 2\n[[cases]]\n{keys}\n{ds}")
+    };
+    let g = grid("case-seed.toml", &case("seed = 3"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("case 2 of 2") && e.contains("`seeds`"), "{e}");
+    let g = grid("case-both.toml", &case("\"mdp.lambda\" = 2.0"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(
+        e.contains("case 2 of 2") && e.contains("\"mdp.lambda\" is also in [overrides]"),
+        "{e}"
+    );
+    let g = grid("case-twice.toml", &case("\"policy.epochs\" = 2"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("share the folder") && e.contains("case"), "{e}");
+    let g = grid("case-typo.toml", &case("\"policy.epoch\" = 2"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("unknown field `epoch`"), "{e}");
     let g = grid(
         "env.toml",
         "methods = [\"emo\"]\nseeds = [1]\n[[datasets]]\npath = \"pendulum-random.hdf5\"\nenv = \"Pendulm-v1\"\n",
@@ -469,6 +551,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("tune-hc-medium-box-ends-200", 2 * 2),
         ("report-hc-medium-ends-200", 3),
         ("tune-hc-medium-replay-box-ends-200", 2 * 2 * 2),
+        ("tune-hopper-medium-replay-cloning-200", 3 * 2),
     ];
     // Every grid the docs ship is one of these: a new grid file fails here until it is listed.
     let mut shipped: Vec<String> = std::fs::read_dir(root.join("docs/runs/grids"))

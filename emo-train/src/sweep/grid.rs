@@ -17,7 +17,17 @@
 //!
 //! [overrides]                        # optional: dotted config keys, one list each
 //! "mdp.lambda" = [1.0, 2.5, 5.0]
+//!
+//! [[cases]]                          # optional: settings that go together, one cell set each
+//! "policy.bc_weight" = 0.0
+//! [[cases]]
+//! "policy.bc_weight" = 2.5
+//! "policy.bc_best_episodes" = 0.25
 //! ```
+//!
+//! Cases are for settings that only mean something together (an ablation's rows, a value that
+//! needs another set): the product of their keys' values would hold cells that are the same
+//! run, or that the config refuses.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -48,6 +58,10 @@ pub struct Grid {
     /// Dotted config keys (`"mdp.lambda"`), each with the values to sweep.
     #[serde(default)]
     pub overrides: BTreeMap<String, Vec<toml::Value>>,
+    /// Sets of dotted config keys with one value each, taken one at a time (with every
+    /// combination of `overrides`); none: the overrides alone.
+    #[serde(default)]
+    pub cases: Vec<BTreeMap<String, toml::Value>>,
 }
 
 /// One dataset of the grid.
@@ -251,6 +265,20 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
             "override \"seed\": a cell's seed comes from `seeds` (list the seeds there)".into(),
         ));
     }
+    for (i, case) in grid.cases.iter().enumerate() {
+        let which = format!("case {} of {}", i + 1, grid.cases.len());
+        if case.contains_key("seed") {
+            return Err(bad(format!(
+                "{which}: \"seed\": a cell's seed comes from `seeds` (list the seeds there)"
+            )));
+        }
+        if let Some(k) = case.keys().find(|k| grid.overrides.contains_key(*k)) {
+            return Err(bad(format!(
+                "{which}: {k:?} is also in [overrides]: set it in one of them (in every case, \
+                 for values that differ between cases)"
+            )));
+        }
+    }
     let cwd = std::env::current_dir().map_err(|e| bad(e.to_string()))?;
     let absolute = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { cwd.join(p) };
     let dir = absolute(dir);
@@ -273,6 +301,15 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
         combos = combos
             .iter()
             .flat_map(|c| values.iter().map(move |v| c.iter().copied().chain([(k, v)]).collect()))
+            .collect();
+    }
+    // Then each case with each of them, in the cases' order (a case's keys in key order).
+    if !grid.cases.is_empty() {
+        combos = combos
+            .iter()
+            .flat_map(|c| {
+                grid.cases.iter().map(move |case| c.iter().copied().chain(case).collect())
+            })
             .collect();
     }
     let mut cells = Vec::new();
@@ -298,7 +335,7 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
                     }
                     name.push_str(&format!("_seed-{seed}"));
                     if !names.insert(name.clone()) {
-                        return Err(bad(format!("two cells would share the folder {name:?} (a dataset or seed listed twice?)")));
+                        return Err(bad(format!("two cells would share the folder {name:?} (a dataset, seed or case listed twice?)")));
                     }
                     let overrides =
                         combo.iter().map(|(k, v)| ((*k).clone(), value_text(v))).collect();
