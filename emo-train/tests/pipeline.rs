@@ -419,7 +419,7 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
     // The first checkpoint comes after 10 episodes (2,000 steps): before the -900 is reached.
     kill_after_checkpoint(
         collect(&out, false),
-        &d.join("killed.checkpoint.json"),
+        &d.join("killed.hdf5.checkpoint.json"),
         "\"episode\":10",
         &out,
     );
@@ -453,12 +453,15 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
     let out = short(false).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("blocked.hdf5"), "{err}");
-    assert!(d.join("blocked.checkpoint.json").exists(), "the SAC run's checkpoint was removed");
+    assert!(
+        d.join("blocked.hdf5.checkpoint.json").exists(),
+        "the SAC run's checkpoint was removed"
+    );
     std::fs::remove_dir_all(&blocked).unwrap();
     let text = run(&mut short(true));
     assert!(text.contains("resumed at step 2000 (episode 10)"), "{text}");
     assert_eq!(Dataset::load(&blocked, &LoadOptions::default()).unwrap().len(), 1000);
-    assert!(!d.join("blocked.checkpoint.json").exists(), "kept after the file was written");
+    assert!(!d.join("blocked.hdf5.checkpoint.json").exists(), "kept after the file was written");
 }
 
 #[test]

@@ -437,7 +437,7 @@ fn collect_with_sac(
         args.medium_return,
         toml::to_string(&cfg.sac).unwrap_or_default()
     );
-    let mut checkpoint = Checkpointer::new(&args.out, &identity, "");
+    let mut checkpoint = Checkpointer::named_by_file(&args.out, &identity, "");
     checkpoint.track_metrics(console.metrics_file(), resume);
     if resume {
         if let Some((saved, tensors)) = checkpoint.load_tensors::<Progress>(&dev)? {

@@ -4,7 +4,8 @@
 //! regularisation (the points where resuming needs nothing but the network, the optimiser's
 //! moments, the counters and the random stream: the pool is regenerated from those). It is two
 //! files beside the output: `name.checkpoint-<generation>.safetensors` (tensors) and
-//! `name.checkpoint.json` (counters, random state, and which tensor file is current). The
+//! `name.checkpoint.json` (counters, random state, and which tensor file is current), `name`
+//! the output's stem (a collect's: its whole file name, see [`Checkpointer::named_by_file`]). The
 //! tensor file is written first and flushed to disk, then the JSON (which holds the tensor
 //! file's SHA-256) atomically, then every other tensor file of the run is removed: a kill at
 //! any point leaves a consistent pair, and a tensor file that is not the one the JSON names (damaged,
@@ -85,6 +86,10 @@ pub struct Checkpointer {
     dataset_sha256: String,
     generation: u64,
     metrics: Option<PathBuf>,
+    /// Where an emo-train before [`Checkpointer::named_by_file`] checkpointed this run.
+    legacy: Option<PathBuf>,
+    /// The checkpoint resumed was at `legacy`: its files go once this run's own are written.
+    legacy_loaded: bool,
 }
 
 /// A loaded checkpoint.
@@ -145,11 +150,33 @@ impl Checkpointer {
             dataset_sha256: dataset_sha256.into(),
             generation: 0,
             metrics: None,
+            legacy: None,
+            legacy_loaded: false,
+        }
+    }
+
+    /// Checkpoints of a run whose output is not an `.emo` file (`collect`'s `.hdf5`), named by
+    /// the output's whole file name (`x.hdf5.checkpoint.json`). Named by the stem, they met
+    /// those of a `model --out x.emo` in the same folder: each run took the other's checkpoint
+    /// for its own (refused on resume as another run's) and removed the other's tensor files.
+    /// A checkpoint of this run that an emo-train before wrote under the stem's name is still
+    /// resumed (and its files go with this run's first checkpoint); another run's there is
+    /// left alone.
+    pub fn named_by_file(out: &Path, config: &str, dataset_sha256: &str) -> Checkpointer {
+        let stem_named = Checkpointer::new(out, config, dataset_sha256);
+        let name = out
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "run".into());
+        Checkpointer {
+            base: out.with_file_name(format!("{name}.checkpoint")),
+            legacy: Some(stem_named.base.clone()),
+            ..stem_named
         }
     }
 
     fn meta_path(&self) -> PathBuf {
-        self.base.with_extension("checkpoint.json")
+        meta_of(&self.base)
     }
 
     /// The model after warm-up, kept beside the checkpoint for a resumed regularisation.
@@ -211,30 +238,18 @@ impl Checkpointer {
         let json = serde_json::to_vec(&meta).map_err(|e| TrainError::Checkpoint(e.to_string()))?;
         write_atomic(&self.meta_path(), &json)
             .map_err(|e| TrainError::Checkpoint(e.to_string()))?;
-        self.remove_tensor_files_but(Some(&file));
+        remove_tensor_files_but(&self.base, Some(&file));
+        self.remove_legacy();
         Ok(())
     }
 
-    /// Removes this run's checkpoint tensor files (`STEM.checkpoint-<generation>.safetensors`
-    /// beside the output) but `keep`: the one before the newest, and any a kill between a
-    /// checkpoint's JSON and that removal left, or an earlier run into the same folder did.
-    fn remove_tensor_files_but(&self, keep: Option<&Path>) {
-        let Some(stem) = self.base.file_stem() else { return };
-        let prefix = format!("{}.checkpoint-", stem.to_string_lossy());
-        let dir = crate::output::folder_of(&self.base);
-        let Ok(entries) = std::fs::read_dir(dir) else { return };
-        for entry in entries.flatten() {
-            let name = entry.file_name();
-            let generation = name
-                .to_str()
-                .and_then(|n| n.strip_prefix(&prefix))
-                .and_then(|rest| rest.strip_suffix(".safetensors"));
-            let ours =
-                generation.is_some_and(|g| !g.is_empty() && g.bytes().all(|b| b.is_ascii_digit()));
-            if ours && keep.is_none_or(|k| k.file_name() != Some(name.as_os_str())) {
-                // A file left is only disk space; not worth failing a run.
-                let _ = std::fs::remove_file(entry.path());
-            }
+    /// Removes the stem-named checkpoint this run resumed from, once it has its own.
+    fn remove_legacy(&mut self) {
+        if let (true, Some(legacy)) = (self.legacy_loaded, &self.legacy) {
+            let _ = std::fs::remove_file(meta_of(legacy));
+            let _ = std::fs::remove_file(legacy.with_extension("checkpoint.start"));
+            remove_tensor_files_but(legacy, None);
+            self.legacy_loaded = false;
         }
     }
 
@@ -245,6 +260,27 @@ impl Checkpointer {
 
     /// The counters and tensors [`Checkpointer::save_tensors`] wrote, if a checkpoint exists.
     pub fn load_tensors<S: serde::de::DeserializeOwned>(
+        &mut self,
+        dev: &Device,
+    ) -> Result<Option<(S, Tensors)>, TrainError> {
+        if let Some(legacy) = self.legacy.clone() {
+            if !self.meta_path().exists() && meta_of(&legacy).exists() {
+                let own = std::mem::replace(&mut self.base, legacy);
+                let found = self.load_at::<S>(dev);
+                self.base = own;
+                if let Ok(Some(loaded)) = found {
+                    self.legacy_loaded = true;
+                    return Ok(Some(loaded));
+                }
+                // Another run's, whose output has this stem (`x.emo`'s): left to it.
+                self.legacy = None;
+            }
+        }
+        self.load_at(dev)
+    }
+
+    /// [`Checkpointer::load_tensors`] of the checkpoint at `self.base`.
+    fn load_at<S: serde::de::DeserializeOwned>(
         &mut self,
         dev: &Device,
     ) -> Result<Option<(S, Tensors)>, TrainError> {
@@ -353,7 +389,37 @@ impl Checkpointer {
         let _ = std::fs::remove_file(self.meta_path());
         let _ = std::fs::remove_file(self.start_mark_path());
         let _ = std::fs::remove_file(self.warm_up_model_path());
-        self.remove_tensor_files_but(None);
+        remove_tensor_files_but(&self.base, None);
+        self.remove_legacy();
+    }
+}
+
+/// The JSON of the checkpoint at `base` (`NAME.checkpoint` beside the output).
+fn meta_of(base: &Path) -> PathBuf {
+    base.with_extension("checkpoint.json")
+}
+
+/// Removes the checkpoint tensor files of the checkpoint at `base`
+/// (`NAME.checkpoint-<generation>.safetensors` beside the output) but `keep`: the one before
+/// the newest, and any a kill between a checkpoint's JSON and that removal left, or an earlier
+/// run into the same folder did.
+fn remove_tensor_files_but(base: &Path, keep: Option<&Path>) {
+    let Some(stem) = base.file_stem() else { return };
+    let prefix = format!("{}.checkpoint-", stem.to_string_lossy());
+    let dir = crate::output::folder_of(base);
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let generation = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(&prefix))
+            .and_then(|rest| rest.strip_suffix(".safetensors"));
+        let ours =
+            generation.is_some_and(|g| !g.is_empty() && g.bytes().all(|b| b.is_ascii_digit()));
+        if ours && keep.is_none_or(|k| k.file_name() != Some(name.as_os_str())) {
+            // A file left is only disk space; not worth failing a run.
+            let _ = std::fs::remove_file(entry.path());
+        }
     }
 }
 
@@ -437,6 +503,70 @@ mod tests {
         let mut want: Vec<String> = others.iter().map(|s| s.to_string()).collect();
         want.sort();
         assert_eq!(names(&dir), want);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// `collect --out x.hdf5` and `model --out x.emo` in one folder: named by the file, their
+    /// checkpoints never meet (named by the stem, each took the other's for its own and removed
+    /// the other's tensor files). A stem-named checkpoint of the collect, from an emo-train
+    /// before, is resumed and goes with its first checkpoint; the model's is left alone.
+    #[test]
+    fn checkpoints_named_by_file_never_meet_a_stems() {
+        let dir = std::env::temp_dir().join(format!("emo-ckpt-by-file-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let dev = Device::Cpu;
+        let tensors = |v: f32| -> Tensors {
+            [("net.0".to_string(), Tensor::full(v, (2, 2), &dev).unwrap())].into_iter().collect()
+        };
+        let value = |t: &Tensors| t["net.0"].flatten_all().unwrap().to_vec1::<f32>().unwrap()[0];
+        let (data, model) = (dir.join("x.hdf5"), dir.join("x.emo"));
+        let collect = |()| Checkpointer::named_by_file(&data, "collect\n", "");
+        let modelling = |()| Checkpointer::new(&model, "model\n", "abc");
+        // Both at once: each saves twice and finds its own.
+        let (mut c, mut m) = (collect(()), modelling(()));
+        for v in [1.0, 2.0] {
+            c.save_tensors(&tensors(v), &1u32).unwrap();
+            m.save_tensors(&tensors(10.0 * v), &2u32).unwrap();
+        }
+        let (_, t) = collect(()).load_tensors::<u32>(&dev).unwrap().unwrap();
+        assert_eq!(value(&t), 2.0);
+        let (_, t) = modelling(()).load_tensors::<u32>(&dev).unwrap().unwrap();
+        assert_eq!(value(&t), 20.0);
+        assert!(
+            dir.join("x.hdf5.checkpoint.json").exists() && dir.join("x.checkpoint.json").exists()
+        );
+        // The collect ends: the model's checkpoint stays.
+        collect(()).remove();
+        assert!(!dir.join("x.hdf5.checkpoint.json").exists());
+        let (_, t) = modelling(()).load_tensors::<u32>(&dev).unwrap().unwrap();
+        assert_eq!(value(&t), 20.0);
+        // The stem's checkpoint is the model's: the collect does not take it, nor remove it.
+        assert!(collect(()).load_tensors::<u32>(&dev).unwrap().is_none());
+        let mut fresh = collect(());
+        fresh.load_tensors::<u32>(&dev).unwrap();
+        fresh.save_tensors(&tensors(3.0), &1u32).unwrap();
+        fresh.remove();
+        let (_, t) = modelling(()).load_tensors::<u32>(&dev).unwrap().unwrap();
+        assert_eq!(value(&t), 20.0);
+        // A stem-named checkpoint of the collect itself (an emo-train before): resumed.
+        m.remove();
+        let mut old = Checkpointer::new(&data, "collect\n", "");
+        old.save_tensors(&tensors(4.0), &5u32).unwrap();
+        let mut resumed = collect(());
+        let (saved, t) = resumed.load_tensors::<u32>(&dev).unwrap().unwrap();
+        assert_eq!((saved, value(&t)), (5, 4.0));
+        assert!(dir.join("x.checkpoint.json").exists(), "removed before a checkpoint of its own");
+        resumed.save_tensors(&tensors(5.0), &6u32).unwrap();
+        assert!(!dir.join("x.checkpoint.json").exists(), "the stem-named checkpoint stayed");
+        let left: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".safetensors"))
+            .collect();
+        assert_eq!(left, ["x.hdf5.checkpoint-2.safetensors"]);
+        let (saved, t) = collect(()).load_tensors::<u32>(&dev).unwrap().unwrap();
+        assert_eq!((saved, value(&t)), (6, 5.0));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
