@@ -301,19 +301,32 @@ fn a_sweeps_cells_show_under_the_name_it_was_started_by() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // Each cell runs for seconds with its pid in its lock: the first one seen is read.
+    // Each cell runs for seconds with its pid in its lock: the first one seen is read. A lock
+    // holds the sweep's own pid until the cell's process has started; a cell's process is the
+    // one whose argv[1] is `pipeline`.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let cell_argv0 = |e: std::fs::DirEntry| {
+        let lock = std::fs::read_to_string(e.path().join("sweep.lock")).ok()?;
+        let pid: u32 = lock.split_whitespace().nth(1)?.parse().ok()?;
+        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+        let argv: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
+        (argv.get(1) == Some(&&b"pipeline"[..]))
+            .then(|| String::from_utf8_lossy(argv[0]).into_owned())
+    };
     let argv0 = loop {
-        assert!(std::time::Instant::now() < deadline, "no running cell seen in two minutes");
-        assert!(sweep.try_wait().unwrap().is_none(), "the sweep ended before a cell was seen");
+        let waited = if std::time::Instant::now() > deadline {
+            Some("no running cell seen in two minutes")
+        } else if sweep.try_wait().unwrap().is_some() {
+            Some("the sweep ended before a cell was seen")
+        } else {
+            None
+        };
+        if let Some(why) = waited {
+            let _ = sweep.kill();
+            panic!("{why}");
+        }
         let seen =
-            std::fs::read_dir(d.join("shown")).into_iter().flatten().flatten().find_map(|e| {
-                let lock = std::fs::read_to_string(e.path().join("sweep.lock")).ok()?;
-                let pid = lock.split_whitespace().nth(1)?.to_string();
-                let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
-                let argv0 = cmdline.split(|b| *b == 0).next()?.to_vec();
-                Some(String::from_utf8(argv0).unwrap())
-            });
+            std::fs::read_dir(d.join("shown")).into_iter().flatten().flatten().find_map(cell_argv0);
         if let Some(a) = seen {
             break a;
         }
@@ -431,7 +444,14 @@ fn bad_grids_are_refused_naming_the_problem() {
     );
     let g = grid("case-twice.toml", &case("\"policy.epochs\" = 2"));
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
-    assert!(e.contains("share the folder") && e.contains("case"), "{e}");
+    assert!(e.contains("share the folder") && e.contains("policy.epochs=2_seed-1"), "{e}");
+    // Unquoted, `policy.epochs = 2` is a table in TOML: it would replace the config's [policy].
+    let g = grid("case-unquoted.toml", &case("policy.epochs = 3"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("case 2 of 2") && e.contains("\"policy\" is given a table"), "{e}");
+    let g = grid("case-under.toml", &case("\"mdp\" = 1.0"));
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("\"mdp\" and [overrides]' \"mdp.lambda\" set one key"), "{e}");
     let g = grid("case-typo.toml", &case("\"policy.epoch\" = 2"));
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
     assert!(e.contains("unknown field `epoch`"), "{e}");

@@ -88,8 +88,9 @@ pub struct Checkpointer {
     metrics: Option<PathBuf>,
     /// Where an emo-train before [`Checkpointer::named_by_file`] checkpointed this run.
     legacy: Option<PathBuf>,
-    /// The checkpoint resumed was at `legacy`: its files go once this run's own are written.
-    legacy_loaded: bool,
+    /// The checkpoint resumed was at `legacy`: its JSON's bytes and the tensor file it named,
+    /// which go once this run's own are written (the JSON only if it is still those bytes).
+    legacy_loaded: Option<(Vec<u8>, Meta)>,
 }
 
 /// A loaded checkpoint.
@@ -151,7 +152,7 @@ impl Checkpointer {
             generation: 0,
             metrics: None,
             legacy: None,
-            legacy_loaded: false,
+            legacy_loaded: None,
         }
     }
 
@@ -243,13 +244,24 @@ impl Checkpointer {
         Ok(())
     }
 
-    /// Removes the stem-named checkpoint this run resumed from, once it has its own.
+    /// Removes the stem-named checkpoint this run resumed from, once it has its own: its
+    /// JSON and start mark only while the JSON is the one resumed (a `model --out x.emo`
+    /// started since writes its own there), and the one tensor file that JSON named.
     fn remove_legacy(&mut self) {
-        if let (true, Some(legacy)) = (self.legacy_loaded, &self.legacy) {
+        let (Some((bytes, meta)), Some(legacy)) = (self.legacy_loaded.take(), &self.legacy) else {
+            return;
+        };
+        // Only while it is still the file resumed: a model run's first checkpoint has the
+        // same name (`x.checkpoint-1.safetensors`).
+        let tensors = legacy.with_file_name(&meta.tensors);
+        if std::fs::read(&tensors)
+            .is_ok_and(|t| crate::dataset::sha256_hex(&t) == meta.tensors_sha256)
+        {
+            let _ = std::fs::remove_file(&tensors);
+        }
+        if std::fs::read(meta_of(legacy)).is_ok_and(|now| now == bytes) {
             let _ = std::fs::remove_file(meta_of(legacy));
             let _ = std::fs::remove_file(legacy.with_extension("checkpoint.start"));
-            remove_tensor_files_but(legacy, None);
-            self.legacy_loaded = false;
         }
     }
 
@@ -269,7 +281,7 @@ impl Checkpointer {
                 let found = self.load_at::<S>(dev);
                 self.base = own;
                 if let Ok(Some(loaded)) = found {
-                    self.legacy_loaded = true;
+                    self.legacy_loaded = legacy_files(&self.legacy);
                     return Ok(Some(loaded));
                 }
                 // Another run's, whose output has this stem (`x.emo`'s): left to it.
@@ -392,6 +404,14 @@ impl Checkpointer {
         remove_tensor_files_but(&self.base, None);
         self.remove_legacy();
     }
+}
+
+/// The JSON of the stem-named checkpoint at `legacy` as it is now, read (its tensor file a
+/// plain file name: [`Checkpointer::load_tensors`] refused any other).
+fn legacy_files(legacy: &Option<PathBuf>) -> Option<(Vec<u8>, Meta)> {
+    let bytes = std::fs::read(meta_of(legacy.as_ref()?)).ok()?;
+    let meta: Meta = serde_json::from_slice(&bytes).ok()?;
+    Some((bytes, meta))
 }
 
 /// The JSON of the checkpoint at `base` (`NAME.checkpoint` beside the output).
@@ -559,6 +579,20 @@ mod tests {
         assert!(dir.join("x.checkpoint.json").exists(), "removed before a checkpoint of its own");
         resumed.save_tensors(&tensors(5.0), &6u32).unwrap();
         assert!(!dir.join("x.checkpoint.json").exists(), "the stem-named checkpoint stayed");
+        // Resumed the same way, with a model run started in between: its files stay (its
+        // first tensor file has the old checkpoint's name).
+        let mut old = Checkpointer::new(&data, "collect\n", "");
+        let mut again = collect(());
+        again.remove();
+        old.save_tensors(&tensors(4.0), &5u32).unwrap();
+        let (saved, _) = again.load_tensors::<u32>(&dev).unwrap().unwrap();
+        assert_eq!(saved, 5);
+        let mut started = modelling(());
+        started.save_tensors(&tensors(30.0), &2u32).unwrap();
+        again.save_tensors(&tensors(5.0), &6u32).unwrap();
+        let (_, t) = modelling(()).load_tensors::<u32>(&dev).unwrap().unwrap();
+        assert_eq!(value(&t), 30.0);
+        started.remove();
         let left: Vec<String> = std::fs::read_dir(&dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

@@ -19,6 +19,7 @@
 //! "mdp.lambda" = [1.0, 2.5, 5.0]
 //!
 //! [[cases]]                          # optional: settings that go together, one cell set each
+//!                                    # (keys dotted and quoted, as in [overrides])
 //! "policy.bc_weight" = 0.0
 //! [[cases]]
 //! "policy.bc_weight" = 2.5
@@ -114,7 +115,8 @@ pub struct Plan {
     pub dir: PathBuf,
     /// The preset every cell uses, where the grid names one.
     pub preset: Option<String>,
-    /// The cells, in grid order: datasets, then methods, then overrides, then seeds.
+    /// The cells, in grid order: datasets, then methods, then overrides, then cases, then
+    /// seeds.
     pub cells: Vec<Cell>,
 }
 
@@ -265,6 +267,26 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
             "override \"seed\": a cell's seed comes from `seeds` (list the seeds there)".into(),
         ));
     }
+    // A table as a value replaces the config's whole table of that name: what an unquoted
+    // dotted key (`policy.bc_weight = 2.5`) is in TOML, and it would drop every other key the
+    // grid's config sets there while the config still resolves.
+    let table_value = |what: String, k: &str| {
+        bad(format!(
+            "{what}: {k:?} is given a table: write each key dotted and in quotes \
+             (\"policy.bc_weight\" = ...); unquoted, TOML reads it as a table, which would \
+             replace the config's whole [{}] table",
+            k.split('.').next().unwrap_or(k)
+        ))
+    };
+    for (k, values) in &grid.overrides {
+        if values.iter().any(toml::Value::is_table) {
+            return Err(table_value("override".into(), k));
+        }
+    }
+    // One key under another (`mdp` and `mdp.lambda`): the later one undoes the earlier.
+    let nested = |a: &str, b: &str| {
+        a == b || b.starts_with(&format!("{a}.")) || a.starts_with(&format!("{b}."))
+    };
     for (i, case) in grid.cases.iter().enumerate() {
         let which = format!("case {} of {}", i + 1, grid.cases.len());
         if case.contains_key("seed") {
@@ -272,10 +294,20 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
                 "{which}: \"seed\": a cell's seed comes from `seeds` (list the seeds there)"
             )));
         }
-        if let Some(k) = case.keys().find(|k| grid.overrides.contains_key(*k)) {
+        if let Some((k, _)) = case.iter().find(|(_, v)| v.is_table()) {
+            return Err(table_value(which, k));
+        }
+        let clash =
+            case.keys().find_map(|k| grid.overrides.keys().find(|o| nested(k, o)).map(|o| (k, o)));
+        if let Some((k, o)) = clash {
+            let also = if k == o {
+                "is also in [overrides]".to_string()
+            } else {
+                format!("and [overrides]' {o:?} set one key")
+            };
             return Err(bad(format!(
-                "{which}: {k:?} is also in [overrides]: set it in one of them (in every case, \
-                 for values that differ between cases)"
+                "{which}: {k:?} {also}: set it in one of them (in every case, for values that \
+                 differ between cases)"
             )));
         }
     }

@@ -54,6 +54,9 @@ pub enum SweepError {
     /// Slurm refused the job.
     #[error("sbatch: {0}")]
     Slurm(String),
+    /// The sweep's folder cannot be named in an `#SBATCH` line.
+    #[error("{dir}: {reason}; a Slurm sweep needs a folder without them (use another --out)")]
+    SlurmFolder { dir: PathBuf, reason: String },
 }
 
 /// Where a cell is.

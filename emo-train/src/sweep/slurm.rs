@@ -93,6 +93,15 @@ pub fn write_job(
     opts: &SlurmOptions,
     max_running: Option<usize>,
 ) -> Result<Option<PathBuf>, SweepError> {
+    // `#SBATCH` lines are not read by a shell: a space there ends the option's value, and
+    // `%` in --output is one of Slurm's file-name patterns.
+    let dir_text = plan.dir.to_string_lossy();
+    if let Some(c) = dir_text.chars().find(|c| c.is_whitespace() || *c == '%') {
+        return Err(SweepError::SlurmFolder {
+            dir: plan.dir.clone(),
+            reason: format!("its path holds {c:?}, which an #SBATCH line cannot hold"),
+        });
+    }
     let todo = unfinished(plan);
     let Some(array) = spec_of(&todo, max_running) else { return Ok(None) };
     let logs = plan.dir.join("slurm").join("logs");
@@ -189,5 +198,28 @@ mod tests {
         assert_eq!(array_spec(&plan, None), None, "nothing left to run");
         assert_eq!(quoted("it's"), r"'it'\''s'");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// `#SBATCH --output=` and `--chdir=` are not read by a shell: a folder with a space or a
+    /// `%` is refused, naming it, before anything is written.
+    #[test]
+    fn a_folder_an_sbatch_line_cannot_hold_is_refused() {
+        let cell = Cell {
+            name: "c".into(),
+            dataset: "d.hdf5".into(),
+            env: "Pendulum-v1".into(),
+            method: Method::Emo,
+            seed: 1,
+            overrides: vec![],
+        };
+        let base = std::env::temp_dir().join(format!("emo-slurm-folder-{}", std::process::id()));
+        for (name, bad) in [("my sweep", "' '"), ("run%j", "'%'"), ("tab\there", "'\\t'")] {
+            let plan = Plan { dir: base.join(name), preset: None, cells: vec![cell.clone()] };
+            let e = write_job(&plan, Path::new("emo-train"), &SlurmOptions::default(), None)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(name) && e.contains(bad) && e.contains("another --out"), "{e}");
+            assert!(!plan.dir.exists(), "{e}");
+        }
     }
 }
