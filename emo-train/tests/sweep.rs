@@ -445,6 +445,15 @@ fn bad_grids_are_refused_naming_the_problem() {
     let g = grid("case-twice.toml", &case("\"policy.epochs\" = 2"));
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
     assert!(e.contains("share the folder") && e.contains("policy.epochs=2_seed-1"), "{e}");
+    // A name too long for a file name (with its Slurm log's `.log`) is refused before any cell.
+    let long = "p".repeat(241);
+    let g = grid(
+        "long.toml",
+        &format!("methods = [\"emo\"]\nseeds = [1]\n[[datasets]]\npath = \"{long}.hdf5\"\nenv = \"Pendulum-v1\"\n"),
+    );
+    let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));
+    assert!(e.contains("252 bytes") && e.contains("at most 251"), "{e}");
+    assert!(!d.join("x").join(format!("{long}_emo_seed-1")).exists(), "{e}");
     // Unquoted, `policy.epochs = 2` is a table in TOML: it would replace the config's [policy].
     let g = grid("case-unquoted.toml", &case("policy.epochs = 3"));
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "x"]));

@@ -195,6 +195,9 @@ pub fn read_grid(path: &Path) -> Result<Grid, SweepError> {
     toml::from_str(&text).map_err(|e| bad(e.to_string()))
 }
 
+/// The longest cell name: 255 bytes (a file name's limit) less the `.log` of its Slurm log.
+const MAX_CELL_NAME: usize = 255 - ".log".len();
+
 /// A TOML value as it is written in a file (strings quoted), and as a folder-name tag.
 fn value_text(v: &toml::Value) -> String {
     match v {
@@ -366,6 +369,15 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
                         name.push_str(&format!("_{k}={}", tag(v)));
                     }
                     name.push_str(&format!("_seed-{seed}"));
+                    // The cell's folder is NAME and its Slurm log NAME.log: both must fit the
+                    // 255-byte limit of a file name (Linux's NAME_MAX), refused here rather than
+                    // as ENAMETOOLONG when the cell or its log is first made.
+                    if name.len() > MAX_CELL_NAME {
+                        return Err(bad(format!(
+                            "cell {name:?} has a name of {} bytes: its folder and its log {{NAME}}.log must fit a file name's 255 bytes, so at most {MAX_CELL_NAME} (a shorter dataset file name or override value?)",
+                            name.len()
+                        )));
+                    }
                     if !names.insert(name.clone()) {
                         return Err(bad(format!("two cells would share the folder {name:?} (a dataset, seed or case listed twice?)")));
                     }
