@@ -1138,20 +1138,23 @@ mod tests {
     }
 
     #[test]
-    fn halfcheetah_medium_has_the_data_box_as_an_end_and_its_mopo_has_no_box() {
-        let data = Path::new("runs/data/halfcheetah-medium-s2-100k.hdf5");
-        let emo = ConfigChoice::default().resolve(data).unwrap();
-        assert!(emo.policy.data_box && emo.policy.data_box_margin == 0.0);
-        // Since session 23: lambda 1.5 with the box as an end.
-        assert!(emo.policy.data_box_ends && emo.mdp.lambda == 1.5);
-        let mopo = ConfigChoice::default().resolve_for(data, Some("mopo")).unwrap();
-        assert!(!mopo.policy.data_box && !mopo.policy.data_box_ends);
-        // Written out and read back, the switch is kept (it is left out only when off).
-        let text = toml::to_string(&emo).unwrap();
-        assert!(text.contains("data_box = true"), "{text}");
-        let read = ModelConfig::default_preset().with_toml("written", &text).unwrap();
-        assert_eq!(read, emo);
-        assert!(!toml::to_string(&mopo).unwrap().contains("data_box"));
+    fn the_halfcheetah_presets_have_the_data_box_as_an_end_and_their_mopo_has_no_box() {
+        // halfcheetah-medium since session 23, halfcheetah-medium-replay since session 25: lambda
+        // 1.5 with the box as an end, each chosen on its own tuning file.
+        for file in ["halfcheetah-medium-s2-100k.hdf5", "halfcheetah-medium-replay-s2-100k.hdf5"] {
+            let data = Path::new("runs/data").join(file);
+            let emo = ConfigChoice::default().resolve(&data).unwrap();
+            assert!(emo.policy.data_box && emo.policy.data_box_margin == 0.0, "{file}");
+            assert!(emo.policy.data_box_ends && emo.mdp.lambda == 1.5, "{file}");
+            let mopo = ConfigChoice::default().resolve_for(&data, Some("mopo")).unwrap();
+            assert!(!mopo.policy.data_box && !mopo.policy.data_box_ends, "{file}");
+            // Written out and read back, the switch is kept (it is left out only when off).
+            let text = toml::to_string(&emo).unwrap();
+            assert!(text.contains("data_box = true"), "{text}");
+            let read = ModelConfig::default_preset().with_toml("written", &text).unwrap();
+            assert_eq!(read, emo);
+            assert!(!toml::to_string(&mopo).unwrap().contains("data_box"));
+        }
     }
 
     #[test]

@@ -579,6 +579,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("tune-hc-medium-lambda-box-200", 3 * 2),
         ("tune-hc-medium-box-ends-200", 2 * 2),
         ("report-hc-medium-ends-200", 3),
+        ("report-hc-medium-replay-ends-200", 3),
         ("tune-hc-medium-replay-box-ends-200", 2 * 2 * 2),
         ("tune-hopper-medium-replay-cloning-200", 3 * 2),
     ];
