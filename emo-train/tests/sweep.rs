@@ -34,6 +34,13 @@ fn fails(c: &mut Command) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
+/// The names of the cells a sweep folder's plan (`sweep.json`) holds, in its order.
+fn planned_cells(sweep: &Path) -> Vec<String> {
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sweep.join("sweep.json")).unwrap()).unwrap();
+    plan["cells"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap().into()).collect()
+}
+
 /// A dataset, a config whose pipeline takes seconds, and a grid of two seeds, in `d`.
 fn setup(d: &Path) {
     run(emo_train(d).args([
@@ -235,11 +242,7 @@ fn a_killed_sweep_resumes_to_the_table_of_an_uninterrupted_one() {
     )
     .unwrap();
     run(emo_train(&d).args(["sweep", "--grid", "grown.toml", "--out", "killed", "--slurm"]));
-    let plan: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("killed/sweep.json")).unwrap())
-            .unwrap();
-    let planned: Vec<&str> =
-        plan["cells"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    let planned = planned_cells(&d.join("killed"));
     assert_eq!(planned.len(), 4, "{planned:?}");
     assert_ne!(planned[1], names[1], "the grown plan kept the order: {planned:?}");
     let out = Command::new("bash")
@@ -353,11 +356,7 @@ fn a_grids_cases_are_settings_taken_together() {
     )
     .unwrap();
     run(emo_train(&d).args(["sweep", "--grid", "cases.toml", "--out", "cases", "--slurm"]));
-    let plan: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("cases/sweep.json")).unwrap())
-            .unwrap();
-    let names: Vec<&str> =
-        plan["cells"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    let names = planned_cells(&d.join("cases"));
     let base = "pendulum-random_emo_mdp.lambda=";
     let cloned = "policy.bc_best_episodes=0.25_policy.bc_weight=2.5_policy.real_ratio=0.05";
     let mut expected = Vec::new();
