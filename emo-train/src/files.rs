@@ -3,7 +3,9 @@
 //!
 //! - [`ModelFiles`]: `emo-train model --out NAME.emo` and the pipeline's `model.*`;
 //! - [`AgentFiles`]: `emo-train policy --out NAME.emo` and the pipeline's `agent.*`;
-//! - [`RunFolder`]: the pipeline's folder, holding both and the run's own files.
+//! - [`RunFolder`]: the pipeline's folder, holding both and the run's own files;
+//! - [`CollectFiles`]: `emo-train collect --out NAME.hdf5`'s side files, named by the whole
+//!   file name (`NAME.hdf5.metrics.jsonl`) so that they never meet a `NAME.emo`'s.
 
 use std::path::{Path, PathBuf};
 
@@ -196,6 +198,79 @@ impl AgentFiles {
     }
 }
 
+/// The files of one `collect` run beside its dataset, named by the dataset's whole file name:
+/// `x.hdf5.metrics.jsonl`, `x.hdf5.sac-curve.csv` (and its checkpoint, `x.hdf5.checkpoint.json`,
+/// [`Checkpointer::named_by_file`]). Named by the stem, as before, the log was `x.metrics.jsonl`,
+/// the very name of a `model --out x.emo` in the same folder: that run truncated the
+/// collection's log, and a resumed collect then cut the model's log to its own checkpoint's
+/// length.
+///
+/// [`Checkpointer::named_by_file`]: crate::model::checkpoint::Checkpointer::named_by_file
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CollectFiles {
+    /// The dataset, `NAME.hdf5` (`collect` refuses a name without `.hdf5` or `.h5`: without
+    /// an extension its side files would again be a `NAME.emo`'s).
+    pub data: PathBuf,
+}
+
+impl CollectFiles {
+    /// The files of a run writing `data`.
+    pub fn new(data: impl Into<PathBuf>) -> CollectFiles {
+        CollectFiles { data: data.into() }
+    }
+
+    fn named(&self, suffix: &str) -> PathBuf {
+        let name = self
+            .data
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "data".into());
+        self.data.with_file_name(format!("{name}{suffix}"))
+    }
+
+    /// The metrics log (the behaviour SAC's updates and evaluations), `NAME.hdf5.metrics.jsonl`.
+    pub fn metrics(&self) -> PathBuf {
+        self.named(".metrics.jsonl")
+    }
+
+    /// The behaviour SAC's learning curve, `NAME.hdf5.sac-curve.csv`.
+    pub fn sac_curve(&self) -> PathBuf {
+        self.named(".sac-curve.csv")
+    }
+
+    /// For a resumed collect: a log an emo-train before this naming left under the stem's name
+    /// (`NAME.metrics.jsonl`) is moved to [`CollectFiles::metrics`], so the resume cuts and
+    /// continues it. Only when there is none there yet, a checkpoint to resume is beside it
+    /// (the run's own or its stem-named one), and it is a collection's log (its first line an
+    /// online SAC record): a model's or an agent's log there is left alone. Returns where it
+    /// was moved from.
+    pub fn adopt_stem_named_metrics(&self) -> Result<Option<PathBuf>, crate::output::WriteError> {
+        let (old, new) = (beside(&self.data, ".metrics.jsonl"), self.metrics());
+        let checkpointed = self.named(".checkpoint.json").exists()
+            || beside(&self.data, ".checkpoint.json").exists();
+        if old == new || new.exists() || !checkpointed || !is_collect_log(&old) {
+            return Ok(None);
+        }
+        std::fs::rename(&old, &new)
+            .map_err(|source| crate::output::WriteError { path: old.clone(), source })?;
+        Ok(Some(old))
+    }
+}
+
+/// Whether the file at `path` is a collect's metrics log: its first line a record of the
+/// online SAC (`"phase":"online"` or `"online-eval"`), which no model or policy stage writes.
+fn is_collect_log(path: &Path) -> bool {
+    use std::io::BufRead;
+    let Ok(file) = std::fs::File::open(path) else { return false };
+    let mut first = String::new();
+    if std::io::BufReader::new(file).read_line(&mut first).is_err() {
+        return false;
+    }
+    serde_json::from_str::<serde_json::Value>(&first).is_ok_and(|v| {
+        v.get("phase").and_then(|p| p.as_str()).is_some_and(|p| p == "online" || p == "online-eval")
+    })
+}
+
 /// A pipeline's output folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunFolder {
@@ -265,5 +340,39 @@ mod tests {
         assert_eq!(run.agent().eval(), Path::new("runs/r/agent.eval.json"));
         assert_eq!(run.agent().extra_eval(20, 1000), Path::new("runs/r/agent.eval-s1000-n20.json"));
         assert_eq!(beside(Path::new("a.emo"), ""), Path::new("a"));
+        // A collection's side files never take a model's names in the same folder.
+        let c = CollectFiles::new("d/x.hdf5");
+        assert_eq!(c.metrics(), Path::new("d/x.hdf5.metrics.jsonl"));
+        assert_eq!(c.sac_curve(), Path::new("d/x.hdf5.sac-curve.csv"));
+        assert_ne!(c.metrics(), ModelFiles::new("d/x.emo").metrics());
+    }
+
+    #[test]
+    fn a_resumed_collect_adopts_only_its_own_stem_named_log() {
+        let dir = std::env::temp_dir().join(format!("emo-collect-files-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let c = CollectFiles::new(dir.join("x.hdf5"));
+        let old = dir.join("x.metrics.jsonl");
+        let online = "{\"phase\":\"online\",\"step\":1000}\n";
+        // A model's log under the stem's name, a checkpoint beside it: left where it is.
+        std::fs::write(&old, "{\"phase\":\"warm-up\",\"epoch\":1}\n").unwrap();
+        std::fs::write(dir.join("x.hdf5.checkpoint.json"), "{}").unwrap();
+        assert_eq!(c.adopt_stem_named_metrics().unwrap(), None);
+        assert!(old.exists() && !c.metrics().exists());
+        // A collection's log without a checkpoint to resume: left too.
+        std::fs::write(&old, online).unwrap();
+        std::fs::remove_file(dir.join("x.hdf5.checkpoint.json")).unwrap();
+        assert_eq!(c.adopt_stem_named_metrics().unwrap(), None);
+        // With the stem-named checkpoint of an emo-train before: moved, bytes and all.
+        std::fs::write(dir.join("x.checkpoint.json"), "{}").unwrap();
+        assert_eq!(c.adopt_stem_named_metrics().unwrap(), Some(old.clone()));
+        assert!(!old.exists());
+        assert_eq!(std::fs::read_to_string(c.metrics()).unwrap(), online);
+        // Never over a log already under the new name.
+        std::fs::write(&old, online).unwrap();
+        assert_eq!(c.adopt_stem_named_metrics().unwrap(), None);
+        assert!(old.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

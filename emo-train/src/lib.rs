@@ -58,7 +58,9 @@ pub use collect::{collect, CollectSpec, Kind};
 pub use config::{ConfigChoice, ConfigError, ModelConfig};
 pub use dataset::{Dataset, DatasetError, LoadOptions};
 pub use eval::{evaluate, evaluate_file, EvalError, EvalReport};
-pub use files::{beside, load_emo, read_emo, AgentFiles, EmoFileError, ModelFiles, RunFolder};
+pub use files::{
+    beside, load_emo, read_emo, AgentFiles, CollectFiles, EmoFileError, ModelFiles, RunFolder,
+};
 pub use model::run::{train_model, ModelRunError};
 pub use model::train::{Observer, Quiet, TrainOutput, TrainReport};
 pub use observer::Console;

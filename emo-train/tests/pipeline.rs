@@ -423,8 +423,20 @@ fn a_killed_collect_run_resumes_to_the_same_dataset() {
         "\"episode\":10",
         &out,
     );
+    // Its log as an emo-train before named it (by the stem, a `model --out killed.emo`'s
+    // name): the resume moves it to the collection's own name and continues it there.
+    let stem_named = d.join("killed.metrics.jsonl");
+    std::fs::rename(d.join("killed.hdf5.metrics.jsonl"), &stem_named).unwrap();
     let text = run(&mut collect(&out, true));
     assert!(text.contains("resumed at step 2000 (episode 10)"), "it resumed, and there: {text}");
+    assert!(!stem_named.exists(), "the stem-named log was left for a model's");
+    let log = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
+    assert_eq!(
+        log("killed.hdf5.metrics.jsonl"),
+        log("ref.hdf5.metrics.jsonl"),
+        "the resumed collection's log differs from an uninterrupted one's"
+    );
+    assert_eq!(log("killed.hdf5.sac-curve.csv"), log("ref.hdf5.sac-curve.csv"));
     let (a, b) = (
         Dataset::load(&reference, &LoadOptions::default()).unwrap(),
         Dataset::load(&out, &LoadOptions::default()).unwrap(),

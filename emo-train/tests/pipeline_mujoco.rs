@@ -130,26 +130,30 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     assert!(emo_train::evaluate_file(&out.join("agent.emo"), "HalfCheetah-v4", 1, 0, false).is_ok());
 
     // `collect` will not write HalfCheetah rows under a walker2d name in the first place.
+    let collect_random = |env: &str, out: &Path| {
+        refused(
+            Command::new(env!("CARGO_BIN_EXE_emo-train"))
+                .args(["collect", "--quiet", "--env", env, "--kind", "random"])
+                .args(["--size", "100", "--out"])
+                .arg(out),
+        )
+    };
     let misnamed = d.join("walker2d-random-100.hdf5");
-    let err = refused(
-        Command::new(env!("CARGO_BIN_EXE_emo-train"))
-            .args(["collect", "--quiet", "--env", "HalfCheetah-v4", "--kind", "random"])
-            .args(["--size", "100", "--out"])
-            .arg(&misnamed),
-    );
+    let err = collect_random("HalfCheetah-v4", &misnamed);
     assert!(err.contains("file name is walker2d's") && err.contains("halfcheetah"), "{err}");
     assert!(!misnamed.exists());
     // Refused before anything is written: no curve beside it, no folder for a misspelt env.
     assert!(
-        !d.join("walker2d-random-100.metrics.jsonl").exists(),
+        !d.join("walker2d-random-100.hdf5.metrics.jsonl").exists(),
         "a refused collect began a curve"
     );
-    let err = refused(
-        Command::new(env!("CARGO_BIN_EXE_emo-train"))
-            .args(["collect", "--quiet", "--env", "HalfCheeta-v4", "--kind", "random"])
-            .args(["--size", "100", "--out"])
-            .arg(d.join("typo/halfcheetah-random-100.hdf5")),
-    );
+    // Nor without an HDF5 extension: its log and checkpoint would be a `model --out
+    // halfcheetah-random-100.emo`'s (`halfcheetah-random-100.metrics.jsonl`).
+    let bare = d.join("halfcheetah-random-100");
+    let err = collect_random("HalfCheetah-v4", &bare);
+    assert!(err.contains("halfcheetah-random-100") && err.contains(".hdf5 or .h5"), "{err}");
+    assert!(!bare.exists() && !d.join("halfcheetah-random-100.metrics.jsonl").exists());
+    let err = collect_random("HalfCheeta-v4", &d.join("typo/halfcheetah-random-100.hdf5"));
     assert!(err.contains("\"HalfCheeta-v4\"") && err.contains("known"), "{err}");
     assert!(!d.join("typo").exists(), "a refused collect made its folder");
 

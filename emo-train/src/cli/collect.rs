@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use emo_train::collect::{collect, CollectSpec};
-use emo_train::{beside, ModelConfig};
+use emo_train::{CollectFiles, ModelConfig};
 
 use super::{console, CliError, RunFlags};
 
@@ -28,7 +28,17 @@ pub fn run(args: &CollectArgs) -> Result<(), CliError> {
     }
     cfg.apply_threads();
     emo_train::output::create_parent(&args.spec.out)?;
-    let mut console = console(&beside(&args.spec.out, ".metrics.jsonl"), args.flags)?;
+    let files = CollectFiles::new(&args.spec.out);
+    if args.flags.resume {
+        if let Some(old) = files.adopt_stem_named_metrics()? {
+            eprintln!(
+                "moved the collection's log {} to {}",
+                old.display(),
+                files.metrics().display()
+            );
+        }
+    }
+    let mut console = console(&files.metrics(), args.flags)?;
     let written = collect(&args.spec, &cfg, args.flags.resume, &mut console)?;
     drop(console);
     println!(

@@ -98,6 +98,7 @@ impl CollectSpec {
     /// same output is not truncated).
     pub fn validate(&self) -> Result<(), CollectError> {
         let env = emo_env::make(&self.env)?;
+        check_extension(&self.out)?;
         check_name(&self.out, env.as_ref())?;
         if self.size == 0 {
             return Err(CollectError::Invalid("--size must be at least 1".into()));
@@ -363,6 +364,21 @@ pub fn collect(
     Ok(Collected { rows: rows.len(), episodes, mean_reward })
 }
 
+/// Refuses an output that does not end in `.hdf5` or `.h5`: the run's side files are named by
+/// the output's whole file name ([`crate::files::CollectFiles`]), and without an extension
+/// `d/x`'s would be `d/x.metrics.jsonl` and `d/x.checkpoint.json`, a `model --out d/x.emo`'s.
+fn check_extension(out: &std::path::Path) -> Result<(), CollectError> {
+    let ext = out.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("hdf5" | "h5") => Ok(()),
+        _ => Err(CollectError::Invalid(format!(
+            "{}: --out must name an HDF5 file, ending in .hdf5 or .h5 (its log and checkpoint are named after it, and without the extension they would be a model's `{}.emo`'s)",
+            out.display(),
+            out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+        ))),
+    }
+}
+
 /// Refuses an output whose file name names another task than `env`'s: the presets are chosen
 /// by a dataset's file name, so HalfCheetah rows written as `walker2d-medium.hdf5` would later
 /// be trained as walker2d (a pipeline would refuse the pair, but the file would stay misnamed).
@@ -563,7 +579,7 @@ fn collect_with_sac(
             state.curve.last().map(|p| p.return_mean).unwrap_or(f64::NAN)
         ));
     }
-    crate::curve::write_csv(&state.curve, &crate::files::beside(&args.out, ".sac-curve.csv"))
+    crate::curve::write_csv(&state.curve, &crate::files::CollectFiles::new(&args.out).sac_curve())
         .map_err(|e| CollectError::Invalid(e.to_string()))?;
     let mut policy = |o: &[f32], r: &mut SplitMix64| Ok(sac.actor.act(o, 1, true, r)?);
     let rows = match args.kind {
