@@ -90,8 +90,11 @@ pub struct Checkpointer {
     legacy: Option<PathBuf>,
     /// The checkpoint resumed was at `legacy`: its JSON's bytes and the tensor file it named,
     /// which go once this run's own are written (the JSON only if it is still those bytes).
-    legacy_loaded: Option<(Vec<u8>, Meta)>,
+    legacy_loaded: Option<ReadJson>,
 }
+
+/// A checkpoint's JSON as read: its bytes and what they hold.
+type ReadJson = (Vec<u8>, Meta);
 
 /// A loaded checkpoint.
 #[derive(Debug)]
@@ -280,22 +283,25 @@ impl Checkpointer {
                 let own = std::mem::replace(&mut self.base, legacy);
                 let found = self.load_at::<S>(dev);
                 self.base = own;
-                if let Ok(Some(loaded)) = found {
-                    self.legacy_loaded = legacy_files(&self.legacy);
-                    return Ok(Some(loaded));
+                if let Ok(Some((saved, tensors, json))) = found {
+                    // The JSON as it was resumed from, not read again: what goes with this
+                    // run's first checkpoint is exactly what it continued.
+                    self.legacy_loaded = Some(json);
+                    return Ok(Some((saved, tensors)));
                 }
                 // Another run's, whose output has this stem (`x.emo`'s): left to it.
                 self.legacy = None;
             }
         }
-        self.load_at(dev)
+        Ok(self.load_at(dev)?.map(|(saved, tensors, _)| (saved, tensors)))
     }
 
-    /// [`Checkpointer::load_tensors`] of the checkpoint at `self.base`.
+    /// [`Checkpointer::load_tensors`] of the checkpoint at `self.base`, with its JSON's bytes
+    /// as read and what they hold.
     fn load_at<S: serde::de::DeserializeOwned>(
         &mut self,
         dev: &Device,
-    ) -> Result<Option<(S, Tensors)>, TrainError> {
+    ) -> Result<Option<(S, Tensors, ReadJson)>, TrainError> {
         let path = self.meta_path();
         let text = match std::fs::read(&path) {
             Ok(t) => t,
@@ -311,7 +317,7 @@ impl Checkpointer {
             }
             Err(e) => return Err(TrainError::Checkpoint(format!("{}: {e}", path.display()))),
         };
-        let meta: Meta = serde_json::from_slice(&text)
+        let mut meta: Meta = serde_json::from_slice(&text)
             .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
         let refuse = |what: String| {
             TrainError::Checkpoint(format!(
@@ -332,7 +338,7 @@ impl Checkpointer {
                 first_difference(&meta.config, &self.config)
             )));
         }
-        let saved: S = serde_json::from_value(meta.saved)
+        let saved: S = serde_json::from_value(std::mem::take(&mut meta.saved))
             .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
         // Only a tensor file of this run, beside the JSON: a name with a folder in it, or of
         // another stem, is refused rather than followed.
@@ -364,7 +370,7 @@ impl Checkpointer {
                 .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
         }
         self.generation = meta.generation;
-        Ok(Some((saved, tensors)))
+        Ok(Some((saved, tensors, (text, meta))))
     }
 
     /// Notes the run's metrics file (an observer's [`Observer::metrics_file`]), at the start of
@@ -404,14 +410,6 @@ impl Checkpointer {
         remove_tensor_files_but(&self.base, None);
         self.remove_legacy();
     }
-}
-
-/// The JSON of the stem-named checkpoint at `legacy` as it is now, read (its tensor file a
-/// plain file name: [`Checkpointer::load_tensors`] refused any other).
-fn legacy_files(legacy: &Option<PathBuf>) -> Option<(Vec<u8>, Meta)> {
-    let bytes = std::fs::read(meta_of(legacy.as_ref()?)).ok()?;
-    let meta: Meta = serde_json::from_slice(&bytes).ok()?;
-    Some((bytes, meta))
 }
 
 /// The JSON of the checkpoint at `base` (`NAME.checkpoint` beside the output).
