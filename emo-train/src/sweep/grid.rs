@@ -264,11 +264,12 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
         return Err(bad(format!("override {k:?} has no values")));
     }
     // Each cell's seed is one of `seeds`, passed to its run as --seed, which wins over any
-    // `seed` in its config: an override of it would name cells that run the same config.
+    // `seed` in its config: an override or a case of it would name cells that run the same
+    // config. One message for both, after where the seed was set.
+    let seed_set =
+        |at: &str| bad(format!("{at}: a cell's seed comes from `seeds` (list the seeds there)"));
     if grid.overrides.contains_key("seed") {
-        return Err(bad(
-            "override \"seed\": a cell's seed comes from `seeds` (list the seeds there)".into(),
-        ));
+        return Err(seed_set("override \"seed\""));
     }
     // A table as a value replaces the config's whole table of that name: what an unquoted
     // dotted key (`policy.bc_weight = 2.5`) is in TOML, and it would drop every other key the
@@ -293,9 +294,7 @@ pub fn expand(grid: &Grid, grid_path: &Path, dir: &Path) -> Result<Expanded, Swe
     for (i, case) in grid.cases.iter().enumerate() {
         let which = format!("case {} of {}", i + 1, grid.cases.len());
         if case.contains_key("seed") {
-            return Err(bad(format!(
-                "{which}: \"seed\": a cell's seed comes from `seeds` (list the seeds there)"
-            )));
+            return Err(seed_set(&format!("{which}: \"seed\"")));
         }
         if let Some((k, _)) = case.iter().find(|(_, v)| v.is_table()) {
             return Err(table_value(which, k));
