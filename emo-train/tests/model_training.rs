@@ -306,6 +306,20 @@ fn the_model_command_writes_the_model_and_everything_beside_it() {
     let metrics = std::fs::read_to_string(dir.join("m.metrics.jsonl")).unwrap();
     assert_eq!(metrics.lines().filter(|l| l.contains("\"phase\":\"warm-up\"")).count(), 2);
     assert_eq!(metrics.lines().filter(|l| l.contains("\"phase\":\"regularise\"")).count(), 2);
+    // Each record says how long its stage is, for `sweep --status` ("epoch 2 of at most 2").
+    let last = |phase: &str| -> serde_json::Value {
+        let line =
+            metrics.lines().rfind(|l| l.contains(&format!("\"phase\":\"{phase}\""))).unwrap();
+        serde_json::from_str(line).unwrap()
+    };
+    assert_eq!(
+        (last("warm-up")["epoch"].as_u64(), last("warm-up")["max_epochs"].as_u64()),
+        (Some(2), Some(2))
+    );
+    assert_eq!(
+        (last("regularise")["step"].as_u64(), last("regularise")["steps"].as_u64()),
+        (Some(20), Some(20))
+    );
     // A missing dataset is a clear error naming it.
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
         .args(["model", "--quiet", "--dataset", "/no/such/file.hdf5", "--out"])

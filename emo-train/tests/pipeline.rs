@@ -612,6 +612,16 @@ fn a_jointly_trained_ensemble_killed_in_its_warm_up_resumes_to_the_same_members(
     );
     let metrics = std::fs::read_to_string(reference.join("metrics.jsonl")).unwrap();
     assert_eq!(metrics.matches("\"phase\":\"ensemble-warm-up\"").count(), 8);
+    // Every record says how long its stage is (what `sweep --status` shows beside the count):
+    // the ensemble's warm-up at most 8 epochs, the policy's 4.
+    let records: Vec<serde_json::Value> =
+        metrics.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let of = |phase: &str, key: &str| -> Vec<u64> {
+        let seen = records.iter().filter(|r| r["phase"] == phase);
+        seen.map(|r| r[key].as_u64().unwrap()).collect()
+    };
+    assert_eq!(of("ensemble-warm-up", "max_epochs"), [8; 8]);
+    assert_eq!(of("policy", "epochs"), [4; 4]);
 
     let killed = d.join("killed");
     kill_after_checkpoint(

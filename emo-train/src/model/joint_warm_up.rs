@@ -153,7 +153,7 @@ pub fn joint_warm_up(
         }
         progress.since_improvement = if improved > 0 { 0 } else { progress.since_improvement + 1 };
         observer.record(&serde_json::json!({
-            "phase": "ensemble-warm-up", "epoch": epoch, "improved": improved, "members": record,
+            "phase": "ensemble-warm-up", "epoch": epoch, "max_epochs": w.max_epochs, "improved": improved, "members": record,
         }));
         observer.advance(1);
         let mut tensors = HashMap::new();

@@ -224,7 +224,7 @@ impl Regulariser {
             (self.report.last_l1, self.report.last_l2) = (l1, l2);
             (self.report.last_anchor, self.report.holdout_mse) = (l3, mse);
             let mut line = serde_json::json!({
-                "phase": "regularise", "step": it + 1, "l1": l1, "l2": l2, "holdout_mse": mse, "holdout_nll": nll,
+                "phase": "regularise", "step": it + 1, "steps": r.iterations, "l1": l1, "l2": l2, "holdout_mse": mse, "holdout_nll": nll,
                 "mean_u_data": u_data, "mean_u_rollouts": u_pool, "pool_rows": self.pool.rows,
             });
             if self.anchor.is_some() {

@@ -218,7 +218,7 @@ pub fn warm_up(
             since_best += 1;
         }
         observer.record(&serde_json::json!({
-            "phase": "warm-up", "epoch": epochs, "train_nll": train_nll,
+            "phase": "warm-up", "epoch": epochs, "max_epochs": w.max_epochs, "train_nll": train_nll,
             "holdout_mse": mse, "holdout_nll": nll, "mean_u_data": mean_u, "best_epoch": best_epoch,
         }));
         observer.advance(1);

@@ -314,7 +314,7 @@ impl Learner {
             }
             self.sac.settle()?;
             self.state.epoch += 1;
-            let mut record = serde_json::json!({"phase": "policy", "epoch": self.state.epoch, "updates": self.sac.updates, "sac": last, "round": self.state.last_round});
+            let mut record = serde_json::json!({"phase": "policy", "epoch": self.state.epoch, "epochs": self.cfg.epochs, "updates": self.sac.updates, "sac": last, "round": self.state.last_round});
             if self.state.epoch.is_multiple_of(self.cfg.eval_every)
                 || self.state.epoch == self.cfg.epochs
             {

@@ -218,17 +218,24 @@ fn tail(path: &Path, n: usize) -> String {
     lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
-/// One line saying where a cell is: the phase and count of its last metrics record ("-" when
-/// it has none).
+/// One line saying where a cell is: the phase and count of its last metrics record, with the
+/// stage's length where the record gives it ("policy epoch 117 of 200", "warm-up epoch 40 of
+/// at most 200": the warm-up may stop early); "-" when it has none.
 pub fn where_it_is(metrics: &Path) -> String {
     let last = tail(metrics, 1);
     let Ok(v) = serde_json::from_str::<serde_json::Value>(&last) else {
         return "-".into();
     };
     let phase = v["phase"].as_str().unwrap_or("?");
+    let of = v["epochs"]
+        .as_u64()
+        .or_else(|| v["steps"].as_u64())
+        .map(|n| format!(" of {n}"))
+        .or_else(|| v["max_epochs"].as_u64().map(|n| format!(" of at most {n}")))
+        .unwrap_or_default();
     let count = ["epoch", "step", "member"]
         .iter()
-        .find_map(|k| v[*k].as_u64().map(|n| format!(" {k} {n}")))
+        .find_map(|k| v[*k].as_u64().map(|n| format!(" {k} {n}{of}")))
         .unwrap_or_default();
     let score = v["eval"]["score"]
         .as_f64()
@@ -446,6 +453,35 @@ mod tests {
             std::fs::create_dir_all(dir.join(&c.name)).unwrap();
         }
         Plan { dir, preset: None, cells }
+    }
+
+    #[test]
+    fn where_a_cell_is_names_its_stage_and_how_long_it_is() {
+        let plan = plan("where", &["a"]);
+        let metrics = plan.dir.join("a/metrics.jsonl");
+        let at = |last: &str| {
+            std::fs::write(&metrics, format!("{{\"phase\":\"warm-up\",\"epoch\":1}}\n{last}\n"))
+                .unwrap();
+            where_it_is(&metrics)
+        };
+        assert_eq!(
+            at(r#"{"phase":"policy","epoch":117,"epochs":200,"eval":{"score":26.24}}"#),
+            "policy epoch 117 of 200, score 26.2"
+        );
+        assert_eq!(at(r#"{"phase":"policy","epoch":3,"epochs":200}"#), "policy epoch 3 of 200");
+        assert_eq!(
+            at(r#"{"phase":"warm-up","epoch":40,"max_epochs":200}"#),
+            "warm-up epoch 40 of at most 200"
+        );
+        assert_eq!(
+            at(r#"{"phase":"regularise","step":5000,"steps":10000}"#),
+            "regularise step 5000 of 10000"
+        );
+        // A log of an emo-train before the lengths were recorded: the count alone.
+        assert_eq!(at(r#"{"phase":"policy","epoch":33}"#), "policy epoch 33");
+        std::fs::remove_file(&metrics).unwrap();
+        assert_eq!(where_it_is(&metrics), "-");
+        let _ = std::fs::remove_dir_all(&plan.dir);
     }
 
     #[test]
