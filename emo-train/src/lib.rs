@@ -48,6 +48,7 @@ pub mod observer;
 pub mod output;
 pub mod path_check;
 pub mod pipeline;
+pub mod plain_progress;
 pub mod policy;
 pub mod sac;
 pub mod score;

@@ -1,18 +1,23 @@
-//! The command line's view of a long run: a progress bar per phase with its ETA, and every
-//! metrics record appended to a JSONL file as it arrives (a log: readable while the run goes).
+//! The command line's view of a long run: a progress bar per phase with its ETA (plain lines
+//! instead where stderr is not a terminal, [`crate::plain_progress`]), and every metrics record
+//! appended to a JSONL file as it arrives (a log: readable while the run goes).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
+use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::model::train::Observer;
+use crate::plain_progress::PlainProgress;
 
-/// Progress bars on stderr and a metrics file.
+/// Progress bars (or plain lines) on stderr and a metrics file.
 #[derive(Debug)]
 pub struct Console {
     bar: Option<ProgressBar>,
+    /// The current phase's plain lines, when stderr is not a terminal and not quiet.
+    plain: Option<PlainProgress>,
     metrics: Option<BufWriter<File>>,
     path: std::path::PathBuf,
     quiet: bool,
@@ -33,6 +38,7 @@ impl Console {
             .open(metrics_path)?;
         Ok(Console {
             bar: None,
+            plain: None,
             metrics: Some(BufWriter::new(file)),
             path: metrics_path.into(),
             quiet,
@@ -42,6 +48,9 @@ impl Console {
     fn finish_bar(&mut self) {
         if let Some(bar) = self.bar.take() {
             bar.finish_and_clear();
+        }
+        if let Some(line) = self.plain.take().and_then(|p| p.finish(Instant::now())) {
+            eprintln!("{line}");
         }
     }
 }
@@ -60,12 +69,34 @@ impl Observer for Console {
         .progress_chars("=> ");
         bar.set_style(style);
         bar.set_message(name.to_string());
+        if bar.is_hidden() {
+            let (plain, line) = PlainProgress::start(name, total, Instant::now());
+            eprintln!("{line}");
+            self.plain = Some(plain);
+        }
         self.bar = Some(bar);
     }
 
     fn advance(&mut self, n: u64) {
         if let Some(bar) = &self.bar {
             bar.inc(n);
+        }
+        if let Some(line) = self.plain.as_mut().and_then(|p| p.advance(n, Instant::now())) {
+            eprintln!("{line}");
+        }
+    }
+
+    fn resumed_at(&mut self, done: u64) {
+        if done == 0 {
+            return; // a run started afresh: nothing was taken over
+        }
+        if let Some(bar) = &self.bar {
+            bar.inc(done);
+            // The bar's ETA is measured from here, not over the resumed run's work.
+            bar.reset_eta();
+        }
+        if let Some(plain) = &mut self.plain {
+            eprintln!("{}", plain.resumed_at(done, Instant::now()));
         }
     }
 

@@ -71,14 +71,25 @@ fn the_pipeline_on_collected_halfcheetah_data() {
     )
     .unwrap();
     let out = d.join("run");
+    // Not --quiet, with stderr a pipe as under nohup or Slurm: no bar can draw there, so each
+    // phase says in plain lines that it started and that it is done.
     let text = run(Command::new(env!("CARGO_BIN_EXE_emo-train"))
-        .args(["pipeline", "--quiet", "--env", "HalfCheetah-v4", "--config"])
+        .args(["pipeline", "--env", "HalfCheetah-v4", "--config"])
         .arg(&cfg)
         .arg("--dataset")
         .arg(&data)
         .arg("--out")
         .arg(&out));
     assert!(text.contains("emo: score"), "{text}");
+    for line in [
+        "warm-up (epochs): started, 4 to do",
+        "regularise (steps): started, 60 to do",
+        "regularise (steps): done, 60 in ",
+        "policy (SAC updates): started, 400 to do",
+        "policy (SAC updates): done, 400 in ",
+    ] {
+        assert!(text.contains(line), "no {line:?} in:\n{text}");
+    }
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
     // The preset came from the file name: halfcheetah-random, known reward, lambda 0.5.

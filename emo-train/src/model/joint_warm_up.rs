@@ -126,7 +126,7 @@ pub fn joint_warm_up(
                 rngs[k] = SplitMix64::new(saved.members[k].rng);
             }
             progress = saved;
-            observer.advance(progress.epochs as u64);
+            observer.resumed_at(progress.epochs as u64);
             observer.message(&format!(
                 "resumed the ensemble's warm-up after epoch {}",
                 progress.epochs

@@ -258,7 +258,7 @@ pub fn regularise(
             restored.apply(net, &mut reg.adam, *adam_t)?;
             (first, reg.report.refreshes, reg.report.iterations) = (*step, *refreshes, *step);
             *rng = SplitMix64::new(*state);
-            observer.advance(first as u64);
+            observer.resumed_at(first as u64);
             observer.message(&format!("resumed the regularisation at step {first}"));
         }
     }

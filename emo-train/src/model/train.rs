@@ -28,6 +28,12 @@ pub trait Observer {
     fn phase(&mut self, _name: &str, _total: u64) {}
     /// `n` units of the current phase are done.
     fn advance(&mut self, _n: u64) {}
+    /// A resumed run takes over a phase with `done` units finished by the run it resumes:
+    /// the position moves as by [`Observer::advance`], but none of that work took time here
+    /// (a rate or time left counts only what this process does).
+    fn resumed_at(&mut self, done: u64) {
+        self.advance(done);
+    }
     /// One metrics record (a JSON object), for the metrics file.
     fn record(&mut self, _record: &serde_json::Value) {}
     /// A line for the user.

@@ -183,7 +183,7 @@ pub fn warm_up(
             best = restored.apply(net, &mut adam, *adam_t)?;
             (epochs, best_epoch, since_best, best_mse, order) = (*e, *b, *s, *m, o.clone());
             *rng = SplitMix64::new(*r);
-            observer.advance(epochs as u64);
+            observer.resumed_at(epochs as u64);
             observer.message(&format!("resumed the warm-up after epoch {epochs}"));
         }
     }

@@ -89,7 +89,7 @@ pub fn learn_informed(
     let inf = cfg.informed.clone();
     let p = &cfg.policy;
     observer.phase("emo-informed (SAC updates)", (p.epochs * p.steps_per_epoch) as u64);
-    observer.advance((learner.state.epoch * p.steps_per_epoch) as u64);
+    observer.resumed_at((learner.state.epoch * p.steps_per_epoch) as u64);
     let every = p.checkpoint_every;
     let save = |ckpt: &mut Checkpointer,
                 l: &super::learner::Learner,

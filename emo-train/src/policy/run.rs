@@ -297,7 +297,7 @@ pub fn learn_policy(
         p.rollout_every
     ));
     observer.phase("policy (SAC updates)", (p.epochs * p.steps_per_epoch) as u64);
-    observer.advance((learner.state.epoch * p.steps_per_epoch) as u64);
+    observer.resumed_at((learner.state.epoch * p.steps_per_epoch) as u64);
     let every = p.checkpoint_every;
     learner.run_epochs(p.epochs, run.mdp, env.as_mut(), observer, &mut |l| {
         if l.state.epoch % every == 0 && l.state.epoch < cfg.policy.epochs {

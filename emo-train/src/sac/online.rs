@@ -138,7 +138,7 @@ pub fn train_online(
     state.episode += 1;
     let mut ret = 0.0;
     observer.phase("online SAC (env steps)", cfg.steps as u64);
-    observer.advance(state.step as u64);
+    observer.resumed_at(state.step as u64);
     while state.step < cfg.steps {
         let action: Vec<f32> = if state.step < cfg.start_steps {
             low.iter().zip(&high).map(|(l, h)| l + (h - l) * uniform_open0(&mut rng)).collect()
