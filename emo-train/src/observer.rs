@@ -96,7 +96,7 @@ impl Observer for Console {
             bar.reset_eta();
         }
         if let Some(plain) = &mut self.plain {
-            eprintln!("{}", plain.resumed_at(done, Instant::now()));
+            plain.resumed_at(done, Instant::now());
         }
     }
 

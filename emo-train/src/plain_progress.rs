@@ -37,11 +37,11 @@ impl PlainProgress {
     }
 
     /// A resumed run's `done` units, finished before this process started: they move the
-    /// position and the rate's base, and say so.
-    pub fn resumed_at(&mut self, done: u64, now: Instant) -> String {
+    /// position and the rate's base. No line: each stage already says where it resumed
+    /// ([`crate::model::train::Observer::message`]).
+    pub fn resumed_at(&mut self, done: u64, now: Instant) {
         self.pos = (self.pos + done).min(self.total);
         self.base = (self.pos, now);
-        format!("{}: resumed at {} of {}", self.name, grouped(self.pos), grouped(self.total))
     }
 
     /// `n` more units are done at `now`; returns a line when a minute has passed since the last.
@@ -140,7 +140,7 @@ mod tests {
     fn a_resumed_phase_times_only_what_this_process_did() {
         let t0 = Instant::now();
         let (mut p, _) = PlainProgress::start("warm-up (epochs)", 200, t0);
-        assert_eq!(p.resumed_at(150, t0), "warm-up (epochs): resumed at 150 of 200");
+        p.resumed_at(150, t0);
         // 10 epochs in 60 s here: 40 left is 240 s, not the 150 resumed epochs' pace.
         let line = p.advance(10, t0 + Duration::from_secs(60)).unwrap();
         assert!(line.ends_with("(80%), 0:01:00 elapsed, about 0:04:00 left"), "{line}");
