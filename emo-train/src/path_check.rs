@@ -10,6 +10,13 @@
 //! termination rule said so on its own prediction of that step, and how `u` stood in the last
 //! steps before it. A model that does not see the fall coming, with a `u` that does not rise
 //! before it, is one the policy can exploit.
+//!
+//! A model that does see the fall can still be given one: SAC raises the *discounted* sum,
+//! and at the run's gamma a fast gait that falls can be worth as much as a slower one that
+//! never does, where the 1,000-step return tells them apart by a factor of several
+//! (docs/results.md, "walker2d: why an agent that the model sees fall still falls"). So each
+//! episode also says what its path is worth to the critic at its first state,
+//! `sum_t gamma^t (r - lambda u)`, at the gamma the file's policy was trained with.
 
 use emo_core::Model;
 use serde::{Deserialize, Serialize};
@@ -30,6 +37,11 @@ pub struct EpisodeCheck {
     pub model_return: f64,
     /// `sum r(s, a) - lambda u(s, a)`: what the policy was trained to raise.
     pub penalised_return: f64,
+    /// `sum_t gamma^t (r(s_t, a_t) - lambda u(s_t, a_t))` from the first step, at
+    /// [`PathCheck::gamma`]: what this path is worth at its start in the model's MDP (SAC's
+    /// entropy term left out). `None` when the file does not say its gamma.
+    #[serde(default)]
+    pub discounted_penalised_return: Option<f64>,
     /// Mean `u(s, a)` over the steps.
     pub mean_u: f64,
     /// Mean `|| predicted s' - true s' ||` over the steps.
@@ -50,6 +62,10 @@ pub struct EpisodeCheck {
 pub struct PathCheck {
     /// The MDP's lambda (the file's rules).
     pub lambda: f64,
+    /// The discount the file's policy was trained with (`sac.gamma` of the configuration in its
+    /// provenance); `None` when the file does not say (one not written by `emo-train`).
+    #[serde(default)]
+    pub gamma: Option<f64>,
     /// Each episode.
     pub episodes: Vec<EpisodeCheck>,
     /// Mean model reward a step over all steps.
@@ -82,6 +98,7 @@ struct StepCheck {
 pub struct PathChecker<'m, 'f> {
     model: &'m Model<'f>,
     lambda: f64,
+    gamma: Option<f64>,
     next: Vec<f32>,
     variance: Vec<f32>,
     current: Vec<StepCheck>,
@@ -89,12 +106,13 @@ pub struct PathChecker<'m, 'f> {
 }
 
 impl<'m, 'f> PathChecker<'m, 'f> {
-    /// A checker of `model` (its rules give lambda).
+    /// A checker of `model` (its rules give lambda, its provenance gamma).
     pub fn new(model: &'m Model<'f>) -> PathChecker<'m, 'f> {
         let d = model.obs_dim();
         PathChecker {
             model,
             lambda: f64::from(model.file().rules.penalty.lambda),
+            gamma: trained_gamma(model.file().provenance.config),
             next: vec![0.0; d],
             variance: vec![0.0; d + 1],
             current: Vec::new(),
@@ -147,6 +165,7 @@ impl<'m, 'f> PathChecker<'m, 'f> {
             true_return: sum(|s| s.true_reward),
             model_return: sum(|s| s.model_reward),
             penalised_return: sum(|s| s.penalised),
+            discounted_penalised_return: self.gamma.map(|g| discounted(&steps, g)),
             mean_u: sum(|s| s.u) / n,
             mean_error: sum(|s| s.error) / n,
             fell,
@@ -166,6 +185,7 @@ impl<'m, 'f> PathChecker<'m, 'f> {
         let falls: Vec<bool> = e.iter().filter_map(|e| e.fall_predicted).collect();
         PathCheck {
             lambda: self.lambda,
+            gamma: self.gamma,
             model_reward_per_step: per_step(|e| e.model_return),
             true_reward_per_step: per_step(|e| e.true_return),
             mean_u: per_step(|e| e.mean_u * e.length as f64),
@@ -174,5 +194,65 @@ impl<'m, 'f> PathChecker<'m, 'f> {
                 .then(|| falls.iter().filter(|&&p| p).count() as f64 / falls.len() as f64),
             episodes: self.episodes,
         }
+    }
+}
+
+/// `sum_t gamma^t (r_t - lambda u_t)` over the steps, from the first.
+fn discounted(steps: &[StepCheck], gamma: f64) -> f64 {
+    let mut weight = 1.0;
+    let mut sum = 0.0;
+    for s in steps {
+        sum += weight * s.penalised;
+        weight *= gamma;
+    }
+    sum
+}
+
+/// `sac.gamma` of a resolved training configuration (TOML), where it is one in (0, 1).
+/// Anything else (no configuration, one from another program, a gamma out of range) is
+/// `None`: the check then leaves the discounted figures out rather than guess a discount.
+pub fn trained_gamma(config: &str) -> Option<f64> {
+    let table: toml::Table = toml::from_str(config).ok()?;
+    let gamma = table.get("sac")?.get("gamma")?.as_float()?;
+    (gamma > 0.0 && gamma < 1.0).then_some(gamma)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gamma_is_read_from_the_training_configuration_only_where_it_is_one() {
+        assert_eq!(trained_gamma("[sac]\ngamma = 0.995\n"), Some(0.995));
+        assert_eq!(trained_gamma("seed = 1\n[sac]\nhidden = [256, 256]\ngamma = 0.9"), Some(0.9));
+        for no in [
+            "",
+            "not toml [",
+            "[sac]\nhidden = [8]",
+            "[sac]\ngamma = 1.0",
+            "[sac]\ngamma = \"0.9\"",
+            "gamma = 0.9",
+        ] {
+            assert_eq!(trained_gamma(no), None, "{no:?}");
+        }
+    }
+
+    #[test]
+    fn a_path_is_worth_its_discounted_penalised_rewards() {
+        let step = |penalised| StepCheck {
+            model_reward: 0.0,
+            penalised,
+            true_reward: 0.0,
+            u: 0.0,
+            error: 0.0,
+            model_done: false,
+        };
+        let steps = [step(1.0), step(2.0), step(-4.0)];
+        assert!((discounted(&steps, 0.5) - (1.0 + 1.0 - 1.0)).abs() < 1e-12);
+        assert_eq!(discounted(&[], 0.9), 0.0);
+        // A constant r for T steps: r (1 - gamma^T) / (1 - gamma).
+        let long = vec![step(2.77); 265];
+        let closed = 2.77 * (1.0 - 0.99f64.powi(265)) / 0.01;
+        assert!((discounted(&long, 0.99) - closed).abs() < 1e-9 * closed);
     }
 }

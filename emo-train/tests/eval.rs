@@ -26,6 +26,8 @@ fn constant_policy(b: f32) -> Vec<u8> {
     let bias = b.to_le_bytes();
     let mut scratch = vec![0u8; spec.scratch_len()];
     let mut file = spec.build(1, &mut scratch).unwrap();
+    // As a trained file's provenance says its run's configuration: the model check reads gamma.
+    file.provenance.config = "seed = 1\n\n[sac]\ngamma = 0.9\n";
     let p = file.policy.as_mut().unwrap();
     p.obs_norm = None;
     p.mean_head.weight = F32s::from_le_bytes(&zeros).into();
@@ -161,7 +163,7 @@ fn the_default_build_runs_the_mujoco_tasks() {
 
 /// `eval --model-check` replayed by hand: the same episodes stepped with the policy's actions,
 /// the model asked for each real `(s, a)`, give every figure of the check.
-fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
+fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64, gamma: Option<f64>) {
     let dir =
         std::env::temp_dir().join(format!("emo-eval-check-{env_name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -172,6 +174,7 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
     let model = Model::load(bytes).unwrap();
     let lambda = f64::from(model.file().rules.penalty.lambda);
     assert_eq!(check.lambda, lambda);
+    assert_eq!(check.gamma, gamma);
     assert_eq!(check.episodes.len(), episodes);
     let (d, a) = (model.obs_dim(), model.act_dim());
     let (mut next, mut var, mut act) = (vec![0.0f32; d], vec![0.0f32; d + 1], vec![0.0f32; a]);
@@ -181,6 +184,7 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
         let mut env = emo_env::make(env_name).unwrap();
         let mut obs = env.reset(Some(seed + k as u64)).unwrap();
         let (mut model_return, mut penalised, mut true_return, mut u) = (0.0, 0.0, 0.0, 0.0);
+        let (mut worth, mut discount) = (0.0, 1.0);
         let mut error = 0.0;
         let (mut len, mut false_ends) = (0, 0);
         let (last_done, fell) = loop {
@@ -190,6 +194,8 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
             let m = model.predict(&s, &act, &mut next, &mut var).unwrap();
             model_return += f64::from(m.reward);
             penalised += f64::from(m.penalised_reward);
+            worth += discount * f64::from(m.penalised_reward);
+            discount *= gamma.unwrap_or(0.0);
             u += f64::from(m.uncertainty);
             let sq = next.iter().zip(&step.obs).map(|(p, t)| (f64::from(*p) - t).powi(2));
             error += sq.sum::<f64>().sqrt();
@@ -208,6 +214,10 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
         assert!(close(ep.true_return, true_return) && close(ep.true_return, report.returns[k]));
         assert!(close(ep.model_return, model_return), "{} vs {model_return}", ep.model_return);
         assert!(close(ep.penalised_return, penalised));
+        match (ep.discounted_penalised_return, gamma) {
+            (Some(got), Some(_)) => assert!(close(got, worth), "{got} vs {worth}"),
+            (got, want) => assert_eq!((got, want), (None, None)),
+        }
         assert!(close(ep.mean_u, u / len as f64));
         assert!(close(ep.mean_error, error / len as f64) && ep.mean_error > 0.0);
         // emo-core forms `r - lambda u` in f32 a step: the same sum to f32 rounding.
@@ -232,6 +242,8 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && text.contains("model along the policy's path"), "{text}");
+    assert_eq!(text.contains("worth at its start"), gamma.is_some(), "{text}");
+    assert_eq!(text.matches(", worth ").count(), if gamma.is_some() { episodes } else { 0 });
     let saved: serde_json::Value = serde_json::from_slice(
         &std::fs::read(dir.join(format!("a.eval-s{seed}-n{episodes}.json"))).unwrap(),
     )
@@ -243,7 +255,7 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64) {
 #[test]
 fn the_model_check_is_the_models_answers_at_the_policys_real_steps() {
     // Pendulum never ends by itself: no falls.
-    check_by_hand(&constant_policy(0.5), "Pendulum-v1", 2, 3);
+    check_by_hand(&constant_policy(0.5), "Pendulum-v1", 2, 3, Some(0.9));
 }
 
 /// A hopper under a random policy falls within its first steps: the check says whether the
@@ -270,5 +282,5 @@ fn the_model_check_sees_hopper_fall() {
         evaluate(&Model::load(&bytes).unwrap(), emo_env::make("Hopper-v4").unwrap().as_mut(), 3, 0)
             .unwrap();
     assert!(report.lengths.iter().any(|&l| l < 1000), "a fall to check: {:?}", report.lengths);
-    check_by_hand(&bytes, "Hopper-v4", 3, 0);
+    check_by_hand(&bytes, "Hopper-v4", 3, 0, None);
 }

@@ -65,6 +65,13 @@ fn print_check(c: &emo_train::path_check::PathCheck) {
     if let Some(p) = c.falls_predicted {
         println!("falls the model's rule saw: {:.0} %", 100.0 * p);
     }
+    if let Some(g) = c.gamma {
+        // v (1 - gamma) is the constant `r - lambda u` a step of a path that never ends with
+        // the same worth: what a gait that does not fall must beat.
+        println!(
+            "each episode's worth at its start at the policy's gamma {g}: sum gamma^t (r - lambda u), and as a step (what a path that never ends must earn a step to be worth as much)"
+        );
+    }
     for (k, e) in c.episodes.iter().enumerate() {
         let fall = match (e.fall_predicted, e.u_before_fall) {
             (Some(seen), Some(u)) => {
@@ -76,8 +83,12 @@ fn print_check(c: &emo_train::path_check::PathCheck) {
             }
             _ => String::new(),
         };
+        let worth = match (e.discounted_penalised_return, c.gamma) {
+            (Some(v), Some(g)) => format!(", worth {v:.1} ({:.3} a step)", v * (1.0 - g)),
+            _ => String::new(),
+        };
         println!(
-            "  episode {k}: {} steps, return {:.1}, the model's {:.1} (penalised {:.1}), u {:.3}, error {:.3}, false ends {}{fall}",
+            "  episode {k}: {} steps, return {:.1}, the model's {:.1} (penalised {:.1}{worth}), u {:.3}, error {:.3}, false ends {}{fall}",
             e.length, e.true_return, e.model_return, e.penalised_return, e.mean_u, e.mean_error, e.false_ends
         );
     }
