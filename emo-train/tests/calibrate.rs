@@ -121,6 +121,26 @@ fn the_command_writes_json_and_png_and_refuses_data_without_states() {
     assert_eq!(json["groups"].as_array().unwrap().len(), 4);
     let png = std::fs::read(dir.join("h.calibration.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // A reader that closes the pipe at once ends the command at its first line (SIGPIPE):
+    // both files are written before it prints.
+    let status = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(concat!(
+            r#""$0" calibrate --env Hopper-v4 --samples 50 --horizon 3 --model "$1""#,
+            r#" --dataset "$2" --out "$3" | true"#
+        ))
+        .arg(env!("CARGO_BIN_EXE_emo-train"))
+        .arg(&model)
+        .arg(fixture("hopper-random-5k.hdf5"))
+        .arg(dir.join("piped"))
+        .status()
+        .unwrap();
+    assert!(status.success(), "sh: {status}");
+    let piped: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("piped.calibration.json")).unwrap())
+            .unwrap();
+    assert_eq!(piped, json, "the same measurement, piped or not");
+    assert_eq!(&std::fs::read(dir.join("piped.calibration.png")).unwrap()[..8], &png[..8]);
     // Minari files carry no simulator states: said so, not guessed.
     let bytes = hopper_model();
     let loaded = Model::load(&bytes).unwrap();

@@ -252,6 +252,28 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64, gamma
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A reader that closes the pipe at once (`| true`; `| head` a line later) ends the command at
+/// its first line of output, by SIGPIPE as C tools end: the report is written before that.
+#[test]
+fn the_report_is_on_disk_before_the_first_line_is_printed() {
+    let dir = std::env::temp_dir().join(format!("emo-eval-pipe-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let agent = dir.join("a.emo");
+    std::fs::write(&agent, constant_policy(0.5)).unwrap();
+    let status = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(r#""$0" eval --env Pendulum-v1 --episodes 2 --model-check --agent "$1" | true"#)
+        .arg(env!("CARGO_BIN_EXE_emo-train"))
+        .arg(&agent)
+        .status()
+        .unwrap();
+    assert!(status.success(), "sh: {status}");
+    let saved: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("a.eval-s0-n2.json")).unwrap()).unwrap();
+    assert_eq!(saved["model_check"]["episodes"].as_array().unwrap().len(), 2);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn the_model_check_is_the_models_answers_at_the_policys_real_steps() {
     // Pendulum never ends by itself: no falls.

@@ -34,6 +34,15 @@ pub fn run(args: &CalibrateArgs) -> Result<(), CliError> {
     let ds = Dataset::load(&args.dataset, &LoadOptions::default())?;
     let mut env = emo_env::make(&args.env)?;
     let (report, pairs) = calibrate(&model, env.as_mut(), &ds, &args.settings)?;
+    // Written before anything is printed (a reader that closes the pipe early ends the process).
+    let base = args.out.clone().unwrap_or_else(|| beside(&args.model, ""));
+    let json = base.with_file_name(format!(
+        "{}.calibration.json",
+        base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+    ));
+    let png = json.with_extension("png");
+    write_json(&json, &report)?;
+    plot_scatter(&pairs, args.settings.horizon, &png)?;
     println!(
         "{}: Spearman(u, true error) over {} pairs: {:.3}",
         report.env,
@@ -64,14 +73,6 @@ pub fn run(args: &CalibrateArgs) -> Result<(), CliError> {
             report.replay_max_abs_diff
         );
     }
-    let base = args.out.clone().unwrap_or_else(|| beside(&args.model, ""));
-    let json = base.with_file_name(format!(
-        "{}.calibration.json",
-        base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
-    ));
-    let png = json.with_extension("png");
-    write_json(&json, &report)?;
-    plot_scatter(&pairs, args.settings.horizon, &png)?;
     println!("wrote {} and {}", json.display(), png.display());
     Ok(())
 }

@@ -36,6 +36,13 @@ pub struct EvalArgs {
 /// Runs `emo-train eval`.
 pub fn run(args: &EvalArgs) -> Result<(), CliError> {
     let report = evaluate_file(&args.agent, &args.env, args.episodes, args.seed, args.model_check)?;
+    // Written before anything is printed: a reader that closes the pipe early (`| head`) ends
+    // the process at the next line, and the report must already be on disk by then.
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| AgentFiles::new(&args.agent).extra_eval(args.episodes, args.seed));
+    write_json(&out, &report)?;
     let score = match (report.score_mean, report.score_std) {
         (Some(m), Some(s)) => format!(", D4RL normalised score {m:.2} +- {s:.2}"),
         _ => String::new(),
@@ -47,11 +54,6 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
     if let Some(c) = &report.model_check {
         print_check(c);
     }
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| AgentFiles::new(&args.agent).extra_eval(args.episodes, args.seed));
-    write_json(&out, &report)?;
     println!("wrote {}", out.display());
     Ok(())
 }
