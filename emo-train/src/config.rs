@@ -1198,6 +1198,13 @@ mod tests {
             ConfigChoice::default().resolve_for(&walker, Some("mopo")).unwrap().sac.gamma,
             0.99
         );
+        // hopper-medium-replay's too (session 28).
+        let hopper = dir.join("hopper-medium-replay-s2-100k.hdf5");
+        assert_eq!(ConfigChoice::default().resolve(&hopper).unwrap().sac.gamma, 0.995);
+        assert_eq!(
+            ConfigChoice::default().resolve_for(&hopper, Some("mopo")).unwrap().sac.gamma,
+            0.99
+        );
         // A --config file goes over the method preset.
         let f = dir.join("c.toml");
         std::fs::write(&f, "[policy]\nreal_ratio = 0.0\n").unwrap();
