@@ -37,6 +37,15 @@ fn constant_policy(b: f32) -> Vec<u8> {
     bytes
 }
 
+/// `bytes` written as `a.emo` in a fresh temporary folder named by `tag`: (folder, agent).
+fn agent_in_temp(tag: &str, bytes: &[u8]) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("emo-eval-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let agent = dir.join("a.emo");
+    std::fs::write(&agent, bytes).unwrap();
+    (dir, agent)
+}
+
 #[test]
 fn returns_are_the_environments_rewards_under_the_policys_actions() {
     let bytes = constant_policy(0.5);
@@ -62,10 +71,7 @@ fn returns_are_the_environments_rewards_under_the_policys_actions() {
 
 #[test]
 fn bad_agents_are_refused_with_the_reason() {
-    let dir = std::env::temp_dir().join(format!("emo-eval-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let agent = dir.join("a.emo");
-    std::fs::write(&agent, constant_policy(0.1)).unwrap();
+    let (dir, agent) = agent_in_temp("refused", &constant_policy(0.1));
     let report = evaluate_file(&agent, "Pendulum-v1", 2, 0, false).unwrap();
     // The command writes the same evaluation beside the agent, named by its settings.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_emo-train"))
@@ -164,11 +170,7 @@ fn the_default_build_runs_the_mujoco_tasks() {
 /// `eval --model-check` replayed by hand: the same episodes stepped with the policy's actions,
 /// the model asked for each real `(s, a)`, give every figure of the check.
 fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64, gamma: Option<f64>) {
-    let dir =
-        std::env::temp_dir().join(format!("emo-eval-check-{env_name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let agent = dir.join("a.emo");
-    std::fs::write(&agent, bytes).unwrap();
+    let (dir, agent) = agent_in_temp(&format!("check-{env_name}"), bytes);
     let report = evaluate_file(&agent, env_name, episodes, seed, true).unwrap();
     let check = report.model_check.as_ref().unwrap();
     let model = Model::load(bytes).unwrap();
@@ -256,10 +258,7 @@ fn check_by_hand(bytes: &[u8], env_name: &str, episodes: usize, seed: u64, gamma
 /// its first line of output, by SIGPIPE as C tools end: the report is written before that.
 #[test]
 fn the_report_is_on_disk_before_the_first_line_is_printed() {
-    let dir = std::env::temp_dir().join(format!("emo-eval-pipe-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let agent = dir.join("a.emo");
-    std::fs::write(&agent, constant_policy(0.5)).unwrap();
+    let (dir, agent) = agent_in_temp("pipe", &constant_policy(0.5));
     let status = std::process::Command::new("sh")
         .arg("-c")
         .arg(r#""$0" eval --env Pendulum-v1 --episodes 2 --model-check --agent "$1" | true"#)
