@@ -485,6 +485,9 @@ fn bad_grids_are_refused_naming_the_problem() {
     );
     let e = fails(emo_train(&d).args(["sweep", "--grid", &g, "--out", "missing", "--jobs", "1"]));
     assert!(e.contains("cannot start") && e.contains("gone.hdf5"), "{e}");
+    // ... with how many cells wait on it, and the way to run the others.
+    assert!(e.contains("1 of the 2 cells still to run read these files"), "{e}");
+    assert!(e.contains("--only") && e.contains("--status"), "{e}");
     assert!(!d.join("missing/pendulum-random_emo_seed-1/log.txt").exists(), "a cell started");
     run(emo_train(&d).args(["sweep", "--grid", &g, "--out", "missing", "--slurm"]));
     // `--only` runs the cells that can run, and checks only their inputs; the rest wait.
@@ -584,6 +587,7 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("tune-hopper-medium-replay-fall-200", 2 * 2),
         ("report-hopper-medium-replay-gamma-200", 3),
         ("tune-hc-medium-sampled-200", 2),
+        ("tune-hopper-medium-replay-sampled-gamma-200", 2),
     ];
     // Every grid the docs ship is one of these: a new grid file fails here until it is listed.
     let mut shipped: Vec<String> = std::fs::read_dir(root.join("docs/runs/grids"))

@@ -46,8 +46,8 @@ pub enum SweepError {
     #[error("--only {only:?}: no cell of the plan in {dir} has a name containing it (the names: emo-train sweep --out {dir} --status)")]
     NoMatch { only: Vec<String>, dir: PathBuf },
     /// Cells still to run whose datasets cannot be read.
-    #[error("the sweep cannot start: {0}")]
-    Inputs(String),
+    #[error("the sweep cannot start: {problems}; {blocked} of the {to_run} cells still to run read these files: make them, or run the others on their own with --only (a part of their names; `emo-train sweep --out {dir} --status` lists them)")]
+    Inputs { problems: String, blocked: usize, to_run: usize, dir: PathBuf },
     /// A run cannot be started.
     #[error("cannot start {what}: {reason}")]
     Spawn { what: String, reason: String },
@@ -170,19 +170,30 @@ fn lock_state(lock: &str, here: &str, task: Option<&str>) -> CellState {
 /// starts, with every such cell named, rather than when its turn comes. (Not part of
 /// [`expand`]: a Slurm job is written where its data need not be.)
 pub fn check_inputs(plan: &Plan) -> Result<(), SweepError> {
-    let mut problems: Vec<String> = Vec::new();
-    let mut seen = std::collections::BTreeSet::new();
+    // Each dataset opened once; its error kept for every cell that reads it.
+    let mut opened: std::collections::BTreeMap<&Path, Option<String>> = Default::default();
+    let (mut to_run, mut blocked) = (0, 0);
     for cell in &plan.cells {
-        if cell_state(plan, cell) == CellState::Finished || !seen.insert(&cell.dataset) {
+        if cell_state(plan, cell) == CellState::Finished {
             continue;
         }
-        if let Err(e) = std::fs::File::open(&cell.dataset) {
-            problems.push(format!("{}: {e}", cell.dataset.display()));
-        }
+        to_run += 1;
+        let problem = opened.entry(&cell.dataset).or_insert_with(|| {
+            std::fs::File::open(&cell.dataset)
+                .err()
+                .map(|e| format!("{}: {e}", cell.dataset.display()))
+        });
+        blocked += usize::from(problem.is_some());
     }
+    let problems: Vec<String> = opened.into_values().flatten().collect();
     match problems.is_empty() {
         true => Ok(()),
-        false => Err(SweepError::Inputs(problems.join("; "))),
+        false => Err(SweepError::Inputs {
+            problems: problems.join("; "),
+            blocked,
+            to_run,
+            dir: plan.dir.clone(),
+        }),
     }
 }
 
