@@ -167,8 +167,9 @@ fn lock_state(lock: &str, here: &str, task: Option<&str>) -> CellState {
 
 /// Checks that every cell still to run can start here: its dataset is a file this process can
 /// open. A sweep runs for hours; a missing or misspelt file is refused before the first cell
-/// starts, with every such cell named, rather than when its turn comes. (Not part of
-/// [`expand`]: a Slurm job is written where its data need not be.)
+/// starts, each such file named, with how many of the cells still to run read them, rather
+/// than when its turn comes. (Not part of [`expand`]: a Slurm job is written where its data
+/// need not be.)
 pub fn check_inputs(plan: &Plan) -> Result<(), SweepError> {
     // Each dataset opened once; its error kept for every cell that reads it.
     let mut opened: std::collections::BTreeMap<&Path, Option<String>> = Default::default();
