@@ -589,7 +589,8 @@ fn the_shipped_grids_expand_and_every_cell_config_resolves() {
         ("tune-hc-medium-sampled-200", 2),
         ("tune-hopper-medium-replay-sampled-gamma-200", 2),
         ("report-hopper-medium-replay-sampled-gamma-200", 3),
-        ("tune-hopper-medium-replay-lambda-200", 2 * 2),
+        ("tune-hopper-medium-replay-lambda-200", 3 * 2),
+        ("report-hopper-medium-replay-lambda-200", 3),
     ];
     // Every grid the docs ship is one of these: a new grid file fails here until it is listed.
     let mut shipped: Vec<String> = std::fs::read_dir(root.join("docs/runs/grids"))
