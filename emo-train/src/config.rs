@@ -1200,15 +1200,13 @@ mod tests {
         );
         // hopper-medium-replay's too (session 28).
         let hopper = dir.join("hopper-medium-replay-s2-100k.hdf5");
-        assert_eq!(ConfigChoice::default().resolve(&hopper).unwrap().sac.gamma, 0.995);
-        assert_eq!(
-            ConfigChoice::default().resolve_for(&hopper, Some("mopo")).unwrap().sac.gamma,
-            0.99
+        let (emo, mopo) = (
+            ConfigChoice::default().resolve(&hopper).unwrap(),
+            ConfigChoice::default().resolve_for(&hopper, Some("mopo")).unwrap(),
         );
+        assert_eq!((emo.sac.gamma, mopo.sac.gamma), (0.995, 0.99));
         // Its EMO lambda is session 31's 2.0; MOPO keeps the Kit's 2.5.
-        assert_eq!(ConfigChoice::default().resolve(&hopper).unwrap().mdp.lambda, 2.0);
-        let mopo = ConfigChoice::default().resolve_for(&hopper, Some("mopo")).unwrap();
-        assert_eq!(mopo.ensemble.lambda, 2.5);
+        assert_eq!((emo.mdp.lambda, mopo.ensemble.lambda), (2.0, 2.5));
         // A --config file goes over the method preset.
         let f = dir.join("c.toml");
         std::fs::write(&f, "[policy]\nreal_ratio = 0.0\n").unwrap();
